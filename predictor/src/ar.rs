@@ -1,0 +1,153 @@
+//! Per-channel AR(p) with no intercept, refit on a moving window (the paper's eqs. 2-3).
+
+use crate::lstsq::MinNormLstsq;
+use crate::{check_buffer, check_sample, Predictor, PredictorError, PredictorSpec};
+
+/// Per-channel AR(p): `y_k = sum_i a_i y_{k-i}`, with `a` the minimum-norm least-squares fit
+/// over the `n - p` regression rows of the newest `n` samples, refit at every observation.
+#[derive(Debug, Clone)]
+pub struct ArPredictor {
+    order: usize,
+    window: usize,
+    channels: usize,
+    /// Ring of the newest `window` samples, `window x channels`.
+    ring: Vec<f64>,
+    /// Index in `ring` (in samples) where the next sample goes.
+    head: usize,
+    /// Samples seen, saturating at `window`.
+    count: usize,
+    last_t: Option<f64>,
+    /// Coefficients, `channels x order`; `coef[c * order + i]` multiplies `y_{k-1-i}`.
+    coef: Vec<f64>,
+    solver: MinNormLstsq,
+    /// One channel of the window, oldest first.
+    series: Vec<f64>,
+    /// Scratch for forecasting: the last `order` values then the predictions.
+    scratch: Vec<f64>,
+}
+
+impl ArPredictor {
+    /// An AR(`order`) predictor over a window of `window` samples for `channels` channels.
+    /// The window must give at least as many regression rows as coefficients:
+    /// `window - order >= order`.
+    pub fn new(order: usize, window: usize, channels: usize) -> Result<Self, PredictorError> {
+        if order == 0 {
+            return Err(PredictorError::UnknownSpec("ar0".into()));
+        }
+        PredictorSpec::Ar(order).check_window(window)?;
+        Ok(Self {
+            order,
+            window,
+            channels,
+            ring: vec![0.0; window * channels],
+            head: 0,
+            count: 0,
+            last_t: None,
+            coef: vec![0.0; channels * order],
+            solver: MinNormLstsq::new(window - order, order),
+            series: vec![0.0; window],
+            scratch: Vec::with_capacity(order + 64),
+        })
+    }
+
+    /// The fitted coefficients of channel `c` (`[a_1, ..., a_p]`), once the window is full.
+    pub fn coefficients(&self, c: usize) -> Option<&[f64]> {
+        (self.count >= self.window && c < self.channels)
+            .then(|| &self.coef[c * self.order..(c + 1) * self.order])
+    }
+
+    /// Whether the window is full (before that the forecast is the last value).
+    pub fn is_ready(&self) -> bool {
+        self.count >= self.window
+    }
+
+    fn refit(&mut self) {
+        let (n, p, ch) = (self.window, self.order, self.channels);
+        let rows = n - p;
+        for c in 0..ch {
+            // Oldest sample sits at `head` once the ring is full.
+            for (i, s) in self.series.iter_mut().enumerate() {
+                *s = self.ring[((self.head + i) % n) * ch + c];
+            }
+            let design = self.solver.design_mut();
+            for j in 0..p {
+                for r in 0..rows {
+                    design[j * rows + r] = self.series[p + r - 1 - j];
+                }
+            }
+            let coef = &mut self.coef[c * p..(c + 1) * p];
+            self.solver.solve(&self.series[p..], coef);
+        }
+    }
+}
+
+impl Predictor for ArPredictor {
+    fn spec(&self) -> PredictorSpec {
+        PredictorSpec::Ar(self.order)
+    }
+
+    fn channels(&self) -> usize {
+        self.channels
+    }
+
+    fn observe(&mut self, t_secs: f64, sample: &[f64]) -> Result<(), PredictorError> {
+        check_sample(self.channels, self.last_t, t_secs, sample)?;
+        let ch = self.channels;
+        self.ring[self.head * ch..(self.head + 1) * ch].copy_from_slice(sample);
+        self.head = (self.head + 1) % self.window;
+        self.count = (self.count + 1).min(self.window);
+        self.last_t = Some(t_secs);
+        if self.count >= self.window {
+            self.refit();
+        }
+        Ok(())
+    }
+
+    fn forecast(&mut self, steps: usize, out: &mut [f64]) -> Result<(), PredictorError> {
+        let ch = self.channels;
+        check_buffer(ch, steps, out)?;
+        let (n, p) = (self.window, self.order);
+        if self.count == 0 {
+            out.fill(0.0);
+            return Ok(());
+        }
+        let newest = (self.head + n - 1) % n;
+        if self.count < n {
+            for row in out.chunks_exact_mut(ch) {
+                row.copy_from_slice(&self.ring[newest * ch..(newest + 1) * ch]);
+            }
+            return Ok(());
+        }
+        for c in 0..ch {
+            self.scratch.clear();
+            // The last p samples, oldest first.
+            for i in 0..p {
+                let idx = (self.head + n - p + i) % n;
+                self.scratch.push(self.ring[idx * ch + c]);
+            }
+            let coef = &self.coef[c * p..(c + 1) * p];
+            for s in 0..steps {
+                let len = self.scratch.len();
+                let mut y = 0.0;
+                for (i, a) in coef.iter().enumerate() {
+                    y += a * self.scratch[len - 1 - i];
+                }
+                // A diverging fit (possible far out on a long horizon) must stay finite.
+                if !y.is_finite() {
+                    y = self.scratch[len - 1];
+                }
+                self.scratch.push(y);
+                out[s * ch + c] = y;
+            }
+        }
+        Ok(())
+    }
+
+    fn reset(&mut self) {
+        self.ring.fill(0.0);
+        self.coef.fill(0.0);
+        self.head = 0;
+        self.count = 0;
+        self.last_t = None;
+    }
+}
