@@ -1,1 +1,39 @@
-//! placeholder
+//! The auvms planner: an MPC that chooses the arm's joint velocities over a horizon so that
+//! the end effector stays still in the inertial frame while the vehicle moves (the paper's
+//! section IV), and the QP solvers behind it.
+//!
+//! Two backends behind one [`QpSolver`] interface: a dense Goldfarb-Idnani active-set solver
+//! whose every answer is certified by a KKT check (the control-loop backend), and Clarabel,
+//! reused across steps with its data-update API (the reference in tests and the fallback).
+//! No I/O.
+
+pub mod active_set;
+pub mod clarabel_backend;
+pub mod mpc;
+pub mod qp;
+
+pub use active_set::{ActiveSetSettings, ActiveSetSolver};
+pub use clarabel_backend::{ClarabelSettings, ClarabelSolver};
+pub use mpc::{Backend, Mpc, MpcConfig, PlanCounters, PlanOutcome, PlanSource, JOINTS};
+pub use qp::{DenseQp, KktCertificate, QpOutcome, QpSolver, QpStatus};
+
+/// Errors of the planner crate.
+#[derive(Debug, thiserror::Error, Clone, PartialEq)]
+pub enum PlannerError {
+    /// A configuration value outside its allowed range.
+    #[error("invalid {field}: {message}")]
+    Invalid {
+        /// The configuration field.
+        field: String,
+        /// What is wrong and what is allowed.
+        message: String,
+    },
+    /// A forecast whose length does not match the horizon.
+    #[error("forecast holds {got} values, the horizon needs {need} (N x 6)")]
+    ForecastLength {
+        /// Values given.
+        got: usize,
+        /// Values needed.
+        need: usize,
+    },
+}
