@@ -162,7 +162,7 @@ pub struct PlanOutcome {
     pub primary_status: QpStatus,
     /// Iterations of every backend tried.
     pub iterations: u32,
-    /// Time spent building and solving the QP, microseconds (reported, never acted on).
+    /// Time spent in the QP solver(s), microseconds (reported, never acted on).
     pub solve_time_us: f64,
 }
 
@@ -366,9 +366,10 @@ impl Mpc {
         model: &ErrorModel,
         forecast: &[f64],
     ) -> Result<PlanOutcome, PlannerError> {
-        let start = Instant::now();
         self.build_qp(q_rad, model, forecast)?;
+        let start = Instant::now();
         let (source, primary_status, iterations) = self.solve_built();
+        let solve_time_us = start.elapsed().as_secs_f64() * 1e6;
         let mut qdot = [0.0; JOINTS];
         if source != PlanSource::SafeStop {
             qdot.copy_from_slice(&self.z[..JOINTS]);
@@ -399,7 +400,7 @@ impl Mpc {
             source,
             primary_status,
             iterations,
-            solve_time_us: start.elapsed().as_secs_f64() * 1e6,
+            solve_time_us,
         })
     }
 

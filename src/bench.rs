@@ -1,0 +1,90 @@
+//! `auvms bench`: per-call latency percentiles of the hot paths, measured on this machine:
+//! the AR update and forecast, the MPC solve at several horizons (both backends), and the whole
+//! control step (observe, forecast, QP build, solve).
+
+use std::time::Instant;
+
+use planner::Backend;
+use predictor::PredictorSpec;
+use serde::Serialize;
+
+use crate::closed_loop::{self, RunSpec};
+use crate::config::Scenario;
+use crate::stats::percentile;
+
+/// One measured quantity.
+#[derive(Debug, Clone, Serialize)]
+pub struct BenchRow {
+    /// What was measured.
+    pub name: String,
+    /// Calls measured.
+    pub samples: usize,
+    /// Median, us.
+    pub p50_us: f64,
+    /// 99th percentile, us.
+    pub p99_us: f64,
+}
+
+/// Runs the benchmark over `steps` control steps of `disturbance` per configuration.
+pub fn run(
+    scn: &Scenario,
+    disturbance: &[[f64; 6]],
+    horizons: &[usize],
+    progress: &dyn Fn(&str),
+) -> anyhow::Result<Vec<BenchRow>> {
+    let mut rows = Vec::new();
+    let steps = scn.steps().min(disturbance.len());
+
+    progress("AR(2) update + forecast");
+    let mut pred = PredictorSpec::Ar(2).build(6, scn.predictor.window)?;
+    let mut out = vec![0.0; 3 * 6];
+    let mut times = Vec::with_capacity(steps);
+    for (k, nu) in disturbance.iter().take(steps).enumerate() {
+        let t0 = Instant::now();
+        pred.observe(k as f64 * scn.timing.dt_secs, nu)?;
+        pred.forecast(3, &mut out)?;
+        times.push(t0.elapsed().as_secs_f64() * 1e6);
+        std::hint::black_box(&out);
+    }
+    rows.push(BenchRow {
+        name: format!("AR(2) observe + forecast, N=3, 6 axes, n={}", scn.predictor.window),
+        samples: times.len(),
+        p50_us: percentile(&mut times, 50.0),
+        p99_us: percentile(&mut times, 99.0),
+    });
+
+    for (backend, label) in [(Backend::ActiveSet, "active-set"), (Backend::Clarabel, "clarabel")] {
+        let mut s = scn.clone();
+        s.mpc.backend = backend;
+        for &n in horizons {
+            if backend == Backend::Clarabel && n > 5 {
+                continue;
+            }
+            progress(&format!("MPC N={n} ({label})"));
+            let r = closed_loop::run(
+                &s,
+                disturbance,
+                RunSpec {
+                    predictor: PredictorSpec::Ar(2),
+                    horizon: n,
+                },
+                false,
+                |_| {},
+            )?;
+            let m = &r.metrics;
+            rows.push(BenchRow {
+                name: format!("MPC solve, N={n}, {label}"),
+                samples: steps,
+                p50_us: m.solve_p50_us,
+                p99_us: m.solve_p99_us,
+            });
+            rows.push(BenchRow {
+                name: format!("whole control step, N={n}, {label}, AR(2)"),
+                samples: steps,
+                p50_us: m.step_p50_us,
+                p99_us: m.step_p99_us,
+            });
+        }
+    }
+    Ok(rows)
+}

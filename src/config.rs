@@ -1,0 +1,404 @@
+//! The scenario configuration: TOML, with configs/reference.toml built in as the default.
+//! Precedence: the built-in reference, then the file given with `--config` (only the fields it
+//! names), then command-line flags. Validated once; an error names the file, the field and the
+//! allowed range.
+
+use kinematics::so3::rotation_from_euler;
+use kinematics::{Arm, Auvms, DhRow, Mount, Transform, JOINTS};
+use nalgebra::{Vector3, Vector6};
+use planner::{ActiveSetSettings, Backend, ClarabelSettings, MpcConfig};
+use predictor::PredictorSpec;
+use serde::{Deserialize, Serialize};
+use vehicle_sim::{MotionPipeline, SeaState, SimConfig};
+
+/// The reference scenario, as shipped in configs/reference.toml.
+pub const REFERENCE_TOML: &str = include_str!("../configs/reference.toml");
+
+/// Errors of loading or checking a configuration.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file could not be parsed or has an unknown field.
+    #[error("{file}: {message}")]
+    Parse {
+        /// The file.
+        file: String,
+        /// The parser's message (with line and column).
+        message: String,
+    },
+    /// A value outside its allowed range.
+    #[error("{file}: invalid {field}: {message}")]
+    Invalid {
+        /// The file the value came from (or "command line").
+        file: String,
+        /// The field, as `table.key`.
+        field: String,
+        /// What is wrong and what is allowed.
+        message: String,
+    },
+}
+
+/// `[timing]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Timing {
+    /// Control period, s.
+    pub dt_secs: f64,
+    /// Run length, s.
+    pub duration_secs: f64,
+    /// Offset into the disturbance series, s.
+    pub start_secs: f64,
+    /// Metrics cover steps with t >= this, s.
+    pub metrics_from_secs: f64,
+}
+
+/// `[arm]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ArmConfig {
+    /// DH rows `[a_m, alpha_rad, d_m, theta_offset_rad]`.
+    pub dh: [[f64; 4]; JOINTS],
+    /// Initial joints, rad.
+    pub q0_rad: [f64; JOINTS],
+    /// Lower joint limits, rad.
+    pub q_min_rad: [f64; JOINTS],
+    /// Upper joint limits, rad.
+    pub q_max_rad: [f64; JOINTS],
+    /// Joint speed limits, rad/s.
+    pub qdot_max_rad_s: [f64; JOINTS],
+}
+
+/// `[mount]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MountConfig {
+    /// Base origin in {B}, m.
+    pub r_bo_m: [f64; 3],
+    /// `R_B^O` as Z-Y-X Euler angles, rad.
+    pub rpy_rad: [f64; 3],
+}
+
+/// `[vehicle]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VehicleConfig {
+    /// Initial pose `[x, y, z, roll, pitch, yaw]`, m and rad.
+    pub eta0: [f64; 6],
+}
+
+/// `[mpc]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MpcSection {
+    /// Horizon N.
+    pub horizon: usize,
+    /// w1, per mm^2.
+    pub w_position_per_mm2: f64,
+    /// w2, per deg^2.
+    pub w_attitude_per_deg2: f64,
+    /// w3, per (rad/s^2)^2.
+    pub w_acceleration_per_rad2_s4: f64,
+    /// First backend.
+    pub backend: Backend,
+    /// Active-set iteration cap.
+    pub active_set_max_iterations: u32,
+    /// Clarabel iteration cap.
+    pub clarabel_max_iterations: u32,
+    /// Clarabel time limit, s.
+    pub clarabel_time_limit_secs: f64,
+}
+
+/// `[predictor]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PredictorSection {
+    /// Default predictor.
+    pub model: PredictorSpec,
+    /// AR window n, samples.
+    pub window: usize,
+}
+
+/// `[disturbance]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DisturbanceSection {
+    /// Factor on r.
+    pub yaw_scale: f64,
+    /// Factor on every axis.
+    pub amplitude_scale: f64,
+    /// Station keeping time constant, s; 0 = off.
+    pub station_keeping_tau_secs: f64,
+    /// Seed of the synthetic sea.
+    pub seed: u64,
+    /// The synthetic sea.
+    pub sea: SeaState,
+}
+
+/// `[noise]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NoiseSection {
+    /// Joint rate noise, rad/s.
+    pub joint_rate_rad_s: f64,
+    /// Vehicle position measurement noise, m.
+    pub position_m: f64,
+    /// Vehicle attitude measurement noise, rad.
+    pub attitude_rad: f64,
+    /// Seed.
+    pub seed: u64,
+}
+
+/// A whole scenario.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// `[timing]`.
+    pub timing: Timing,
+    /// `[arm]`.
+    pub arm: ArmConfig,
+    /// `[mount]`.
+    pub mount: MountConfig,
+    /// `[vehicle]`.
+    pub vehicle: VehicleConfig,
+    /// `[mpc]`.
+    pub mpc: MpcSection,
+    /// `[predictor]`.
+    pub predictor: PredictorSection,
+    /// `[disturbance]`.
+    pub disturbance: DisturbanceSection,
+    /// `[noise]`.
+    pub noise: NoiseSection,
+}
+
+fn merge(base: &mut toml::Value, over: toml::Value) {
+    match (base, over) {
+        (toml::Value::Table(b), toml::Value::Table(o)) => {
+            for (k, v) in o {
+                match b.get_mut(&k) {
+                    Some(slot) if slot.is_table() && v.is_table() => merge(slot, v),
+                    _ => {
+                        b.insert(k, v);
+                    }
+                }
+            }
+        }
+        (b, o) => *b = o,
+    }
+}
+
+impl Scenario {
+    /// The built-in reference scenario.
+    pub fn reference() -> Self {
+        // The embedded file is checked by a test; a failure here is a build defect.
+        #[allow(clippy::expect_used)]
+        Self::from_toml_str(REFERENCE_TOML, "configs/reference.toml")
+            .expect("the built-in reference configuration is valid")
+    }
+
+    /// The reference scenario overlaid with the TOML text of `file`.
+    pub fn from_toml_str(text: &str, file: &str) -> Result<Self, ConfigError> {
+        let parse = |t: &str, f: &str| {
+            t.parse::<toml::Table>()
+                .map(toml::Value::Table)
+                .map_err(|e| ConfigError::Parse {
+                    file: f.to_string(),
+                    message: e.to_string(),
+                })
+        };
+        let mut base = parse(REFERENCE_TOML, "configs/reference.toml")?;
+        let over = parse(text, file)?;
+        merge(&mut base, over);
+        let s: Scenario = base.try_into().map_err(|e: toml::de::Error| ConfigError::Parse {
+            file: file.to_string(),
+            message: e.to_string(),
+        })?;
+        s.validate(file)?;
+        Ok(s)
+    }
+
+    /// Checks every value; `file` is named in the error.
+    pub fn validate(&self, file: &str) -> Result<(), ConfigError> {
+        let bad = |field: &str, message: String| {
+            Err(ConfigError::Invalid {
+                file: file.to_string(),
+                field: field.to_string(),
+                message,
+            })
+        };
+        let t = &self.timing;
+        if !(t.dt_secs.is_finite() && t.dt_secs > 0.0 && t.dt_secs <= 10.0) {
+            return bad("timing.dt_secs", format!("{} is outside (0, 10] s", t.dt_secs));
+        }
+        if !(t.duration_secs.is_finite() && t.duration_secs >= t.dt_secs) {
+            return bad(
+                "timing.duration_secs",
+                format!("{} must be at least one period ({} s)", t.duration_secs, t.dt_secs),
+            );
+        }
+        if !(t.start_secs.is_finite() && t.start_secs >= 0.0) {
+            return bad("timing.start_secs", format!("{} must be >= 0", t.start_secs));
+        }
+        if !(t.metrics_from_secs.is_finite() && t.metrics_from_secs >= 0.0) {
+            return bad(
+                "timing.metrics_from_secs",
+                format!("{} must be >= 0", t.metrics_from_secs),
+            );
+        }
+        if t.metrics_from_secs >= t.duration_secs {
+            return bad(
+                "timing.metrics_from_secs",
+                format!(
+                    "{} s leaves no step to measure in a run of {} s",
+                    t.metrics_from_secs, t.duration_secs
+                ),
+            );
+        }
+        let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+        for (i, row) in self.arm.dh.iter().enumerate() {
+            if !finite(row) {
+                return bad("arm.dh", format!("row {} has a non-finite value", i + 1));
+            }
+        }
+        for i in 0..JOINTS {
+            let (lo, hi, q0) = (self.arm.q_min_rad[i], self.arm.q_max_rad[i], self.arm.q0_rad[i]);
+            if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
+                return bad(
+                    "arm.q_min_rad / arm.q_max_rad",
+                    format!("joint {}: need finite q_min <= q_max, got [{lo}, {hi}]", i + 1),
+                );
+            }
+            if !(lo <= q0 && q0 <= hi) {
+                return bad(
+                    "arm.q0_rad",
+                    format!("joint {}: {q0} is outside its limits [{lo}, {hi}]", i + 1),
+                );
+            }
+            let v = self.arm.qdot_max_rad_s[i];
+            if !(v.is_finite() && v >= 0.0) {
+                return bad(
+                    "arm.qdot_max_rad_s",
+                    format!("joint {}: {v} must be finite and >= 0", i + 1),
+                );
+            }
+        }
+        if !finite(&self.mount.r_bo_m) || !finite(&self.mount.rpy_rad) {
+            return bad("mount", "every value must be finite".into());
+        }
+        if !finite(&self.vehicle.eta0) {
+            return bad("vehicle.eta0", "every value must be finite".into());
+        }
+        let d = &self.disturbance;
+        if !(d.station_keeping_tau_secs.is_finite() && d.station_keeping_tau_secs >= 0.0) {
+            return bad(
+                "disturbance.station_keeping_tau_secs",
+                format!("{} must be >= 0 (0 = off)", d.station_keeping_tau_secs),
+            );
+        }
+        let p = &self.predictor;
+        if !(1..=10_000).contains(&p.window) {
+            return bad("predictor.window", format!("{} is outside 1..=10000", p.window));
+        }
+        if let Err(e) = p.model.check_window(p.window) {
+            return bad("predictor.window", e.to_string());
+        }
+        if let Err(e) = self.mpc_config(self.mpc.horizon).validate() {
+            return bad("mpc", e.to_string());
+        }
+        if let Err(e) = self.pipeline().validate() {
+            return bad("disturbance", e.to_string());
+        }
+        if let Err(e) = d.sea.validate(t.dt_secs) {
+            return bad("disturbance.sea", e.to_string());
+        }
+        for (field, v) in [
+            ("noise.joint_rate_rad_s", self.noise.joint_rate_rad_s),
+            ("noise.position_m", self.noise.position_m),
+            ("noise.attitude_rad", self.noise.attitude_rad),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return bad(field, format!("{v} must be finite and >= 0 (0 = off)"));
+            }
+        }
+        Ok(())
+    }
+
+    /// The arm and its mount.
+    pub fn system(&self) -> Result<Auvms, ConfigError> {
+        let rows = self.arm.dh.map(|r| DhRow {
+            a_m: r[0],
+            alpha_rad: r[1],
+            d_m: r[2],
+            theta_offset_rad: r[3],
+        });
+        let arm = Arm::new(rows).map_err(|e| ConfigError::Invalid {
+            file: "configuration".into(),
+            field: "arm.dh".into(),
+            message: e.to_string(),
+        })?;
+        Ok(Auvms {
+            arm,
+            mount: Mount {
+                body_to_base: Transform {
+                    rotation: rotation_from_euler(&Vector3::from(self.mount.rpy_rad)),
+                    translation: Vector3::from(self.mount.r_bo_m),
+                },
+            },
+        })
+    }
+
+    /// The MPC configuration for horizon `horizon`.
+    pub fn mpc_config(&self, horizon: usize) -> MpcConfig {
+        MpcConfig {
+            horizon,
+            dt_secs: self.timing.dt_secs,
+            w_position_per_mm2: self.mpc.w_position_per_mm2,
+            w_attitude_per_deg2: self.mpc.w_attitude_per_deg2,
+            w_acceleration_per_rad2_s4: self.mpc.w_acceleration_per_rad2_s4,
+            qdot_max_rad_s: self.arm.qdot_max_rad_s,
+            q_min_rad: self.arm.q_min_rad,
+            q_max_rad: self.arm.q_max_rad,
+            backend: self.mpc.backend,
+            active_set: ActiveSetSettings {
+                max_iterations: self.mpc.active_set_max_iterations,
+                ..ActiveSetSettings::default()
+            },
+            clarabel: ClarabelSettings {
+                max_iterations: self.mpc.clarabel_max_iterations,
+                time_limit_secs: self.mpc.clarabel_time_limit_secs,
+                ..ClarabelSettings::default()
+            },
+        }
+    }
+
+    /// The simulator configuration.
+    pub fn sim_config(&self) -> Result<SimConfig, ConfigError> {
+        let tau = self.disturbance.station_keeping_tau_secs;
+        Ok(SimConfig {
+            dt_secs: self.timing.dt_secs,
+            system: self.system()?,
+            q0_rad: self.arm.q0_rad,
+            eta0: Vector6::from(self.vehicle.eta0),
+            qdot_max_rad_s: self.arm.qdot_max_rad_s,
+            q_min_rad: self.arm.q_min_rad,
+            q_max_rad: self.arm.q_max_rad,
+            station_keeping_tau_secs: (tau > 0.0).then_some(tau),
+            joint_rate_noise_rad_s: self.noise.joint_rate_rad_s,
+            position_noise_m: self.noise.position_m,
+            attitude_noise_rad: self.noise.attitude_rad,
+            noise_seed: self.noise.seed,
+        })
+    }
+
+    /// The motion-file pipeline.
+    pub fn pipeline(&self) -> MotionPipeline {
+        MotionPipeline {
+            dt_secs: self.timing.dt_secs,
+            yaw_scale: self.disturbance.yaw_scale,
+            amplitude_scale: self.disturbance.amplitude_scale,
+        }
+    }
+
+    /// Number of control steps in a run.
+    pub fn steps(&self) -> usize {
+        (self.timing.duration_secs / self.timing.dt_secs).round() as usize
+    }
+}

@@ -1,0 +1,132 @@
+//! The Table 2 grid: every (horizon, predictor) pair as an independent closed loop, run on a
+//! pool of threads, and its report as a Markdown table, JSON and per-run CSV time series.
+
+use std::fmt::Write as _;
+use std::io::Write;
+use std::path::Path;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
+
+use anyhow::Context;
+
+use crate::closed_loop::{self, RunMetrics, RunResult, RunSpec, SeriesRow};
+use crate::config::Scenario;
+use crate::paper;
+
+/// Runs every spec over `disturbance` on `jobs` threads; results come back in spec order.
+/// `progress` is called with the number of steps just completed.
+pub fn run_grid(
+    scn: &Scenario,
+    disturbance: &[[f64; 6]],
+    specs: &[RunSpec],
+    jobs: usize,
+    keep_series: bool,
+    progress: &(dyn Fn(u64) + Sync),
+) -> anyhow::Result<Vec<RunResult>> {
+    let next = AtomicUsize::new(0);
+    let results: Mutex<Vec<Option<anyhow::Result<RunResult>>>> =
+        Mutex::new((0..specs.len()).map(|_| None).collect());
+    let jobs = jobs.clamp(1, specs.len().max(1));
+    std::thread::scope(|s| {
+        for _ in 0..jobs {
+            s.spawn(|| loop {
+                let i = next.fetch_add(1, Ordering::Relaxed);
+                if i >= specs.len() {
+                    break;
+                }
+                let mut reported = 0usize;
+                let r = closed_loop::run(scn, disturbance, specs[i], keep_series, |done| {
+                    progress((done - reported) as u64);
+                    reported = done;
+                })
+                .with_context(|| {
+                    format!("run N={} {}", specs[i].horizon, specs[i].predictor)
+                });
+                if let Ok(mut guard) = results.lock() {
+                    guard[i] = Some(r);
+                }
+            });
+        }
+    });
+    let results = results
+        .into_inner()
+        .map_err(|_| anyhow::anyhow!("a sweep worker panicked"))?;
+    results
+        .into_iter()
+        .map(|r| r.unwrap_or_else(|| Err(anyhow::anyhow!("a run did not finish"))))
+        .collect()
+}
+
+fn fmt_opt(v: Option<f64>) -> String {
+    v.map_or_else(|| "-".to_string(), |x| format!("{x:.2}"))
+}
+
+/// The Markdown table of a sweep, with the paper's Table 2 values beside.
+pub fn markdown_table(metrics: &[RunMetrics]) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "| N | predictor | pos mean mm | pos std mm | ang mean deg | ang std deg | paper pos mean mm | paper pos std mm | paper ang mean deg | paper ang std deg | solve p50/p99 us | step p50/p99 us | limit violations |"
+    );
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    for m in metrics {
+        let p = paper::lookup(m.horizon, &m.predictor);
+        let _ = writeln!(
+            s,
+            "| {} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {} | {} | {} | {} | {:.1} / {:.1} | {:.1} / {:.1} | {} |",
+            m.horizon,
+            m.predictor,
+            m.pos_mean_mm,
+            m.pos_std_mm,
+            m.ang_mean_deg,
+            m.ang_std_deg,
+            fmt_opt(p.map(|r| r.2)),
+            fmt_opt(p.map(|r| r.3)),
+            fmt_opt(p.map(|r| r.4)),
+            fmt_opt(p.map(|r| r.5)),
+            m.solve_p50_us,
+            m.solve_p99_us,
+            m.step_p50_us,
+            m.step_p99_us,
+            m.limit_violations,
+        );
+    }
+    s
+}
+
+/// The header of a run's CSV time series (documented in the README).
+pub const SERIES_HEADER: &str = "t_secs,pos_error_mm,ang_error_deg,ee_x_m,ee_y_m,ee_z_m,\
+forecast_u,forecast_v,forecast_w,forecast_p,forecast_q,forecast_r,\
+actual_u,actual_v,actual_w,actual_p,actual_q,actual_r,\
+q1_rad,q2_rad,q3_rad,q4_rad,q5_rad,q6_rad,\
+qdot1_rad_s,qdot2_rad_s,qdot3_rad_s,qdot4_rad_s,qdot5_rad_s,qdot6_rad_s";
+
+/// The file name of a run's series in a CSV directory.
+pub fn series_file_name(spec: &RunSpec) -> String {
+    format!("N{}-{}.csv", spec.horizon, spec.predictor)
+}
+
+/// Writes one run's series as CSV.
+pub fn write_series(path: &Path, rows: &[SeriesRow]) -> anyhow::Result<()> {
+    let file = std::fs::File::create(path)
+        .with_context(|| format!("cannot create {}", path.display()))?;
+    let mut w = std::io::BufWriter::new(file);
+    writeln!(w, "{SERIES_HEADER}")?;
+    for r in rows {
+        let mut line = format!("{:.6},{:.9},{:.9}", r.t_secs, r.pos_error_mm, r.ang_error_deg);
+        for v in r
+            .ee_m
+            .iter()
+            .chain(&r.forecast)
+            .chain(&r.actual)
+            .chain(&r.q_rad)
+            .chain(&r.qdot_rad_s)
+        {
+            let _ = write!(line, ",{v:.12e}");
+        }
+        writeln!(w, "{line}")?;
+    }
+    w.flush()
+        .with_context(|| format!("cannot write {}", path.display()))?;
+    Ok(())
+}
