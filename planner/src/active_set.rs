@@ -39,7 +39,7 @@ pub struct ActiveSetSolver {
     pub settings: ActiveSetSettings,
     n: usize,
     m: usize,
-    /// `J`, column-major `n x n`.
+    /// `J = L^-T Q`, row-major `n x n`.
     j: Vec<f64>,
     /// `R`, column-major `n x n`, upper triangular in its leading `q x q` block.
     r: Vec<f64>,
@@ -116,6 +116,7 @@ impl ActiveSetSolver {
     }
 
     /// `J = L^-T` from the Cholesky factor of `P`; false if `P` is not positive definite.
+    /// `J` is stored row-major: `j[r * n + c]`.
     fn factor(&mut self, p: &[f64]) -> bool {
         let n = self.n;
         let l = &mut self.l;
@@ -126,10 +127,12 @@ impl ActiveSetSolver {
         let pivot_min = diag_max * f64::EPSILON * n as f64;
         for i in 0..n {
             for k in 0..=i {
-                let mut s = p[i * n + k];
-                for t in 0..k {
-                    s -= l[i * n + t] * l[k * n + t];
-                }
+                let dot: f64 = l[i * n..i * n + k]
+                    .iter()
+                    .zip(&l[k * n..k * n + k])
+                    .map(|(a, b)| a * b)
+                    .sum();
+                let s = p[i * n + k] - dot;
                 if i == k {
                     if s.is_nan() || s <= pivot_min {
                         return false;
@@ -140,30 +143,42 @@ impl ActiveSetSolver {
                 }
             }
         }
-        // L^-1 by forward substitution, column by column; J = (L^-1)'. Column c of J is row
-        // c of L^-1, so with J column-major, J[c*n + i] = Linv[c][i].
+        // Column c of L^-1 by forward substitution, stored as row c of J = (L^-1)'.
         self.j.fill(0.0);
         for c in 0..n {
-            // Solve L y = e_c; y is column c of L^-1, i.e. J[i*n + c] = y[i] (row i of J^T..).
-            for i in c..n {
-                let mut s = if i == c { 1.0 } else { 0.0 };
-                for t in c..i {
-                    s -= l[i * n + t] * self.j[t * n + c];
-                }
-                self.j[i * n + c] = s / l[i * n + i];
+            self.j[c * n + c] = 1.0 / l[c * n + c];
+            for i in (c + 1)..n {
+                let dot: f64 = l[i * n + c..i * n + i]
+                    .iter()
+                    .zip(&self.j[c * n + c..c * n + i])
+                    .map(|(a, b)| a * b)
+                    .sum();
+                self.j[c * n + i] = -dot / l[i * n + i];
             }
         }
-        // Now j[i*n + c] = Linv[i][c]; as column-major J that is J[c][i] = Linv[i][c], i.e.
-        // J = Linv^T. (Column i of J holds row i of Linv.)
         true
     }
 
-    /// `d = J' v`.
-    fn j_transpose_times(&mut self, v: &[f64]) {
+    /// `d = J' c_p` for constraint row `p` (sparse).
+    fn j_transpose_row(&mut self, qp: &DenseQp, p: usize) {
         let n = self.n;
-        for i in 0..n {
-            let col = &self.j[i * n..(i + 1) * n];
-            self.d[i] = col.iter().zip(v).map(|(a, b)| a * b).sum();
+        self.d.fill(0.0);
+        let (idx, val) = qp.row(p);
+        for (&r, &v) in idx.iter().zip(val) {
+            let jr = &self.j[r * n..(r + 1) * n];
+            for (d, a) in self.d.iter_mut().zip(jr) {
+                *d += v * a;
+            }
+        }
+    }
+
+    /// Rotates columns `a` and `b` of `J`: `(J_a, J_b) <- (c J_a + s J_b, -s J_a + c J_b)`.
+    fn rotate_j_columns(&mut self, a: usize, b: usize, c: f64, s: f64) {
+        let n = self.n;
+        for row in self.j.chunks_exact_mut(n) {
+            let (x1, x2) = (row[a], row[b]);
+            row[a] = c * x1 + s * x2;
+            row[b] = -s * x1 + c * x2;
         }
     }
 
@@ -179,14 +194,7 @@ impl ActiveSetSolver {
             let (c, s) = (a / h, b / h);
             self.d[jj - 1] = h;
             self.d[jj] = 0.0;
-            let (left, right) = self.j.split_at_mut(jj * n);
-            let cj1 = &mut left[(jj - 1) * n..];
-            let cj = &mut right[..n];
-            for i in 0..n {
-                let (x1, x2) = (cj1[i], cj[i]);
-                cj1[i] = c * x1 + s * x2;
-                cj[i] = -s * x1 + c * x2;
-            }
+            self.rotate_j_columns(jj - 1, jj, c, s);
         }
         let dnorm: f64 = self.d.iter().map(|v| v.abs()).fold(0.0, f64::max);
         if self.d[q].abs() <= f64::EPSILON * dnorm.max(f64::MIN_POSITIVE) * n as f64 {
@@ -226,14 +234,7 @@ impl ActiveSetSolver {
                 self.r[col * n + jj + 1] = -s * x1 + c * x2;
             }
             self.r[jj * n + jj + 1] = 0.0;
-            let (left, right) = self.j.split_at_mut((jj + 1) * n);
-            let cj = &mut left[jj * n..];
-            let cj1 = &mut right[..n];
-            for i in 0..n {
-                let (x1, x2) = (cj[i], cj1[i]);
-                cj[i] = c * x1 + s * x2;
-                cj1[i] = -s * x1 + c * x2;
-            }
+            self.rotate_j_columns(jj, jj + 1, c, s);
         }
     }
 
@@ -245,17 +246,20 @@ impl ActiveSetSolver {
             return fail(QpStatus::NotConvex, 0);
         }
         // Unconstrained minimum x = -J J' q.
-        self.j_transpose_times(&qp.q);
-        for (i, xi) in x.iter_mut().enumerate() {
-            let mut s = 0.0;
-            for k in 0..n {
-                s += self.j[k * n + i] * self.d[k];
+        self.d.fill(0.0);
+        for r in 0..n {
+            let qr = qp.q[r];
+            let jr = &self.j[r * n..(r + 1) * n];
+            for (d, a) in self.d.iter_mut().zip(jr) {
+                *d += qr * a;
             }
-            *xi = -s;
+        }
+        for (r, xi) in x.iter_mut().enumerate() {
+            let jr = &self.j[r * n..(r + 1) * n];
+            *xi = -jr.iter().zip(&self.d).map(|(a, b)| a * b).sum::<f64>();
         }
         for i in 0..m {
-            let norm = qp.row(i).iter().map(|v| v * v).sum::<f64>().sqrt();
-            self.row_norm[i] = norm;
+            self.row_norm[i] = qp.row_norm(i);
         }
         self.active.clear();
         self.is_active.fill(false);
@@ -269,7 +273,7 @@ impl ActiveSetSolver {
                 if self.is_active[i] || self.row_norm[i] == 0.0 {
                     continue;
                 }
-                let s = dot(qp.row(i), x) - qp.b[i];
+                let s = qp.row_dot(i, x) - qp.b[i];
                 let norm = self.row_norm[i];
                 let tol = self.settings.feasibility_tol * (1.0 + qp.b[i].abs() / norm);
                 let v = s / norm;
@@ -289,22 +293,13 @@ impl ActiveSetSolver {
                 if iterations > self.settings.max_iterations {
                     return fail(QpStatus::MaxIterations, iterations);
                 }
-                let np = qp.row(p);
-                self.j_transpose_times(np);
+                self.j_transpose_row(qp, p);
                 // z = J2 d2
-                self.z.fill(0.0);
-                let mut d2 = 0.0;
-                let mut dall = 0.0;
-                for k in 0..n {
-                    dall += self.d[k] * self.d[k];
-                }
-                for k in q..n {
-                    let dk = self.d[k];
-                    d2 += dk * dk;
-                    let col = &self.j[k * n..(k + 1) * n];
-                    for (zi, ci) in self.z.iter_mut().zip(col) {
-                        *zi += ci * dk;
-                    }
+                let dall: f64 = self.d.iter().map(|v| v * v).sum();
+                let d2: f64 = self.d[q..].iter().map(|v| v * v).sum();
+                for (r, zr) in self.z.iter_mut().enumerate() {
+                    let jr = &self.j[r * n + q..(r + 1) * n];
+                    *zr = jr.iter().zip(&self.d[q..]).map(|(a, b)| a * b).sum();
                 }
                 // r = R^-1 d1
                 for i in (0..q).rev() {
@@ -327,7 +322,7 @@ impl ActiveSetSolver {
                     }
                 }
                 let full = d2 > (tiny * tiny) * dall;
-                let sp = dot(np, x) - qp.b[p];
+                let sp = qp.row_dot(p, x) - qp.b[p];
                 let t2 = if full { -sp / d2 } else { f64::INFINITY };
                 if !full && l_sel == usize::MAX {
                     return fail(QpStatus::Infeasible, iterations);
@@ -373,10 +368,6 @@ impl ActiveSetSolver {
     }
 }
 
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
-}
-
 impl QpSolver for ActiveSetSolver {
     fn name(&self) -> &'static str {
         "active-set"
@@ -384,13 +375,7 @@ impl QpSolver for ActiveSetSolver {
 
     fn solve(&mut self, qp: &DenseQp, x: &mut [f64]) -> QpOutcome {
         self.last_certificate = None;
-        let sizes_ok = qp.p.len() == qp.n * qp.n
-            && qp.q.len() == qp.n
-            && qp.c.len() == qp.m * qp.n
-            && qp.b.len() == qp.m
-            && x.len() == qp.n
-            && qp.n > 0;
-        if !sizes_ok || !qp.is_finite() {
+        if !qp.is_consistent(x.len()) || !qp.is_finite() {
             return QpOutcome {
                 status: QpStatus::InvalidInput,
                 iterations: 0,

@@ -38,8 +38,8 @@ pub struct ClarabelSolver {
     solver: Option<DefaultSolver<f64>>,
     n: usize,
     m: usize,
-    /// The constraint matrix the solver was built for (to detect a changed pattern).
-    c_built: Vec<f64>,
+    /// The constraint rows the solver was built for (to detect a changed pattern).
+    rows_built: (Vec<usize>, Vec<usize>, Vec<f64>),
     p_values: Vec<f64>,
     neg_b: Vec<f64>,
     /// Set when the last data update was refused, to rebuild on the next solve.
@@ -70,7 +70,7 @@ impl ClarabelSolver {
             solver: None,
             n: 0,
             m: 0,
-            c_built: Vec::new(),
+            rows_built: (Vec::new(), Vec::new(), Vec::new()),
             p_values: Vec::new(),
             neg_b: Vec::new(),
             stale: true,
@@ -118,19 +118,24 @@ impl ClarabelSolver {
         }
         let p = CscMatrix::new(n, n, colptr, rowval, self.p_values.clone());
         // A = -C (Clarabel: A x + s = b, s >= 0  <=>  C x >= b with b -> -b).
-        let mut colptr = Vec::with_capacity(n + 1);
-        let mut rowval = Vec::new();
-        let mut nzval = Vec::new();
-        colptr.push(0);
-        for col in 0..n {
-            for row in 0..m {
-                let v = qp.c[row * n + col];
-                if v != 0.0 {
-                    rowval.push(row);
-                    nzval.push(-v);
-                }
+        let mut count = vec![0usize; n + 1];
+        for &j in &qp.col_idx {
+            count[j + 1] += 1;
+        }
+        for j in 0..n {
+            count[j + 1] += count[j];
+        }
+        let colptr = count.clone();
+        let mut next = count;
+        let mut rowval = vec![0usize; qp.col_idx.len()];
+        let mut nzval = vec![0.0; qp.col_idx.len()];
+        for row in 0..m {
+            let (idx, val) = qp.row(row);
+            for (&j, &v) in idx.iter().zip(val) {
+                rowval[next[j]] = row;
+                nzval[next[j]] = -v;
+                next[j] += 1;
             }
-            colptr.push(rowval.len());
         }
         let a = CscMatrix::new(m, n, colptr, rowval, nzval);
         let cones = [NonnegativeConeT(m)];
@@ -139,7 +144,7 @@ impl ClarabelSolver {
         self.solver = Some(solver);
         self.n = n;
         self.m = m;
-        self.c_built.clone_from(&qp.c);
+        self.rows_built = (qp.row_ptr.clone(), qp.col_idx.clone(), qp.val.clone());
         self.stale = false;
         Ok(())
     }
@@ -175,19 +180,18 @@ impl QpSolver for ClarabelSolver {
     }
 
     fn solve(&mut self, qp: &DenseQp, x: &mut [f64]) -> QpOutcome {
-        let sizes_ok = qp.p.len() == qp.n * qp.n
-            && qp.q.len() == qp.n
-            && qp.c.len() == qp.m * qp.n
-            && qp.b.len() == qp.m
-            && x.len() == qp.n
-            && qp.n > 0;
-        if !sizes_ok || !qp.is_finite() {
+        if !qp.is_consistent(x.len()) || !qp.is_finite() {
             return QpOutcome {
                 status: QpStatus::InvalidInput,
                 iterations: 0,
             };
         }
-        let same_pattern = !self.stale && self.n == qp.n && self.m == qp.m && self.c_built == qp.c;
+        let same_pattern = !self.stale
+            && self.n == qp.n
+            && self.m == qp.m
+            && self.rows_built.0 == qp.row_ptr
+            && self.rows_built.1 == qp.col_idx
+            && self.rows_built.2 == qp.val;
         if !(same_pattern && self.update(qp)) {
             if let Err(status) = self.build(qp) {
                 return QpOutcome {

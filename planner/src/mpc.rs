@@ -209,20 +209,22 @@ impl Mpc {
         cfg.validate()?;
         let n = JOINTS * cfg.horizon;
         let m = 4 * n;
-        let mut qp = DenseQp::zeros(n, m);
-        // Constant constraint normals; b is updated per step.
+        let mut qp = DenseQp::new(n);
+        // Constant constraint rows, four per variable; b is updated per step.
+        let mut sum_row: Vec<(usize, f64)> = Vec::with_capacity(cfg.horizon);
         for j in 0..cfg.horizon {
             for i in 0..JOINTS {
                 let var = j * JOINTS + i;
-                let base = 4 * var;
-                qp.c[base * n + var] = 1.0;
-                qp.c[(base + 1) * n + var] = -1.0;
-                for l in 0..=j {
-                    qp.c[(base + 2) * n + l * JOINTS + i] = cfg.dt_secs;
-                    qp.c[(base + 3) * n + l * JOINTS + i] = -cfg.dt_secs;
-                }
+                qp.push_sparse_row(&[(var, 1.0)], 0.0);
+                qp.push_sparse_row(&[(var, -1.0)], 0.0);
+                sum_row.clear();
+                sum_row.extend((0..=j).map(|l| (l * JOINTS + i, cfg.dt_secs)));
+                qp.push_sparse_row(&sum_row, 0.0);
+                sum_row.iter_mut().for_each(|e| e.1 = -cfg.dt_secs);
+                qp.push_sparse_row(&sum_row, 0.0);
             }
         }
+        debug_assert_eq!(qp.m, m);
         Ok(Self {
             active_set: ActiveSetSolver::new(cfg.active_set),
             clarabel: ClarabelSolver::new(cfg.clarabel),

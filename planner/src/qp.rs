@@ -1,6 +1,7 @@
 //! A dense convex QP, the solver interface both backends implement, and the KKT certificate.
 
-/// `min 1/2 x'Px + q'x  subject to  C x >= b`, dense and row-major.
+/// `min 1/2 x'Px + q'x  subject to  c_i' x >= b_i`: a dense Hessian and sparse constraint
+/// rows (compressed rows), since the MPC's rows are bounds and running sums.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DenseQp {
     /// Number of variables.
@@ -11,28 +12,87 @@ pub struct DenseQp {
     pub p: Vec<f64>,
     /// The linear cost, length `n`.
     pub q: Vec<f64>,
-    /// Constraint normals, `m x n` row-major: row `i` is `c_i` in `c_i' x >= b_i`.
-    pub c: Vec<f64>,
+    /// Row `i` of the constraints holds entries `row_ptr[i]..row_ptr[i + 1]` of
+    /// `col_idx` / `val`.
+    pub row_ptr: Vec<usize>,
+    /// Column of each constraint entry.
+    pub col_idx: Vec<usize>,
+    /// Value of each constraint entry.
+    pub val: Vec<f64>,
     /// Constraint bounds, length `m`.
     pub b: Vec<f64>,
 }
 
 impl DenseQp {
-    /// A zero QP of the given size.
-    pub fn zeros(n: usize, m: usize) -> Self {
+    /// A QP with `n` variables, zero cost and no constraints.
+    pub fn new(n: usize) -> Self {
         Self {
             n,
-            m,
+            m: 0,
             p: vec![0.0; n * n],
             q: vec![0.0; n],
-            c: vec![0.0; m * n],
-            b: vec![0.0; m],
+            row_ptr: vec![0],
+            col_idx: Vec::new(),
+            val: Vec::new(),
+            b: Vec::new(),
         }
     }
 
-    /// Constraint row `i`.
-    pub fn row(&self, i: usize) -> &[f64] {
-        &self.c[i * self.n..(i + 1) * self.n]
+    /// Appends the constraint `sum_k c_k x_{idx_k} >= b` from its nonzero entries.
+    pub fn push_sparse_row(&mut self, entries: &[(usize, f64)], b: f64) {
+        for &(j, v) in entries {
+            if v != 0.0 {
+                self.col_idx.push(j);
+                self.val.push(v);
+            }
+        }
+        self.row_ptr.push(self.col_idx.len());
+        self.b.push(b);
+        self.m += 1;
+    }
+
+    /// Appends the constraint `c' x >= b` from a dense row of length `n`.
+    pub fn push_dense_row(&mut self, c: &[f64], b: f64) {
+        for (j, &v) in c.iter().enumerate() {
+            if v != 0.0 {
+                self.col_idx.push(j);
+                self.val.push(v);
+            }
+        }
+        self.row_ptr.push(self.col_idx.len());
+        self.b.push(b);
+        self.m += 1;
+    }
+
+    /// Constraint row `i`: its columns and values.
+    pub fn row(&self, i: usize) -> (&[usize], &[f64]) {
+        let (a, b) = (self.row_ptr[i], self.row_ptr[i + 1]);
+        (&self.col_idx[a..b], &self.val[a..b])
+    }
+
+    /// `c_i' x`.
+    pub fn row_dot(&self, i: usize, x: &[f64]) -> f64 {
+        let (idx, val) = self.row(i);
+        idx.iter().zip(val).map(|(&j, v)| v * x[j]).sum()
+    }
+
+    /// The Euclidean norm of row `i`.
+    pub fn row_norm(&self, i: usize) -> f64 {
+        self.row(i).1.iter().map(|v| v * v).sum::<f64>().sqrt()
+    }
+
+    /// Whether the sizes agree with each other and with `x_len`.
+    pub fn is_consistent(&self, x_len: usize) -> bool {
+        self.n > 0
+            && x_len == self.n
+            && self.p.len() == self.n * self.n
+            && self.q.len() == self.n
+            && self.b.len() == self.m
+            && self.row_ptr.len() == self.m + 1
+            && self.col_idx.len() == self.val.len()
+            && self.row_ptr.last().copied() == Some(self.col_idx.len())
+            && self.row_ptr.windows(2).all(|w| w[0] <= w[1])
+            && self.col_idx.iter().all(|&j| j < self.n)
     }
 
     /// Whether every number in the problem is finite.
@@ -40,7 +100,7 @@ impl DenseQp {
         self.p
             .iter()
             .chain(&self.q)
-            .chain(&self.c)
+            .chain(&self.val)
             .chain(&self.b)
             .all(|v| v.is_finite())
     }
@@ -60,10 +120,7 @@ impl DenseQp {
     /// The largest constraint violation at `x` (zero when feasible).
     pub fn max_violation(&self, x: &[f64]) -> f64 {
         (0..self.m)
-            .map(|i| {
-                let s: f64 = self.row(i).iter().zip(x).map(|(a, b)| a * b).sum::<f64>() - self.b[i];
-                (-s).max(0.0)
-            })
+            .map(|i| (self.b[i] - self.row_dot(i, x)).max(0.0))
             .fold(0.0, f64::max)
     }
 }
@@ -136,26 +193,43 @@ impl KktCertificate {
         let n = qp.n;
         let mut scale: f64 = 1.0;
         let mut stationarity: f64 = 0.0;
-        for j in 0..n {
+        // grad = P x + q - C' lambda, accumulated over the rows with a multiplier.
+        let mut ctl_max: f64 = 0.0;
+        let mut grad_buf = [0.0f64; 256];
+        let mut grad_vec;
+        let grad: &mut [f64] = if n <= grad_buf.len() {
+            &mut grad_buf[..n]
+        } else {
+            grad_vec = vec![0.0; n];
+            &mut grad_vec
+        };
+        for (j, g) in grad.iter_mut().enumerate() {
             let px: f64 = qp.p[j * n..(j + 1) * n]
                 .iter()
                 .zip(x)
                 .map(|(a, b)| a * b)
                 .sum();
-            let mut ctl = 0.0;
-            for (i, l) in lambda.iter().enumerate() {
-                if *l != 0.0 {
-                    ctl += qp.c[i * n + j] * l;
+            scale = scale.max(px.abs()).max(qp.q[j].abs());
+            *g = px + qp.q[j];
+        }
+        for (i, &l) in lambda.iter().enumerate() {
+            if l != 0.0 {
+                let (idx, val) = qp.row(i);
+                for (&j, v) in idx.iter().zip(val) {
+                    grad[j] -= v * l;
+                    ctl_max = ctl_max.max((v * l).abs());
                 }
             }
-            scale = scale.max(px.abs()).max(qp.q[j].abs()).max(ctl.abs());
-            stationarity = stationarity.max((px + qp.q[j] - ctl).abs());
+        }
+        scale = scale.max(ctl_max);
+        for g in grad.iter() {
+            stationarity = stationarity.max(g.abs());
         }
         let mut primal: f64 = 0.0;
         let mut dual: f64 = 0.0;
         let mut comp: f64 = 0.0;
         for i in 0..qp.m {
-            let s: f64 = qp.row(i).iter().zip(x).map(|(a, b)| a * b).sum::<f64>() - qp.b[i];
+            let s = qp.row_dot(i, x) - qp.b[i];
             primal = primal.max((-s).max(0.0) / (1.0 + qp.b[i].abs()));
             dual = dual.max((-lambda[i]).max(0.0));
             comp = comp.max((lambda[i] * s).abs());

@@ -31,8 +31,7 @@ fn random_qp(rng: &mut ChaCha8Rng, degenerate: bool) -> DenseQp {
         rows.push((e.clone(), x0[i]));
         rows.push((e.iter().map(|v| -v).collect(), -x0[i]));
     }
-    let m = rows.len();
-    let mut qp = DenseQp::zeros(n, m);
+    let mut qp = DenseQp::new(n);
     let a: Vec<f64> = (0..n * n).map(|_| rng.random_range(-1.0..1.0)).collect();
     for i in 0..n {
         for j in 0..n {
@@ -44,9 +43,8 @@ fn random_qp(rng: &mut ChaCha8Rng, degenerate: bool) -> DenseQp {
         }
         qp.q[i] = rng.random_range(-5.0..5.0);
     }
-    for (i, (c, b)) in rows.into_iter().enumerate() {
-        qp.c[i * n..(i + 1) * n].copy_from_slice(&c);
-        qp.b[i] = b;
+    for (c, b) in rows {
+        qp.push_dense_row(&c, b);
     }
     qp
 }
@@ -128,10 +126,10 @@ fn scaling_the_problem_does_not_change_the_answer() {
 #[test]
 fn infeasible_problems_are_reported() {
     // x >= 1 and -x >= 0 (x <= 0).
-    let mut qp = DenseQp::zeros(1, 2);
+    let mut qp = DenseQp::new(1);
     qp.p[0] = 1.0;
-    qp.c.copy_from_slice(&[1.0, -1.0]);
-    qp.b.copy_from_slice(&[1.0, 0.0]);
+    qp.push_dense_row(&[1.0], 1.0);
+    qp.push_dense_row(&[-1.0], 0.0);
     let mut x = [0.0];
     assert_eq!(ActiveSetSolver::default().solve(&qp, &mut x).status, QpStatus::Infeasible);
     assert_eq!(ClarabelSolver::default().solve(&qp, &mut x).status, QpStatus::Infeasible);
@@ -159,7 +157,7 @@ fn non_finite_and_non_convex_input_is_rejected_before_the_solve() {
             assert_eq!(ClarabelSolver::default().solve(&qp, &mut x).status, QpStatus::InvalidInput, "{what}");
         }
     }
-    let mut qp = DenseQp::zeros(2, 0);
+    let mut qp = DenseQp::new(2);
     qp.p.copy_from_slice(&[1.0, 0.0, 0.0, -1.0]);
     let mut x = [0.0; 2];
     assert_eq!(ActiveSetSolver::default().solve(&qp, &mut x).status, QpStatus::NotConvex);
