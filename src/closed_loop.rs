@@ -131,7 +131,20 @@ pub fn run(
     disturbance: &[[f64; 6]],
     spec: RunSpec,
     keep_series: bool,
+    on_step: impl FnMut(usize),
+) -> Result<RunResult, RunError> {
+    run_inspected(scn, disturbance, spec, keep_series, on_step, |_, _| {})
+}
+
+/// [`run`], with `inspect` called after every planning step with the planner (its QP and
+/// solution) and the outcome: for cross-checks of the solvers on recorded instances.
+pub fn run_inspected(
+    scn: &Scenario,
+    disturbance: &[[f64; 6]],
+    spec: RunSpec,
+    keep_series: bool,
     mut on_step: impl FnMut(usize),
+    mut inspect: impl FnMut(&Mpc, &planner::PlanOutcome),
 ) -> Result<RunResult, RunError> {
     let steps = scn.steps();
     if disturbance.len() < steps {
@@ -178,6 +191,7 @@ pub fn run(
             .map_err(|e| setup(&e))?;
         step_us.push(started.elapsed().as_secs_f64() * 1e6);
         solve_us.push(outcome.solve_time_us);
+        inspect(&mpc, &outcome);
         if outcome.source != PlanSource::SafeStop
             && violates_limits(scn, &state.q_rad, &outcome.qdot_rad_s)
         {

@@ -1,15 +1,19 @@
 //! A seeded synthetic sea state: per axis, a random-phase sum of sinusoids whose amplitudes
-//! follow a JONSWAP spectrum, plus a white part, scaled to a target standard deviation.
+//! follow the velocity spectrum of a JONSWAP sea, plus a white part, scaled to a target
+//! standard deviation.
 //! Deterministic for a seed (ChaCha8, whose stream is fixed across versions).
 //!
 //! For axis `a` with target standard deviation `sigma_a`:
 //! - `components` frequencies, one drawn uniformly inside each of equal bins spanning
 //!   `[f_min_factor * f_p, f_max_factor * f_p]` with `f_p = 1 / peak_period_secs`;
-//! - amplitude `sqrt(2 S(f) df)` with the JONSWAP shape
-//!   `S(f) = f^-5 exp(-5/4 (f_p/f)^4) gamma^exp(-(f - f_p)^2 / (2 s^2 f_p^2))`,
-//!   `s = 0.07` below the peak and `0.09` above, and a uniform random phase;
-//! - the sum rescaled to variance `(1 - white_fraction) sigma_a^2`, plus Gaussian white noise
-//!   of variance `white_fraction * sigma_a^2`.
+//! - amplitude `sqrt(2 S_v(f) df)` with `S_v(f) = (2 pi f)^2 S(f)` the spectrum of the velocity
+//!   of a sea whose elevation has the JONSWAP spectrum
+//!   `S(f) = f^-5 exp(-5/4 (f_p/f)^4) gamma^exp(-(f - f_p)^2 / (2 s^2 f_p^2))`
+//!   (`s = 0.07` below the peak, `0.09` above): a body riding the waves moves with their
+//!   orbital velocity, whose spectrum falls as `f^-3`. A uniform random phase per component;
+//! - the sum rescaled to standard deviation `sqrt(1 - w^2) sigma_a`, plus Gaussian white noise
+//!   of standard deviation `w sigma_a` with `w = white_std_fraction` (so the total has
+//!   standard deviation `sigma_a`).
 //!
 //! Axes are independent. The result is a raw series: the motion pipeline (mean removal, yaw
 //! scale, amplitude) applies on top, as for a motion file.
@@ -30,8 +34,9 @@ pub struct SeaState {
     pub gamma: f64,
     /// Standard deviation of `[u v w p q r]` before the yaw scale, m/s and rad/s.
     pub std: [f64; 6],
-    /// Share of each axis' variance that is white noise, 0..1.
-    pub white_fraction: f64,
+    /// Standard deviation of the white part as a fraction of each axis' standard deviation,
+    /// 0..1.
+    pub white_std_fraction: f64,
     /// Sinusoids per axis.
     pub components: usize,
     /// Lowest frequency as a multiple of the peak frequency.
@@ -53,8 +58,8 @@ impl SeaState {
         if !self.std.iter().all(|s| s.is_finite() && *s >= 0.0) {
             return Err(SimError::invalid(&f("std"), "every entry must be >= 0"));
         }
-        if !(0.0..=1.0).contains(&self.white_fraction) {
-            return Err(SimError::invalid(&f("white_fraction"), "must be in 0..=1"));
+        if !(0.0..=1.0).contains(&self.white_std_fraction) {
+            return Err(SimError::invalid(&f("white_std_fraction"), "must be in 0..=1"));
         }
         if !(1..=100_000).contains(&self.components) {
             return Err(SimError::invalid(&f("components"), "must be in 1..=100000"));
@@ -78,7 +83,8 @@ impl SeaState {
         let fp = 1.0 / self.peak_period_secs;
         let s = if f_hz <= fp { 0.07 } else { 0.09 };
         let r = (-(f_hz - fp).powi(2) / (2.0 * s * s * fp * fp)).exp();
-        f_hz.powi(-5) * (-1.25 * (fp / f_hz).powi(4)).exp() * self.gamma.powf(r)
+        let elevation = f_hz.powi(-5) * (-1.25 * (fp / f_hz).powi(4)).exp() * self.gamma.powf(r);
+        (std::f64::consts::TAU * f_hz).powi(2) * elevation
     }
 
     /// `steps` samples on a grid of `dt_secs` for `seed`.
@@ -105,8 +111,9 @@ impl SeaState {
             let n = steps.max(1) as f64;
             let mean = axis.iter().sum::<f64>() / n;
             let var = axis.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n;
-            let wave_std = self.std[a] * (1.0 - self.white_fraction).sqrt();
-            let white_std = self.std[a] * self.white_fraction.sqrt();
+            let w = self.white_std_fraction;
+            let wave_std = self.std[a] * (1.0 - w * w).sqrt();
+            let white_std = self.std[a] * w;
             let gain = if var > 0.0 { wave_std / var.sqrt() } else { 0.0 };
             for (k, v) in axis.iter().enumerate() {
                 out[k][a] = (v - mean) * gain + white_std * unit.sample(&mut rng);
