@@ -30,6 +30,13 @@ enum Command {
     /// Forecast any uniformly sampled CSV series with a predictor (no motion pipeline).
     Predict(PredictArgs),
     /// Draw the paper's Fig. 3, 5 and 6 as PNGs from `sweep --csv-dir` output.
+    ///
+    /// fig3_forecasts.png: one-step forecasts of heave rate w and pitch rate q by AR(2),
+    /// AR(3) and AR(4) against the true motion over 5 s. fig5_position.png: the end effector's
+    /// x, y, z in the inertial frame, no prediction against AR(2) + MPC. fig6_errors.png:
+    /// distance from the target and angle error over time for none, last value and AR(2).
+    /// All at the smallest horizon >= 3 in the directory. Labels need a TrueType font (DejaVu
+    /// Sans, or AUVMS_FONT=/path/to/font.ttf).
     Plot(PlotArgs),
     /// Measure latency percentiles of the AR update, the MPC solve and the whole control step.
     Bench(BenchArgs),

@@ -211,7 +211,9 @@ pub fn plot_dir(csv_dir: &Path, out: &Path) -> anyhow::Result<Vec<PathBuf>> {
         root.fill(&WHITE).map_err(|e| anyhow::anyhow!("{e}"))?;
         let panels = root.split_evenly((2, 1));
         let t = first.col("t_secs")?;
-        let (t0, t1) = (t[0] + 10.0, t[0] + 15.0);
+        let span = t.last().copied().unwrap_or(0.0) - t[0];
+        let t0 = t[0] + (0.2 * span).min(10.0);
+        let t1 = (t0 + 5.0).min(t[0] + span);
         for (panel, (axis, label)) in panels.iter().zip([("w", "heave rate w (m/s)"), ("q", "pitch rate q (rad/s)")]) {
             let truth = first.col(&format!("actual_{axis}"))?;
             let (tw, vw) = slice_window(t, truth, t0, t1);
