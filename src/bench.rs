@@ -47,13 +47,19 @@ pub fn run(
         std::hint::black_box(&out);
     }
     rows.push(BenchRow {
-        name: format!("AR(2) observe + forecast, N=3, 6 axes, n={}", scn.predictor.window),
+        name: format!(
+            "AR(2) observe + forecast, N=3, 6 axes, n={}",
+            scn.predictor.window
+        ),
         samples: times.len(),
         p50_us: percentile(&mut times, 50.0),
         p99_us: percentile(&mut times, 99.0),
     });
 
-    for (backend, label) in [(Backend::ActiveSet, "active-set"), (Backend::Clarabel, "clarabel")] {
+    for (backend, label) in [
+        (Backend::ActiveSet, "active-set"),
+        (Backend::Clarabel, "clarabel"),
+    ] {
         let mut s = scn.clone();
         s.mpc.backend = backend;
         for &n in horizons {

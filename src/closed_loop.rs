@@ -119,8 +119,11 @@ pub fn violates_limits(scn: &Scenario, q_rad: &[f64; JOINTS], qdot: &[f64; JOINT
 
 /// The end-effector target: its pose at t = 0.
 pub fn initial_target(scn: &Scenario) -> Result<Transform, RunError> {
-    let sim = VehicleSim::new(scn.sim_config().map_err(|e| RunError::Setup(e.to_string()))?)
-        .map_err(|e| RunError::Setup(e.to_string()))?;
+    let sim = VehicleSim::new(
+        scn.sim_config()
+            .map_err(|e| RunError::Setup(e.to_string()))?,
+    )
+    .map_err(|e| RunError::Setup(e.to_string()))?;
     Ok(sim.ee())
 }
 
@@ -182,8 +185,7 @@ pub fn run_inspected(
             // A rejected sample (it cannot be, from the simulator) would leave the window as is.
             let _ = pred.observe((k as f64 - 1.0) * dt, &nu);
         }
-        pred.forecast(n, &mut forecast)
-            .map_err(|e| setup(&e))?;
+        pred.forecast(n, &mut forecast).map_err(|e| setup(&e))?;
         let ee_state = system.ee_state(&state.vehicle, &state.q_rad);
         let model = ErrorModel::new(&ee_state, &target);
         let outcome = mpc

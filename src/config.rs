@@ -207,10 +207,12 @@ impl Scenario {
         let mut base = parse(REFERENCE_TOML, "configs/reference.toml")?;
         let over = parse(text, file)?;
         merge(&mut base, over);
-        let s: Scenario = base.try_into().map_err(|e: toml::de::Error| ConfigError::Parse {
-            file: file.to_string(),
-            message: e.to_string(),
-        })?;
+        let s: Scenario = base
+            .try_into()
+            .map_err(|e: toml::de::Error| ConfigError::Parse {
+                file: file.to_string(),
+                message: e.to_string(),
+            })?;
         s.validate(file)?;
         Ok(s)
     }
@@ -226,16 +228,25 @@ impl Scenario {
         };
         let t = &self.timing;
         if !(t.dt_secs.is_finite() && t.dt_secs > 0.0 && t.dt_secs <= 10.0) {
-            return bad("timing.dt_secs", format!("{} is outside (0, 10] s", t.dt_secs));
+            return bad(
+                "timing.dt_secs",
+                format!("{} is outside (0, 10] s", t.dt_secs),
+            );
         }
         if !(t.duration_secs.is_finite() && t.duration_secs >= t.dt_secs) {
             return bad(
                 "timing.duration_secs",
-                format!("{} must be at least one period ({} s)", t.duration_secs, t.dt_secs),
+                format!(
+                    "{} must be at least one period ({} s)",
+                    t.duration_secs, t.dt_secs
+                ),
             );
         }
         if !(t.start_secs.is_finite() && t.start_secs >= 0.0) {
-            return bad("timing.start_secs", format!("{} must be >= 0", t.start_secs));
+            return bad(
+                "timing.start_secs",
+                format!("{} must be >= 0", t.start_secs),
+            );
         }
         if !(t.metrics_from_secs.is_finite() && t.metrics_from_secs >= 0.0) {
             return bad(
@@ -259,11 +270,18 @@ impl Scenario {
             }
         }
         for i in 0..JOINTS {
-            let (lo, hi, q0) = (self.arm.q_min_rad[i], self.arm.q_max_rad[i], self.arm.q0_rad[i]);
+            let (lo, hi, q0) = (
+                self.arm.q_min_rad[i],
+                self.arm.q_max_rad[i],
+                self.arm.q0_rad[i],
+            );
             if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
                 return bad(
                     "arm.q_min_rad / arm.q_max_rad",
-                    format!("joint {}: need finite q_min <= q_max, got [{lo}, {hi}]", i + 1),
+                    format!(
+                        "joint {}: need finite q_min <= q_max, got [{lo}, {hi}]",
+                        i + 1
+                    ),
                 );
             }
             if !(lo <= q0 && q0 <= hi) {
@@ -295,7 +313,10 @@ impl Scenario {
         }
         let p = &self.predictor;
         if !(1..=10_000).contains(&p.window) {
-            return bad("predictor.window", format!("{} is outside 1..=10000", p.window));
+            return bad(
+                "predictor.window",
+                format!("{} is outside 1..=10000", p.window),
+            );
         }
         if let Err(e) = p.model.check_window(p.window) {
             return bad("predictor.window", e.to_string());

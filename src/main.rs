@@ -199,10 +199,9 @@ fn cmd_sweep(a: SweepArgs) -> anyhow::Result<()> {
         .horizons
         .iter()
         .flat_map(|&horizon| {
-            a.predictors.iter().map(move |&predictor| RunSpec {
-                predictor,
-                horizon,
-            })
+            a.predictors
+                .iter()
+                .map(move |&predictor| RunSpec { predictor, horizon })
         })
         .collect();
     let jobs = a.jobs.unwrap_or_else(|| {
@@ -222,14 +221,9 @@ fn cmd_sweep(a: SweepArgs) -> anyhow::Result<()> {
     );
     let pb = progress_bar((specs.len() * scn.steps()) as u64, "sweep");
     let started = Instant::now();
-    let results = sweep::run_grid(
-        &scn,
-        window,
-        &specs,
-        jobs,
-        a.csv_dir.is_some(),
-        &|n| pb.inc(n),
-    )?;
+    let results = sweep::run_grid(&scn, window, &specs, jobs, a.csv_dir.is_some(), &|n| {
+        pb.inc(n)
+    })?;
     pb.finish_and_clear();
     let elapsed = started.elapsed().as_secs_f64();
     let metrics: Vec<_> = results.iter().map(|r| r.metrics.clone()).collect();
@@ -275,7 +269,13 @@ fn cmd_predict(a: PredictArgs) -> anyhow::Result<()> {
     let file = std::fs::File::open(&a.input).with_context(|| format!("cannot open {name}"))?;
     let series = predict::read_series(std::io::BufReader::new(file), &name)?;
     let rows = if a.output.as_os_str() == "-" {
-        predict::write_forecasts(&series, a.model, a.window, a.horizon, std::io::stdout().lock())?
+        predict::write_forecasts(
+            &series,
+            a.model,
+            a.window,
+            a.horizon,
+            std::io::stdout().lock(),
+        )?
     } else {
         let out = std::fs::File::create(&a.output)
             .with_context(|| format!("cannot create {}", a.output.display()))?;
@@ -307,7 +307,9 @@ fn cmd_bench(a: BenchArgs) -> anyhow::Result<()> {
     let series = disturbance::load(&scn, a.scenario.motion.as_deref(), seed)?;
     let window = series.window(scn.timing.start_secs, scn.timing.duration_secs)?;
     let pb = ProgressBar::new_spinner();
-    let rows = bench::run(&scn, window, &a.horizons, &|what| pb.set_message(what.to_string()))?;
+    let rows = bench::run(&scn, window, &a.horizons, &|what| {
+        pb.set_message(what.to_string())
+    })?;
     pb.finish_and_clear();
     println!(
         "auvms bench: {} control steps per row of {} (single thread)\n",
@@ -316,7 +318,10 @@ fn cmd_bench(a: BenchArgs) -> anyhow::Result<()> {
     );
     println!("| measured | samples | p50 us | p99 us |\n|---|---|---|---|");
     for r in &rows {
-        println!("| {} | {} | {:.2} | {:.2} |", r.name, r.samples, r.p50_us, r.p99_us);
+        println!(
+            "| {} | {} | {:.2} | {:.2} |",
+            r.name, r.samples, r.p50_us, r.p99_us
+        );
     }
     if let Some(path) = &a.json {
         std::fs::write(path, serde_json::to_string_pretty(&rows)? + "\n")

@@ -25,7 +25,5 @@ pub const TABLE_2: [PaperRow; 15] = [
 
 /// The paper's row for a horizon and predictor, if it has one.
 pub fn lookup(horizon: usize, predictor: &str) -> Option<&'static PaperRow> {
-    TABLE_2
-        .iter()
-        .find(|r| r.0 == horizon && r.1 == predictor)
+    TABLE_2.iter().find(|r| r.0 == horizon && r.1 == predictor)
 }

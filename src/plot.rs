@@ -161,9 +161,12 @@ fn slice_window<'a>(t: &'a [f64], v: &'a [f64], t0: f64, t1: f64) -> (&'a [f64],
 pub fn plot_dir(csv_dir: &Path, out: &Path) -> anyhow::Result<Vec<PathBuf>> {
     ensure_font()?;
     let mut runs: Vec<(usize, String, PathBuf)> = Vec::new();
-    for entry in std::fs::read_dir(csv_dir)
-        .with_context(|| format!("cannot list {}: run `auvms sweep --csv-dir` first", csv_dir.display()))?
-    {
+    for entry in std::fs::read_dir(csv_dir).with_context(|| {
+        format!(
+            "cannot list {}: run `auvms sweep --csv-dir` first",
+            csv_dir.display()
+        )
+    })? {
         let path = entry?.path();
         let Some(name) = path.file_stem().and_then(|s| s.to_str()) else {
             continue;
@@ -214,15 +217,33 @@ pub fn plot_dir(csv_dir: &Path, out: &Path) -> anyhow::Result<Vec<PathBuf>> {
         let span = t.last().copied().unwrap_or(0.0) - t[0];
         let t0 = t[0] + (0.2 * span).min(10.0);
         let t1 = (t0 + 5.0).min(t[0] + span);
-        for (panel, (axis, label)) in panels.iter().zip([("w", "heave rate w (m/s)"), ("q", "pitch rate q (rad/s)")]) {
+        for (panel, (axis, label)) in panels
+            .iter()
+            .zip([("w", "heave rate w (m/s)"), ("q", "pitch rate q (rad/s)")])
+        {
             let truth = first.col(&format!("actual_{axis}"))?;
             let (tw, vw) = slice_window(t, truth, t0, t1);
             let mut lines: Vec<Line<'_>> = vec![("true motion".into(), tw, vw, BLACK)];
             for (i, (name, run)) in ar_runs.iter().enumerate() {
-                let (tf, vf) = slice_window(run.col("t_secs")?, run.col(&format!("forecast_{axis}"))?, t0, t1);
-                lines.push((format!("{} forecast", name.to_uppercase()), tf, vf, COLORS[i + 1]));
+                let (tf, vf) = slice_window(
+                    run.col("t_secs")?,
+                    run.col(&format!("forecast_{axis}"))?,
+                    t0,
+                    t1,
+                );
+                lines.push((
+                    format!("{} forecast", name.to_uppercase()),
+                    tf,
+                    vf,
+                    COLORS[i + 1],
+                ));
             }
-            draw_panel(panel, &format!("One-step forecasts vs true motion: {label}"), label, &lines)?;
+            draw_panel(
+                panel,
+                &format!("One-step forecasts vs true motion: {label}"),
+                label,
+                &lines,
+            )?;
         }
         root.present().map_err(|e| anyhow::anyhow!("{e}"))?;
         drop(panels);
@@ -262,19 +283,23 @@ pub fn plot_dir(csv_dir: &Path, out: &Path) -> anyhow::Result<Vec<PathBuf>> {
 
     // Fig. 6: distance and angle error over time, none / last / AR(2).
     let last = load("last").transpose()?;
-    let trio: Vec<(&str, &RunSeries)> = [("no prediction", none.as_ref()), ("last value", last.as_ref()), ("AR(2)", ar2.as_ref())]
-        .into_iter()
-        .filter_map(|(n, r)| r.map(|r| (n, r)))
-        .collect();
+    let trio: Vec<(&str, &RunSeries)> = [
+        ("no prediction", none.as_ref()),
+        ("last value", last.as_ref()),
+        ("AR(2)", ar2.as_ref()),
+    ]
+    .into_iter()
+    .filter_map(|(n, r)| r.map(|r| (n, r)))
+    .collect();
     if !trio.is_empty() {
         let path = out.join("fig6_errors.png");
         let root = BitMapBackend::new(&path, (1200, 800)).into_drawing_area();
         root.fill(&WHITE).map_err(|e| anyhow::anyhow!("{e}"))?;
         let panels = root.split_evenly((2, 1));
-        for (panel, (col, label)) in panels
-            .iter()
-            .zip([("pos_error_mm", "distance from target (mm)"), ("ang_error_deg", "angle error (deg)")])
-        {
+        for (panel, (col, label)) in panels.iter().zip([
+            ("pos_error_mm", "distance from target (mm)"),
+            ("ang_error_deg", "angle error (deg)"),
+        ]) {
             let mut lines = Vec::new();
             for (i, (name, run)) in trio.iter().enumerate() {
                 let t = run.col("t_secs")?;
@@ -290,7 +315,10 @@ pub fn plot_dir(csv_dir: &Path, out: &Path) -> anyhow::Result<Vec<PathBuf>> {
         written.push(path);
     }
     if written.is_empty() {
-        bail!("{} has no none/last/ar2/ar3/ar4 runs at N = {n} to plot", csv_dir.display());
+        bail!(
+            "{} has no none/last/ar2/ar3/ar4 runs at N = {n} to plot",
+            csv_dir.display()
+        );
     }
     Ok(written)
 }

@@ -76,7 +76,11 @@ pub fn read_series<R: Read>(reader: R, file: &str) -> Result<Series, PredictErro
         if record.len() != headers.len() {
             return Err(err(
                 line,
-                format!("row has {} fields, the header has {}", record.len(), headers.len()),
+                format!(
+                    "row has {} fields, the header has {}",
+                    record.len(),
+                    headers.len()
+                ),
             ));
         }
         let mut vals = Vec::with_capacity(record.len());
@@ -86,7 +90,10 @@ pub fn read_series<R: Read>(reader: R, file: &str) -> Result<Series, PredictErro
                 .ok()
                 .filter(|v| v.is_finite())
                 .ok_or_else(|| {
-                    err(line, format!("column '{}' is '{cell}', not a finite number", &headers[i]))
+                    err(
+                        line,
+                        format!("column '{}' is '{cell}', not a finite number", &headers[i]),
+                    )
                 })?;
             vals.push(v);
         }
@@ -101,8 +108,11 @@ pub fn read_series<R: Read>(reader: R, file: &str) -> Result<Series, PredictErro
         ));
     }
     let dt = s.t_secs[1] - s.t_secs[0];
-    if !(dt > 0.0) {
-        return Err(err(lines[1], format!("t does not increase ({} then {})", s.t_secs[0], s.t_secs[1])));
+    if dt <= 0.0 {
+        return Err(err(
+            lines[1],
+            format!("t does not increase ({} then {})", s.t_secs[0], s.t_secs[1]),
+        ));
     }
     for i in 1..s.t_secs.len() {
         let step = s.t_secs[i] - s.t_secs[i - 1];

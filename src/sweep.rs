@@ -39,9 +39,7 @@ pub fn run_grid(
                     progress((done - reported) as u64);
                     reported = done;
                 })
-                .with_context(|| {
-                    format!("run N={} {}", specs[i].horizon, specs[i].predictor)
-                });
+                .with_context(|| format!("run N={} {}", specs[i].horizon, specs[i].predictor));
                 if let Ok(mut guard) = results.lock() {
                     guard[i] = Some(r);
                 }
@@ -108,12 +106,15 @@ pub fn series_file_name(spec: &RunSpec) -> String {
 
 /// Writes one run's series as CSV.
 pub fn write_series(path: &Path, rows: &[SeriesRow]) -> anyhow::Result<()> {
-    let file = std::fs::File::create(path)
-        .with_context(|| format!("cannot create {}", path.display()))?;
+    let file =
+        std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
     let mut w = std::io::BufWriter::new(file);
     writeln!(w, "{SERIES_HEADER}")?;
     for r in rows {
-        let mut line = format!("{:.6},{:.9},{:.9}", r.t_secs, r.pos_error_mm, r.ang_error_deg);
+        let mut line = format!(
+            "{:.6},{:.9},{:.9}",
+            r.t_secs, r.pos_error_mm, r.ang_error_deg
+        );
         for v in r
             .ee_m
             .iter()

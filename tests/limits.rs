@@ -1,6 +1,8 @@
 //! The MPC holds the arm's speed and joint limits at every step of every sweep, and a tight
 //! joint limit binds and is held.
 
+#![allow(clippy::expect_used, clippy::unwrap_used)]
+
 mod common;
 
 use auvms::closed_loop::{self, RunSpec};
@@ -23,7 +25,11 @@ fn every_sweep_run_respects_the_limits() {
             assert_eq!(r.counters.safe_stops, 0, "{spec:?}");
             for row in r.series.as_ref().expect("kept") {
                 for i in 0..6 {
-                    assert!(row.qdot_rad_s[i].abs() <= 1.2 + 1e-9, "{spec:?} t={}", row.t_secs);
+                    assert!(
+                        row.qdot_rad_s[i].abs() <= 1.2 + 1e-9,
+                        "{spec:?} t={}",
+                        row.t_secs
+                    );
                     assert!(row.q_rad[i].abs() <= std::f64::consts::PI + 1e-9);
                 }
             }
@@ -39,7 +45,10 @@ fn a_tight_joint_limit_binds_and_is_held() {
     let window = series.window(0.0, 60.0).expect("60 s");
     let joint = 0;
     let q0 = base.arm.q0_rad[joint];
-    let spec = RunSpec { predictor: PredictorSpec::Ar(2), horizon: 3 };
+    let spec = RunSpec {
+        predictor: PredictorSpec::Ar(2),
+        horizon: 3,
+    };
     // Without the tight limit, the joint travels beyond +-0.05 rad.
     let free = closed_loop::run(&base, window, spec, true, |_| {}).expect("run");
     let travel = free
@@ -49,7 +58,10 @@ fn a_tight_joint_limit_binds_and_is_held() {
         .iter()
         .map(|r| (r.q_rad[joint] - q0).abs())
         .fold(0.0, f64::max);
-    assert!(travel > 0.05, "joint 1 travels {travel} rad without the limit");
+    assert!(
+        travel > 0.05,
+        "joint 1 travels {travel} rad without the limit"
+    );
 
     let mut tight = base.clone();
     tight.arm.q_min_rad[joint] = q0 - 0.05;
@@ -61,7 +73,11 @@ fn a_tight_joint_limit_binds_and_is_held() {
     let mut at_limit = 0;
     for row in rows {
         let q = row.q_rad[joint];
-        assert!(q >= q0 - 0.05 - 1e-9 && q <= q0 + 0.05 + 1e-9, "t={} q={q}", row.t_secs);
+        assert!(
+            q >= q0 - 0.05 - 1e-9 && q <= q0 + 0.05 + 1e-9,
+            "t={} q={q}",
+            row.t_secs
+        );
         // The planner's own command keeps q_{k+1} inside the limit.
         let q_next = q + tight.timing.dt_secs * row.qdot_rad_s[joint];
         assert!(q_next >= q0 - 0.05 - 1e-9 && q_next <= q0 + 0.05 + 1e-9);
@@ -69,7 +85,10 @@ fn a_tight_joint_limit_binds_and_is_held() {
             at_limit += 1;
         }
     }
-    println!("joint 1 at its tight limit on {at_limit} of {} steps (free travel {travel:.3} rad)", rows.len());
+    println!(
+        "joint 1 at its tight limit on {at_limit} of {} steps (free travel {travel:.3} rad)",
+        rows.len()
+    );
     assert!(at_limit > 10, "the limit binds: {at_limit} steps at it");
     // Holding the arm back costs accuracy: the limit really constrained the solution.
     assert!(r.metrics.pos_mean_mm > free.metrics.pos_mean_mm);
@@ -108,7 +127,11 @@ fn the_backends_agree_on_recorded_instances() {
                         let (f_gi, f_cl) = (qp.objective(z), qp.objective(&x));
                         let rel = (f_gi - f_cl).abs() / (1.0 + f_gi.abs().max(f_cl.abs()));
                         assert!(rel <= 1e-6, "objectives {f_gi} vs {f_cl}");
-                        let dx = z.iter().zip(&x).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+                        let dx = z
+                            .iter()
+                            .zip(&x)
+                            .map(|(a, b)| (a - b).abs())
+                            .fold(0.0, f64::max);
                         assert!(dx <= 1e-5, "solutions differ by {dx:e}");
                         assert_eq!(outcome.source, planner::PlanSource::ActiveSet);
                         checked += 1;

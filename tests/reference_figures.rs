@@ -2,6 +2,8 @@
 //! scenario (REFERENCE_SCENARIO.md): N = 3, 60 s from the start of the file, mean position
 //! error in mm for none / last / AR(2) / AR(3) / AR(4), within 15 %, and AR(2) < last < none.
 
+#![allow(clippy::expect_used, clippy::unwrap_used)]
+
 mod common;
 
 use auvms::closed_loop::{self, RunSpec};
@@ -28,8 +30,17 @@ fn check(file: &str, reference_mm: [f64; 5]) {
         .expect("60 s available");
     let mut got = [0.0; 5];
     for (i, predictor) in SPECS.into_iter().enumerate() {
-        let r = closed_loop::run(&scn, window, RunSpec { predictor, horizon: 3 }, false, |_| {})
-            .expect("run completes");
+        let r = closed_loop::run(
+            &scn,
+            window,
+            RunSpec {
+                predictor,
+                horizon: 3,
+            },
+            false,
+            |_| {},
+        )
+        .expect("run completes");
         assert_eq!(r.metrics.steps, 1180, "t >= 1 s of 60 s at 20 Hz");
         assert_eq!(r.metrics.limit_violations, 0);
         got[i] = r.metrics.pos_mean_mm;
@@ -46,7 +57,10 @@ fn check(file: &str, reference_mm: [f64; 5]) {
             rel * 100.0
         );
     }
-    assert!(got[2] < got[1] && got[1] < got[0], "{file}: need AR(2) < last < none: {got:?}");
+    assert!(
+        got[2] < got[1] && got[1] < got[0],
+        "{file}: need AR(2) < last < none: {got:?}"
+    );
 }
 
 #[test]
@@ -56,7 +70,10 @@ fn synthetic_sea_matches_the_reference_figures() {
 
 #[test]
 fn morro_bay_matches_the_reference_figures() {
-    check("morro-bay-small-vehicle.csv", [10.34, 1.215, 0.281, 0.271, 0.264]);
+    check(
+        "morro-bay-small-vehicle.csv",
+        [10.34, 1.215, 0.281, 0.271, 0.264],
+    );
 }
 
 #[test]
@@ -69,14 +86,34 @@ fn the_built_in_sea_orders_the_predictors_and_is_deterministic() {
     assert_ne!(series.samples, other.samples, "another seed, another sea");
     let window = series.window(0.0, 60.0).expect("60 s");
     let run = |p| {
-        closed_loop::run(&scn, window, RunSpec { predictor: p, horizon: 3 }, false, |_| {})
-            .expect("run")
-            .metrics
+        closed_loop::run(
+            &scn,
+            window,
+            RunSpec {
+                predictor: p,
+                horizon: 3,
+            },
+            false,
+            |_| {},
+        )
+        .expect("run")
+        .metrics
     };
-    let (none, last, ar2) = (run(PredictorSpec::None), run(PredictorSpec::Last), run(PredictorSpec::Ar(2)));
-    println!("built-in sea N=3: none {:.3} last {:.3} ar2 {:.3} mm", none.pos_mean_mm, last.pos_mean_mm, ar2.pos_mean_mm);
+    let (none, last, ar2) = (
+        run(PredictorSpec::None),
+        run(PredictorSpec::Last),
+        run(PredictorSpec::Ar(2)),
+    );
+    println!(
+        "built-in sea N=3: none {:.3} last {:.3} ar2 {:.3} mm",
+        none.pos_mean_mm, last.pos_mean_mm, ar2.pos_mean_mm
+    );
     assert!(ar2.pos_mean_mm < last.pos_mean_mm && last.pos_mean_mm < none.pos_mean_mm);
     let ar2_again = run(PredictorSpec::Ar(2));
-    assert_eq!(ar2.pos_mean_mm.to_bits(), ar2_again.pos_mean_mm.to_bits(), "bit-identical reruns");
+    assert_eq!(
+        ar2.pos_mean_mm.to_bits(),
+        ar2_again.pos_mean_mm.to_bits(),
+        "bit-identical reruns"
+    );
     assert_eq!(ar2.ang_mean_deg.to_bits(), ar2_again.ang_mean_deg.to_bits());
 }

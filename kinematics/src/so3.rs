@@ -60,17 +60,7 @@ pub fn euler_rates_from_body_rates(euler_rad: &Vector3<f64>) -> Matrix3<f64> {
     let (sf, cf) = euler_rad.x.sin_cos();
     let (st, ct) = euler_rad.y.sin_cos();
     let tt = st / ct;
-    Matrix3::new(
-        1.0,
-        sf * tt,
-        cf * tt,
-        0.0,
-        cf,
-        -sf,
-        0.0,
-        sf / ct,
-        cf / ct,
-    )
+    Matrix3::new(1.0, sf * tt, cf * tt, 0.0, cf, -sf, 0.0, sf / ct, cf / ct)
 }
 
 /// The inverse of [`euler_rates_from_body_rates`]: Euler rates to body angular velocity.

@@ -1,9 +1,13 @@
 //! Every velocity map of the crate against central finite differences of the exact pose map,
 //! at random joint configurations and vehicle attitudes.
 
+#![allow(clippy::expect_used, clippy::unwrap_used)]
+// q0 = 1.5708 rad is the scenario's literal value, not an approximation of pi/2.
+#![allow(clippy::approx_constant)]
+
 use kinematics::so3::{
     body_rates_from_euler_rates, euler_from_rotation, euler_rates_from_body_rates, exp_so3,
-    left_jacobian_inverse, log_so3, rotation_from_euler, rot_y,
+    left_jacobian_inverse, log_so3, rot_y, rotation_from_euler,
 };
 use kinematics::{
     eta_from_transform, eta_rate, integrate_body_velocity, pose_error, transform_from_eta, Arm,

@@ -139,8 +139,9 @@ impl ClarabelSolver {
         }
         let a = CscMatrix::new(m, n, colptr, rowval, nzval);
         let cones = [NonnegativeConeT(m)];
-        let solver = DefaultSolver::new(&p, &qp.q, &a, &self.neg_b, &cones, self.clarabel_settings())
-            .map_err(|_| QpStatus::InvalidInput)?;
+        let solver =
+            DefaultSolver::new(&p, &qp.q, &a, &self.neg_b, &cones, self.clarabel_settings())
+                .map_err(|_| QpStatus::InvalidInput)?;
         self.solver = Some(solver);
         self.n = n;
         self.m = m;

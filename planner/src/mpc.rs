@@ -88,7 +88,10 @@ impl MpcConfig {
             })
         };
         if !(1..=200).contains(&self.horizon) {
-            return bad("mpc.horizon", format!("{} is outside 1..=200", self.horizon));
+            return bad(
+                "mpc.horizon",
+                format!("{} is outside 1..=200", self.horizon),
+            );
         }
         if !(self.dt_secs.is_finite() && self.dt_secs > 0.0) {
             return bad("timing.dt_secs", format!("{} must be > 0", self.dt_secs));
@@ -96,7 +99,10 @@ impl MpcConfig {
         for (field, v) in [
             ("mpc.w_position_per_mm2", self.w_position_per_mm2),
             ("mpc.w_attitude_per_deg2", self.w_attitude_per_deg2),
-            ("mpc.w_acceleration_per_rad2_s4", self.w_acceleration_per_rad2_s4),
+            (
+                "mpc.w_acceleration_per_rad2_s4",
+                self.w_acceleration_per_rad2_s4,
+            ),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return bad(field, format!("{v} must be finite and >= 0"));
@@ -120,7 +126,10 @@ impl MpcConfig {
             if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
                 return bad(
                     "arm.q_min_rad / arm.q_max_rad",
-                    format!("joint {}: need finite q_min <= q_max, got [{lo}, {hi}]", i + 1),
+                    format!(
+                        "joint {}: need finite q_min <= q_max, got [{lo}, {hi}]",
+                        i + 1
+                    ),
                 );
             }
         }

@@ -1,6 +1,8 @@
 //! The two QP backends against each other and against the KKT conditions, on random,
 //! degenerate, badly scaled, infeasible and non-finite problems.
 
+#![allow(clippy::expect_used, clippy::unwrap_used)]
+
 use planner::{ActiveSetSolver, ClarabelSolver, DenseQp, KktCertificate, QpSolver, QpStatus};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -15,7 +17,11 @@ fn random_qp(rng: &mut ChaCha8Rng, degenerate: bool) -> DenseQp {
     for _ in 0..m0 {
         let c: Vec<f64> = (0..n).map(|_| rng.random_range(-1.0..1.0)).collect();
         let cx: f64 = c.iter().zip(&x0).map(|(a, b)| a * b).sum();
-        let slack = if degenerate && rng.random_bool(0.3) { 0.0 } else { rng.random_range(0.0..1.0) };
+        let slack = if degenerate && rng.random_bool(0.3) {
+            0.0
+        } else {
+            rng.random_range(0.0..1.0)
+        };
         rows.push((c, cx - slack));
     }
     if degenerate && !rows.is_empty() {
@@ -51,22 +57,38 @@ fn random_qp(rng: &mut ChaCha8Rng, degenerate: bool) -> DenseQp {
 
 /// Checks the active-set answer by its certificate and, where Clarabel solves, against
 /// Clarabel's. Returns whether Clarabel solved.
-fn cross_check(qp: &DenseQp, gi: &mut ActiveSetSolver, cl: &mut ClarabelSolver, label: &str) -> bool {
+fn cross_check(
+    qp: &DenseQp,
+    gi: &mut ActiveSetSolver,
+    cl: &mut ClarabelSolver,
+    label: &str,
+) -> bool {
     let mut x_gi = vec![0.0; qp.n];
     let mut x_cl = vec![0.0; qp.n];
     let o_gi = gi.solve(qp, &mut x_gi);
     let o_cl = cl.solve(qp, &mut x_cl);
-    assert_eq!(o_gi.status, QpStatus::Solved, "{label}: active set {o_gi:?}");
+    assert_eq!(
+        o_gi.status,
+        QpStatus::Solved,
+        "{label}: active set {o_gi:?}"
+    );
     let cert = gi.certificate().expect("certified");
     assert!(cert.holds(1e-7), "{label}: {cert:?}");
-    assert!(qp.max_violation(&x_gi) <= 1e-9 * (1.0 + qp.b.iter().fold(0.0f64, |a, b| a.max(b.abs()))), "{label}");
+    assert!(
+        qp.max_violation(&x_gi) <= 1e-9 * (1.0 + qp.b.iter().fold(0.0f64, |a, b| a.max(b.abs()))),
+        "{label}"
+    );
     if !o_cl.status.is_solved() {
         return false;
     }
     let (f_gi, f_cl) = (qp.objective(&x_gi), qp.objective(&x_cl));
     let rel = (f_gi - f_cl).abs() / (1.0 + f_gi.abs().max(f_cl.abs()));
     assert!(rel <= 1e-6, "{label}: objectives {f_gi} vs {f_cl}");
-    let dx = x_gi.iter().zip(&x_cl).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    let dx = x_gi
+        .iter()
+        .zip(&x_cl)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
     let xs = x_gi.iter().fold(1.0f64, |a, b| a.max(b.abs()));
     assert!(dx <= 1e-5 * xs, "{label}: solutions differ by {dx:e}");
     true
@@ -79,7 +101,10 @@ fn backends_agree_on_random_problems() {
     let mut cl = ClarabelSolver::default();
     for case in 0..3000 {
         let qp = random_qp(&mut rng, false);
-        assert!(cross_check(&qp, &mut gi, &mut cl, &format!("random case {case}")), "case {case}: clarabel failed");
+        assert!(
+            cross_check(&qp, &mut gi, &mut cl, &format!("random case {case}")),
+            "case {case}: clarabel failed"
+        );
     }
 }
 
@@ -94,10 +119,18 @@ fn backends_agree_on_degenerate_problems() {
     let mut compared = 0;
     for case in 0..cases {
         let qp = random_qp(&mut rng, true);
-        compared += usize::from(cross_check(&qp, &mut gi, &mut cl, &format!("degenerate case {case}")));
+        compared += usize::from(cross_check(
+            &qp,
+            &mut gi,
+            &mut cl,
+            &format!("degenerate case {case}"),
+        ));
     }
     println!("degenerate: clarabel solved and agreed on {compared} of {cases}");
-    assert!(compared * 10 >= cases * 9, "clarabel solved only {compared} of {cases}");
+    assert!(
+        compared * 10 >= cases * 9,
+        "clarabel solved only {compared} of {cases}"
+    );
 }
 
 #[test]
@@ -117,7 +150,11 @@ fn scaling_the_problem_does_not_change_the_answer() {
             let mut x = vec![0.0; qp.n];
             let out = gi.solve(&scaled, &mut x);
             assert_eq!(out.status, QpStatus::Solved, "case {case} x{factor}");
-            let dx = x.iter().zip(&x_ref).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+            let dx = x
+                .iter()
+                .zip(&x_ref)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max);
             assert!(dx < 1e-6, "case {case} x{factor}: {dx:e}");
         }
     }
@@ -131,8 +168,14 @@ fn infeasible_problems_are_reported() {
     qp.push_dense_row(&[1.0], 1.0);
     qp.push_dense_row(&[-1.0], 0.0);
     let mut x = [0.0];
-    assert_eq!(ActiveSetSolver::default().solve(&qp, &mut x).status, QpStatus::Infeasible);
-    assert_eq!(ClarabelSolver::default().solve(&qp, &mut x).status, QpStatus::Infeasible);
+    assert_eq!(
+        ActiveSetSolver::default().solve(&qp, &mut x).status,
+        QpStatus::Infeasible
+    );
+    assert_eq!(
+        ClarabelSolver::default().solve(&qp, &mut x).status,
+        QpStatus::Infeasible
+    );
 }
 
 #[test]
@@ -153,14 +196,25 @@ fn non_finite_and_non_convex_input_is_rejected_before_the_solve() {
                 }
             }
             let mut x = vec![0.0; qp.n];
-            assert_eq!(ActiveSetSolver::default().solve(&qp, &mut x).status, QpStatus::InvalidInput, "{what}");
-            assert_eq!(ClarabelSolver::default().solve(&qp, &mut x).status, QpStatus::InvalidInput, "{what}");
+            assert_eq!(
+                ActiveSetSolver::default().solve(&qp, &mut x).status,
+                QpStatus::InvalidInput,
+                "{what}"
+            );
+            assert_eq!(
+                ClarabelSolver::default().solve(&qp, &mut x).status,
+                QpStatus::InvalidInput,
+                "{what}"
+            );
         }
     }
     let mut qp = DenseQp::new(2);
     qp.p.copy_from_slice(&[1.0, 0.0, 0.0, -1.0]);
     let mut x = [0.0; 2];
-    assert_eq!(ActiveSetSolver::default().solve(&qp, &mut x).status, QpStatus::NotConvex);
+    assert_eq!(
+        ActiveSetSolver::default().solve(&qp, &mut x).status,
+        QpStatus::NotConvex
+    );
 }
 
 #[test]

@@ -46,7 +46,9 @@ pub enum PredictorError {
         got: usize,
     },
     /// A forecast buffer whose length is not `steps * channels`.
-    #[error("forecast buffer holds {got} values, {steps} steps of {channels} channels need {need}")]
+    #[error(
+        "forecast buffer holds {got} values, {steps} steps of {channels} channels need {need}"
+    )]
     BufferMismatch {
         /// Steps asked for.
         steps: usize,
@@ -195,7 +197,7 @@ pub(crate) fn check_sample(
         return Err(PredictorError::NonFinite { t_secs, channel });
     }
     if let Some(prev) = last_t {
-        if !(t_secs > prev) {
+        if !t_secs.is_finite() || t_secs <= prev {
             return Err(PredictorError::NotIncreasing {
                 t_secs,
                 prev_secs: prev,

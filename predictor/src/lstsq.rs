@@ -128,20 +128,29 @@ mod tests {
         for (c, col) in cols.iter().enumerate() {
             s.design_mut()[c * 4..(c + 1) * 4].copy_from_slice(col);
         }
-        let y: Vec<f64> = (0..4).map(|r| 2.0 * cols[0][r] - 3.0 * cols[1][r]).collect();
+        let y: Vec<f64> = (0..4)
+            .map(|r| 2.0 * cols[0][r] - 3.0 * cols[1][r])
+            .collect();
         let mut a = [0.0; 2];
         assert_eq!(s.solve(&y, &mut a), 2);
-        assert!((a[0] - 2.0).abs() < 1e-12 && (a[1] + 3.0).abs() < 1e-12, "{a:?}");
+        assert!(
+            (a[0] - 2.0).abs() < 1e-12 && (a[1] + 3.0).abs() < 1e-12,
+            "{a:?}"
+        );
     }
 
     #[test]
     fn rank_deficient_gives_the_minimum_norm_solution() {
         // Two identical columns: min-norm splits the weight evenly.
         let mut s = MinNormLstsq::new(3, 2);
-        s.design_mut().copy_from_slice(&[1.0, 1.0, 1.0, 1.0, 1.0, 1.0]);
+        s.design_mut()
+            .copy_from_slice(&[1.0, 1.0, 1.0, 1.0, 1.0, 1.0]);
         let mut a = [0.0; 2];
         assert_eq!(s.solve(&[2.0, 2.0, 2.0], &mut a), 1);
-        assert!((a[0] - 1.0).abs() < 1e-12 && (a[1] - 1.0).abs() < 1e-12, "{a:?}");
+        assert!(
+            (a[0] - 1.0).abs() < 1e-12 && (a[1] - 1.0).abs() < 1e-12,
+            "{a:?}"
+        );
         // All zero: zero, never NaN.
         s.design_mut().fill(0.0);
         assert_eq!(s.solve(&[0.0; 3], &mut a), 0);

@@ -1,5 +1,7 @@
 //! AR(p): coefficient recovery, a hand-computed forecast, the window rule and finiteness.
 
+#![allow(clippy::expect_used, clippy::unwrap_used)]
+
 use predictor::{ArPredictor, Predictor, PredictorSpec};
 use proptest::prelude::*;
 use rand::SeedableRng;
@@ -14,7 +16,10 @@ fn hand_computed_forecast() {
         ar.observe(t as f64, &[*y]).expect("valid");
     }
     let a = ar.coefficients(0).expect("full window");
-    assert!((a[0] - 1.0).abs() < 1e-12 && (a[1] - 1.0).abs() < 1e-12, "{a:?}");
+    assert!(
+        (a[0] - 1.0).abs() < 1e-12 && (a[1] - 1.0).abs() < 1e-12,
+        "{a:?}"
+    );
     let mut out = [0.0; 3];
     ar.forecast(3, &mut out).expect("sized");
     for (got, want) in out.iter().zip([8.0, 13.0, 21.0]) {
@@ -39,7 +44,10 @@ fn recovers_the_coefficients_of_a_synthetic_ar2_process() {
     }
     for c in 0..2 {
         let a = ar.coefficients(c).expect("full");
-        assert!((a[0] - a1).abs() < 0.03 && (a[1] - a2).abs() < 0.03, "channel {c}: {a:?}");
+        assert!(
+            (a[0] - a1).abs() < 0.03 && (a[1] - a2).abs() < 0.03,
+            "channel {c}: {a:?}"
+        );
     }
 }
 
@@ -58,7 +66,12 @@ fn noise_free_ar2_is_forecast_exactly_on_the_reference_window() {
     let mut out = [0.0; 5];
     ar.forecast(5, &mut out).expect("sized");
     for s in 0..5 {
-        assert!((out[s] - ys[30 + s]).abs() < 1e-9, "step {s}: {} vs {}", out[s], ys[30 + s]);
+        assert!(
+            (out[s] - ys[30 + s]).abs() < 1e-9,
+            "step {s}: {} vs {}",
+            out[s],
+            ys[30 + s]
+        );
     }
 }
 
@@ -69,7 +82,8 @@ fn before_the_window_is_full_it_forecasts_the_last_value() {
     ar.forecast(2, &mut out).expect("sized");
     assert_eq!(out, [0.0; 4]);
     for k in 0..11 {
-        ar.observe(k as f64, &[k as f64, -(k as f64)]).expect("valid");
+        ar.observe(k as f64, &[k as f64, -(k as f64)])
+            .expect("valid");
     }
     ar.forecast(2, &mut out).expect("sized");
     assert_eq!(out, [10.0, -10.0, 10.0, -10.0]);

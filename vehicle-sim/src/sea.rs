@@ -59,7 +59,10 @@ impl SeaState {
             return Err(SimError::invalid(&f("std"), "every entry must be >= 0"));
         }
         if !(0.0..=1.0).contains(&self.white_std_fraction) {
-            return Err(SimError::invalid(&f("white_std_fraction"), "must be in 0..=1"));
+            return Err(SimError::invalid(
+                &f("white_std_fraction"),
+                "must be in 0..=1",
+            ));
         }
         if !(1..=100_000).contains(&self.components) {
             return Err(SimError::invalid(&f("components"), "must be in 1..=100000"));
@@ -71,9 +74,7 @@ impl SeaState {
         {
             return Err(SimError::invalid(
                 &format!("{} / {}", f("f_min_factor"), f("f_max_factor")),
-                &format!(
-                    "need 0 < f_min_factor < f_max_factor <= {nyquist_factor:.3} (Nyquist)"
-                ),
+                &format!("need 0 < f_min_factor < f_max_factor <= {nyquist_factor:.3} (Nyquist)"),
             ));
         }
         Ok(())
@@ -88,7 +89,12 @@ impl SeaState {
     }
 
     /// `steps` samples on a grid of `dt_secs` for `seed`.
-    pub fn generate(&self, seed: u64, dt_secs: f64, steps: usize) -> Result<Vec<[f64; 6]>, SimError> {
+    pub fn generate(
+        &self,
+        seed: u64,
+        dt_secs: f64,
+        steps: usize,
+    ) -> Result<Vec<[f64; 6]>, SimError> {
         self.validate(dt_secs)?;
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let fp = 1.0 / self.peak_period_secs;
@@ -96,7 +102,8 @@ impl SeaState {
         let df = (f_hi - f_lo) / self.components as f64;
         let mut out = vec![[0.0; 6]; steps];
         let mut axis = vec![0.0; steps];
-        let unit = Normal::new(0.0, 1.0).map_err(|e| SimError::invalid("disturbance.sea", &e.to_string()))?;
+        let unit = Normal::new(0.0, 1.0)
+            .map_err(|e| SimError::invalid("disturbance.sea", &e.to_string()))?;
         for a in 0..6 {
             axis.fill(0.0);
             for c in 0..self.components {
@@ -114,7 +121,11 @@ impl SeaState {
             let w = self.white_std_fraction;
             let wave_std = self.std[a] * (1.0 - w * w).sqrt();
             let white_std = self.std[a] * w;
-            let gain = if var > 0.0 { wave_std / var.sqrt() } else { 0.0 };
+            let gain = if var > 0.0 {
+                wave_std / var.sqrt()
+            } else {
+                0.0
+            };
             for (k, v) in axis.iter().enumerate() {
                 out[k][a] = (v - mean) * gain + white_std * unit.sample(&mut rng);
             }

@@ -210,7 +210,8 @@ impl VehicleSim {
             for i in 0..JOINTS {
                 let lim = self.cfg.qdot_max_rad_s[i];
                 let mut v = qdot_cmd[i].clamp(-lim, lim);
-                let q_next = (self.q[i] + dt * v).clamp(self.cfg.q_min_rad[i], self.cfg.q_max_rad[i]);
+                let q_next =
+                    (self.q[i] + dt * v).clamp(self.cfg.q_min_rad[i], self.cfg.q_max_rad[i]);
                 v = (q_next - self.q[i]) / dt;
                 if (v - qdot_cmd[i]).abs() > 1e-12 {
                     clamped = true;
@@ -227,7 +228,8 @@ impl VehicleSim {
             }
         }
         for i in 0..JOINTS {
-            self.q[i] = (self.q[i] + dt * moved[i]).clamp(self.cfg.q_min_rad[i], self.cfg.q_max_rad[i]);
+            self.q[i] =
+                (self.q[i] + dt * moved[i]).clamp(self.cfg.q_min_rad[i], self.cfg.q_max_rad[i]);
         }
         self.vehicle = integrate_body_velocity(&self.vehicle, &nu_total, dt);
         self.k += 1;
