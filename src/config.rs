@@ -423,3 +423,49 @@ impl Scenario {
         (self.timing.duration_secs / self.timing.dt_secs).round() as usize
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_reference_file_is_the_reference_scenario() {
+        // REFERENCE_SCENARIO.md, value by value.
+        let s = Scenario::reference();
+        assert_eq!(s.timing.dt_secs, 0.05);
+        assert_eq!(s.timing.duration_secs, 60.0);
+        assert_eq!(s.timing.metrics_from_secs, 1.0);
+        assert_eq!(s.arm.dh[1], [-0.425, 0.0, 0.0, 0.0]);
+        assert_eq!(s.arm.qdot_max_rad_s, [1.2; 6]);
+        assert_eq!(s.arm.q0_rad, [0.0, -1.2, 1.6, -0.4, 1.5708, 0.0]);
+        assert_eq!(s.mount.r_bo_m, [0.4, 0.0, 0.2]);
+        assert_eq!(
+            [
+                s.mpc.w_position_per_mm2,
+                s.mpc.w_attitude_per_deg2,
+                s.mpc.w_acceleration_per_rad2_s4
+            ],
+            [1.0, 200.0, 1.0]
+        );
+        assert_eq!(s.predictor.window, 12);
+        assert_eq!(s.disturbance.yaw_scale, 0.2);
+        assert_eq!(s.disturbance.amplitude_scale, 1.0);
+        assert_eq!(s.disturbance.station_keeping_tau_secs, 0.0);
+        assert_eq!(s.noise.joint_rate_rad_s, 0.0);
+        assert_eq!(s.steps(), 1200);
+    }
+
+    #[test]
+    fn a_file_overrides_only_the_fields_it_names() {
+        let s = Scenario::from_toml_str("[mpc]\nhorizon = 5\n", "mine.toml").expect("valid");
+        assert_eq!(s.mpc.horizon, 5);
+        assert_eq!(s.mpc.w_attitude_per_deg2, 200.0);
+        let e = Scenario::from_toml_str("[mpc]\nhorizonn = 5\n", "mine.toml").unwrap_err();
+        assert!(
+            e.to_string().contains("mine.toml") && e.to_string().contains("horizonn"),
+            "{e}"
+        );
+        let e = Scenario::from_toml_str("[timing]\ndt_secs = 0.0\n", "mine.toml").unwrap_err();
+        assert!(e.to_string().contains("timing.dt_secs"), "{e}");
+    }
+}

@@ -1,6 +1,5 @@
 //! Shared helpers of the workspace tests.
 #![allow(dead_code)]
-
 #![allow(clippy::expect_used, clippy::unwrap_used)]
 
 use std::path::PathBuf;
