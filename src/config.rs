@@ -429,6 +429,8 @@ mod tests {
     use super::*;
 
     #[test]
+    // q0 = 1.5708 rad is the scenario's literal value, not an approximation of pi/2.
+    #[allow(clippy::approx_constant)]
     fn the_reference_file_is_the_reference_scenario() {
         // REFERENCE_SCENARIO.md, value by value.
         let s = Scenario::reference();
