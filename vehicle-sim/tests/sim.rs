@@ -1,6 +1,8 @@
 //! The simulator and its disturbance sources.
 
 #![allow(clippy::expect_used, clippy::unwrap_used)]
+// q0 = 1.5708 rad is the scenario's literal value, not an approximation of pi/2.
+#![allow(clippy::approx_constant)]
 
 use kinematics::so3::rot_y;
 use kinematics::{eta_from_transform, Arm, Auvms, DhRow, Mount, Transform};
