@@ -104,6 +104,95 @@ pub enum RunError {
     },
 }
 
+/// The accuracy metrics of a run: position and angle error of the true end-effector pose
+/// against the target at every step with t >= `metrics_from_secs`. The in-process loop and the
+/// distributed simulator both use this, so that their figures agree bit for bit.
+#[derive(Debug, Clone)]
+pub struct ErrorMetrics {
+    first_step: usize,
+    pos_mm: Vec<f64>,
+    ang_deg: Vec<f64>,
+}
+
+impl ErrorMetrics {
+    /// Metrics for `steps` steps of a scenario.
+    pub fn new(scn: &Scenario, steps: usize) -> Self {
+        let first_step = (scn.timing.metrics_from_secs / scn.timing.dt_secs - 1e-9)
+            .ceil()
+            .max(0.0) as usize;
+        let counted = steps.saturating_sub(first_step);
+        Self {
+            first_step,
+            pos_mm: Vec::with_capacity(counted),
+            ang_deg: Vec::with_capacity(counted),
+        }
+    }
+
+    /// The errors of `ee` against `target` at step `k`: `(position mm, angle deg)`, recorded
+    /// when `k` is inside the metrics window.
+    pub fn record(&mut self, k: usize, ee: &Transform, target: &Transform) -> (f64, f64) {
+        let pos = (ee.translation - target.translation).norm() * 1000.0;
+        let ang = angle_error_rad(&ee.rotation, &target.rotation).to_degrees();
+        if k >= self.first_step {
+            self.pos_mm.push(pos);
+            self.ang_deg.push(ang);
+        }
+        (pos, ang)
+    }
+
+    /// `(pos mean, pos std, ang mean, ang std, steps)`.
+    pub fn finish(&self) -> (f64, f64, f64, f64, usize) {
+        let (pm, ps) = mean_std(&self.pos_mm);
+        let (am, asd) = mean_std(&self.ang_deg);
+        (pm, ps, am, asd, self.pos_mm.len())
+    }
+}
+
+/// The planning half of a control step, shared by the in-process loop and the planner
+/// process: the error model at the measured state, then the MPC.
+pub struct Controller {
+    system: kinematics::Auvms,
+    target: Transform,
+    mpc: Mpc,
+}
+
+impl Controller {
+    /// A controller holding `target` with the scenario's arm at horizon `horizon`.
+    pub fn new(scn: &Scenario, horizon: usize, target: Transform) -> Result<Self, RunError> {
+        let system = scn.system().map_err(|e| RunError::Setup(e.to_string()))?;
+        let mpc = Mpc::new(scn.mpc_config(horizon)).map_err(|e| RunError::Setup(e.to_string()))?;
+        Ok(Self {
+            system,
+            target,
+            mpc,
+        })
+    }
+
+    /// Plans step k from the measured joints and vehicle pose and a forecast of N rows.
+    pub fn plan(
+        &mut self,
+        q_rad: &[f64; JOINTS],
+        vehicle: &Transform,
+        forecast: &[f64],
+    ) -> Result<planner::PlanOutcome, RunError> {
+        let ee_state = self.system.ee_state(vehicle, q_rad);
+        let model = ErrorModel::new(&ee_state, &self.target);
+        self.mpc
+            .step(q_rad, &model, forecast)
+            .map_err(|e| RunError::Setup(e.to_string()))
+    }
+
+    /// The planner.
+    pub fn mpc(&self) -> &Mpc {
+        &self.mpc
+    }
+
+    /// The target.
+    pub fn target(&self) -> &Transform {
+        &self.target
+    }
+}
+
 /// Whether a command leaves a speed or joint limit by more than 1e-9.
 pub fn violates_limits(scn: &Scenario, q_rad: &[f64; JOINTS], qdot: &[f64; JOINTS]) -> bool {
     const TOL: f64 = 1e-9;
@@ -158,22 +247,18 @@ pub fn run_inspected(
     }
     let setup = |e: &dyn std::fmt::Display| RunError::Setup(e.to_string());
     let sim_cfg = scn.sim_config().map_err(|e| setup(&e))?;
-    let system = sim_cfg.system.clone();
     let mut sim = VehicleSim::new(sim_cfg).map_err(|e| setup(&e))?;
     let target = sim.ee();
     let mut pred = spec
         .predictor
         .build(6, scn.predictor.window)
         .map_err(|e| setup(&e))?;
-    let mut mpc = Mpc::new(scn.mpc_config(spec.horizon)).map_err(|e| setup(&e))?;
+    let mut controller = Controller::new(scn, spec.horizon, target)?;
     let dt = scn.timing.dt_secs;
     let n = spec.horizon;
     let mut forecast = vec![0.0; n * 6];
     let mut prev_nu: Option<[f64; 6]> = None;
-    let first_metric = (scn.timing.metrics_from_secs / dt - 1e-9).ceil().max(0.0) as usize;
-    let counted = steps.saturating_sub(first_metric);
-    let mut pos_mm = Vec::with_capacity(counted);
-    let mut ang_deg = Vec::with_capacity(counted);
+    let mut metrics = ErrorMetrics::new(scn, steps);
     let mut solve_us = Vec::with_capacity(steps);
     let mut step_us = Vec::with_capacity(steps);
     let mut violations = 0usize;
@@ -186,14 +271,10 @@ pub fn run_inspected(
             let _ = pred.observe((k as f64 - 1.0) * dt, &nu);
         }
         pred.forecast(n, &mut forecast).map_err(|e| setup(&e))?;
-        let ee_state = system.ee_state(&state.vehicle, &state.q_rad);
-        let model = ErrorModel::new(&ee_state, &target);
-        let outcome = mpc
-            .step(&state.q_rad, &model, &forecast)
-            .map_err(|e| setup(&e))?;
+        let outcome = controller.plan(&state.q_rad, &state.vehicle, &forecast)?;
         step_us.push(started.elapsed().as_secs_f64() * 1e6);
         solve_us.push(outcome.solve_time_us);
-        inspect(&mpc, &outcome);
+        inspect(controller.mpc(), &outcome);
         if outcome.source != PlanSource::SafeStop
             && violates_limits(scn, &state.q_rad, &outcome.qdot_rad_s)
         {
@@ -201,12 +282,7 @@ pub fn run_inspected(
         }
         // Metrics on the true pose at t_k.
         let ee = sim.ee();
-        let pos = (ee.translation - target.translation).norm() * 1000.0;
-        let ang = angle_error_rad(&ee.rotation, &target.rotation).to_degrees();
-        if k >= first_metric {
-            pos_mm.push(pos);
-            ang_deg.push(ang);
-        }
+        let (pos, ang) = metrics.record(k, &ee, &target);
         let report = sim.step(&outcome.qdot_rad_s, &Vector6::from(*nu_k));
         let nu_total: [f64; 6] = report.nu_total.into();
         if let Some(rows) = series.as_mut() {
@@ -227,8 +303,7 @@ pub fn run_inspected(
         }
     }
     on_step(steps);
-    let (pos_mean_mm, pos_std_mm) = mean_std(&pos_mm);
-    let (ang_mean_deg, ang_std_deg) = mean_std(&ang_deg);
+    let (pos_mean_mm, pos_std_mm, ang_mean_deg, ang_std_deg, counted) = metrics.finish();
     Ok(RunResult {
         spec,
         metrics: RunMetrics {
@@ -238,14 +313,14 @@ pub fn run_inspected(
             pos_std_mm,
             ang_mean_deg,
             ang_std_deg,
-            steps: pos_mm.len(),
+            steps: counted,
             solve_p50_us: percentile(&mut solve_us, 50.0),
             solve_p99_us: percentile(&mut solve_us, 99.0),
             step_p50_us: percentile(&mut step_us, 50.0),
             step_p99_us: percentile(&mut step_us, 99.0),
             limit_violations: violations,
         },
-        counters: mpc.counters(),
+        counters: controller.mpc().counters(),
         series,
     })
 }

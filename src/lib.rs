@@ -11,6 +11,7 @@ pub mod bench;
 pub mod closed_loop;
 pub mod config;
 pub mod disturbance;
+pub mod node;
 pub mod paper;
 pub mod plot;
 pub mod predict;

@@ -7,7 +7,7 @@ use std::time::Instant;
 use anyhow::{bail, Context};
 use auvms::closed_loop::RunSpec;
 use auvms::config::{ConfigError, Scenario};
-use auvms::{bench, disturbance, plot, predict, sweep};
+use auvms::{bench, disturbance, node, plot, predict, sweep};
 use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use predictor::PredictorSpec;
@@ -40,6 +40,145 @@ enum Command {
     Plot(PlotArgs),
     /// Measure latency percentiles of the AR update, the MPC solve and the whole control step.
     Bench(BenchArgs),
+    /// Start the whole system: simulator, predictors and planner as separate processes on one
+    /// Zenoh session, with a live summary and the metrics at the end.
+    Up(UpArgs),
+    /// Run the simulated vehicle and arm as a Zenoh process.
+    VehicleSim(SimArgs),
+    /// Run one predictor as a Zenoh process, publishing on forecast/<id>.
+    Predictor(PredictorArgs),
+    /// Run the MPC planner as a Zenoh process.
+    Planner(PlannerArgs),
+    /// List the live components of a robot (from their liveliness tokens).
+    Ps(PsArgs),
+    /// Make the planner use another predictor's forecasts from the next tick on.
+    Switch(SwitchArgs),
+    /// Print the JSON Schema of every message type (for clients in other languages).
+    Schema,
+}
+
+#[derive(Args, Debug)]
+struct UpArgs {
+    #[command(flatten)]
+    scenario: ScenarioArgs,
+    /// MPC horizon N [default: mpc.horizon, 3].
+    #[arg(long, value_name = "N")]
+    horizon: Option<usize>,
+    /// realtime: 20 Hz of wall time; lockstep: deterministic, as fast as the loop allows.
+    #[arg(long, value_enum, default_value = "realtime")]
+    clock: node::ClockKind,
+    /// Predictors to start, SPEC or SPEC:ID (e.g. ar2, last, ar3:topside-ar3); repeat the flag
+    /// for several. The planner starts on the first [default: predictor.model, ar2].
+    #[arg(long = "predictor", value_name = "SPEC[:ID]")]
+    predictors: Vec<node::up::PredictorLaunch>,
+    /// Write the metrics as one JSON object (the fields of `sweep --json` and the runtime's).
+    #[arg(long, value_name = "OUT")]
+    json: Option<PathBuf>,
+    /// Robot id (key space auvms/<robot>/...).
+    #[arg(long, default_value = "spir")]
+    robot: String,
+    /// Endpoint to listen on, so that any Zenoh client can join.
+    #[arg(long, value_name = "ENDPOINT", default_value = node::DEFAULT_ENDPOINT)]
+    listen: String,
+    /// Join an existing Zenoh router or system at this endpoint instead of listening.
+    #[arg(long, value_name = "ENDPOINT")]
+    connect: Vec<String>,
+    /// A Zenoh configuration file (JSON5) for up's own session.
+    #[arg(long = "zenoh-config", value_name = "FILE")]
+    zenoh_config: Option<PathBuf>,
+    /// Do not draw the live summary.
+    #[arg(long)]
+    quiet: bool,
+}
+
+#[derive(Args, Debug)]
+struct SimArgs {
+    #[command(flatten)]
+    scenario: ScenarioArgs,
+    #[command(flatten)]
+    net: node::CommonArgs,
+    /// realtime or lockstep.
+    #[arg(long, value_enum, default_value = "realtime")]
+    clock: node::ClockKind,
+    /// Component id.
+    #[arg(long, default_value = "sim")]
+    id: String,
+    /// Stop the arm after this many periods without a command.
+    #[arg(long, default_value_t = 2)]
+    command_timeout_periods: u32,
+    /// Seconds to wait for a planner before the first step.
+    #[arg(long, default_value_t = 30.0)]
+    startup_timeout: f64,
+    #[arg(long, hide = true)]
+    parent_pid: Option<u32>,
+}
+
+#[derive(Args, Debug)]
+struct PredictorArgs {
+    #[command(flatten)]
+    scenario: ScenarioArgs,
+    #[command(flatten)]
+    net: node::CommonArgs,
+    /// none, last or arP [default: predictor.model].
+    #[arg(long)]
+    model: Option<PredictorSpec>,
+    /// Component id; forecasts go to forecast/<id> [default: the model].
+    #[arg(long)]
+    id: Option<String>,
+    /// Steps per forecast [default: mpc.horizon + 2].
+    #[arg(long)]
+    steps: Option<usize>,
+    /// realtime or lockstep (for stamps).
+    #[arg(long, value_enum, default_value = "realtime")]
+    clock: node::ClockKind,
+    #[arg(long, hide = true)]
+    parent_pid: Option<u32>,
+}
+
+#[derive(Args, Debug)]
+struct PlannerArgs {
+    #[command(flatten)]
+    scenario: ScenarioArgs,
+    #[command(flatten)]
+    net: node::CommonArgs,
+    /// MPC horizon N [default: mpc.horizon].
+    #[arg(long)]
+    horizon: Option<usize>,
+    /// The predictor id to start on [default: predictor.model].
+    #[arg(long)]
+    predictor: Option<String>,
+    /// realtime or lockstep.
+    #[arg(long, value_enum, default_value = "realtime")]
+    clock: node::ClockKind,
+    /// Component id.
+    #[arg(long, default_value = "planner")]
+    id: String,
+    /// Seconds to wait for the selected predictor before starting on the fallback.
+    #[arg(long, default_value_t = 10.0)]
+    startup_timeout: f64,
+    #[arg(long, hide = true)]
+    parent_pid: Option<u32>,
+}
+
+#[derive(Args, Debug)]
+struct PsArgs {
+    #[command(flatten)]
+    net: node::CommonArgs,
+    /// How long to collect answers, ms.
+    #[arg(long, default_value_t = 1000)]
+    wait_ms: u64,
+}
+
+#[derive(Args, Debug)]
+struct SwitchArgs {
+    #[command(flatten)]
+    net: node::CommonArgs,
+    /// The predictor id to use.
+    #[arg(long)]
+    predictor: String,
+    /// How long to wait for the planner's answer, ms.
+    #[arg(long, default_value_t = 3000)]
+    wait_ms: u64,
 }
 
 /// The scenario flags shared by every command that runs the closed loop.
@@ -330,7 +469,288 @@ fn cmd_bench(a: BenchArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+impl ScenarioArgs {
+    /// The flags again, for a child process.
+    fn to_flags(&self) -> Vec<String> {
+        let mut v = Vec::new();
+        let mut push = |flag: &str, val: Option<String>| {
+            if let Some(val) = val {
+                v.push(flag.to_string());
+                v.push(val);
+            }
+        };
+        push(
+            "--config",
+            self.config.as_ref().map(|p| p.display().to_string()),
+        );
+        push(
+            "--motion",
+            self.motion.as_ref().map(|p| p.display().to_string()),
+        );
+        push("--seed", self.seed.map(|x| x.to_string()));
+        push("--start", self.start.map(|x| x.to_string()));
+        push("--duration", self.duration.map(|x| x.to_string()));
+        push("--window", self.window.map(|x| x.to_string()));
+        push(
+            "--station-keeping",
+            self.station_keeping.map(|x| x.to_string()),
+        );
+        v
+    }
+}
+
+fn block_on<F: std::future::Future<Output = anyhow::Result<()>>>(f: F) -> anyhow::Result<()> {
+    node::runtime()?.block_on(f)
+}
+
+fn cmd_vehicle_sim(a: SimArgs) -> anyhow::Result<()> {
+    if let Some(pid) = a.parent_pid {
+        node::die_with_parent(pid);
+    }
+    let (scn, seed) = scenario(&a.scenario)?;
+    let keys = a.net.keys()?;
+    let series = disturbance::load(&scn, a.scenario.motion.as_deref(), seed)?;
+    let window = series
+        .window(scn.timing.start_secs, scn.timing.duration_secs)?
+        .to_vec();
+    let opts = node::vehicle_sim::SimOptions {
+        scenario: scn,
+        disturbance: window,
+        clock: a.clock,
+        id: a.id,
+        command_timeout_periods: a.command_timeout_periods.max(1),
+        resend: std::time::Duration::from_millis(200),
+        lockstep_timeout: std::time::Duration::from_secs(10),
+        startup_timeout: std::time::Duration::from_secs_f64(a.startup_timeout.max(0.0)),
+    };
+    let cfg = a.net.zenoh_config()?;
+    block_on(async move {
+        let session = node::open_session(cfg, !a.net.listen.is_empty()).await?;
+        let summary =
+            node::vehicle_sim::run(opts, &session, &keys, node::shutdown_signal()).await?;
+        tracing::info!(
+            ticks = summary.ticks,
+            pos_mean_mm = summary.pos_mean_mm,
+            "vehicle-sim done"
+        );
+        let _ = session.close().await;
+        Ok(())
+    })
+}
+
+fn cmd_predictor(a: PredictorArgs) -> anyhow::Result<()> {
+    if let Some(pid) = a.parent_pid {
+        node::die_with_parent(pid);
+    }
+    let (scn, _) = scenario(&a.scenario)?;
+    let keys = a.net.keys()?;
+    let spec = a.model.unwrap_or(scn.predictor.model);
+    spec.check_window(scn.predictor.window)
+        .map_err(|e| anyhow::anyhow!("--model {spec}: {e} (raise --window)"))?;
+    let opts = node::predictor::PredictorOptions {
+        spec,
+        window: scn.predictor.window,
+        steps: a.steps.unwrap_or(scn.mpc.horizon + 2).max(1),
+        id: a.id.unwrap_or_else(|| spec.to_string()),
+        dt_secs: scn.timing.dt_secs,
+        clock: a.clock,
+    };
+    let cfg = a.net.zenoh_config()?;
+    block_on(async move {
+        let session = node::open_session(cfg, !a.net.listen.is_empty()).await?;
+        let n = node::predictor::run(opts, &session, &keys, node::shutdown_signal()).await?;
+        tracing::info!(forecasts = n, "predictor done");
+        let _ = session.close().await;
+        Ok(())
+    })
+}
+
+fn cmd_planner(a: PlannerArgs) -> anyhow::Result<()> {
+    if let Some(pid) = a.parent_pid {
+        node::die_with_parent(pid);
+    }
+    let (scn, _) = scenario(&a.scenario)?;
+    let keys = a.net.keys()?;
+    let horizon = a.horizon.unwrap_or(scn.mpc.horizon);
+    let predictor = a
+        .predictor
+        .unwrap_or_else(|| scn.predictor.model.to_string());
+    let dt = scn.timing.dt_secs;
+    let opts = node::planner::PlannerOptions {
+        scenario: scn,
+        horizon,
+        id: a.id,
+        clock: a.clock,
+        predictor,
+        forecast_wait: std::time::Duration::from_secs_f64(dt * 0.5),
+        stale_periods: 2,
+        score_window: 200,
+        score_every: 20,
+        startup_timeout: std::time::Duration::from_secs_f64(a.startup_timeout.max(0.0)),
+    };
+    let cfg = a.net.zenoh_config()?;
+    block_on(async move {
+        let session = node::open_session(cfg, !a.net.listen.is_empty()).await?;
+        let r = node::planner::run(opts, &session, &keys, node::shutdown_signal()).await?;
+        tracing::info!(
+            steps = r.steps,
+            fallbacks = r.fallback_ticks,
+            "planner done"
+        );
+        let _ = session.close().await;
+        Ok(())
+    })
+}
+
+fn cmd_up(a: UpArgs) -> anyhow::Result<()> {
+    let (scn, _) = scenario(&a.scenario)?;
+    let horizon = a.horizon.unwrap_or(scn.mpc.horizon);
+    scn.mpc_config(horizon)
+        .validate()
+        .map_err(|e| anyhow::anyhow!("--horizon {horizon}: {e}"))?;
+    let predictors = if a.predictors.is_empty() {
+        vec![node::up::PredictorLaunch {
+            spec: scn.predictor.model,
+            id: scn.predictor.model.to_string(),
+        }]
+    } else {
+        a.predictors.clone()
+    };
+    for p in &predictors {
+        p.spec
+            .check_window(scn.predictor.window)
+            .map_err(|e| anyhow::anyhow!("--predictor {}: {e} (raise --window)", p.spec))?;
+    }
+    // Check the disturbance source here, so that a bad file fails before anything starts.
+    let series = disturbance::load(&scn, a.scenario.motion.as_deref(), scn.disturbance.seed)?;
+    series.window(scn.timing.start_secs, scn.timing.duration_secs)?;
+    let net = node::CommonArgs {
+        robot: a.robot.clone(),
+        connect: a.connect.clone(),
+        listen: if a.connect.is_empty() {
+            vec![a.listen.clone()]
+        } else {
+            Vec::new()
+        },
+        mode: node::Mode::Peer,
+        zenoh_config: a.zenoh_config.clone(),
+    };
+    let keys = net.keys()?;
+    let cfg = net.zenoh_config()?;
+    let child_connect = if a.connect.is_empty() {
+        vec![a.listen.clone()]
+    } else {
+        a.connect.clone()
+    };
+    let opts = node::up::UpOptions {
+        exe: std::env::current_exe().context("cannot find the auvms executable")?,
+        scenario_flags: a.scenario.to_flags(),
+        robot: a.robot.clone(),
+        clock: a.clock,
+        horizon,
+        predictors,
+        child_connect,
+        steps: scn.steps() as u64,
+        live: !a.quiet,
+    };
+    let listening = a.connect.is_empty();
+    block_on(async move {
+        let session = node::open_session(cfg, listening).await?;
+        let started = Instant::now();
+        let result = node::up::run(opts, &session, &keys, node::shutdown_signal()).await;
+        let _ = session.close().await;
+        let Some(m) = result? else {
+            println!("auvms up: stopped before the end of the run");
+            return Ok(());
+        };
+        println!(
+            "auvms up: {} clock, N={}, {} steps in {:.2} s\n",
+            a.clock.as_str(),
+            m.horizon,
+            m.steps,
+            started.elapsed().as_secs_f64()
+        );
+        println!("| predictor | pos mean mm | pos std mm | ang mean deg | ang std deg | solve p50/p99 us | latency p50/p99 us | missed | fallbacks | safe stops | dropped | limit violations |");
+        println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
+        println!(
+            "| {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.1} / {:.1} | {:.0} / {:.0} | {} | {} | {} | {} | {} |",
+            m.predictor, m.pos_mean_mm, m.pos_std_mm, m.ang_mean_deg, m.ang_std_deg, m.solve_p50_us, m.solve_p99_us,
+            m.latency_p50_us, m.latency_p99_us, m.missed_ticks, m.fallback_ticks, m.safe_stops, m.dropped_messages, m.limit_violations
+        );
+        if let Some(path) = &a.json {
+            std::fs::write(path, serde_json::to_string_pretty(&m)? + "\n")
+                .with_context(|| format!("cannot write {}", path.display()))?;
+            println!("wrote {}", path.display());
+        }
+        Ok(())
+    })
+}
+
+fn cmd_ps(a: PsArgs) -> anyhow::Result<()> {
+    let keys = a.net.keys()?;
+    let cfg = a.net.zenoh_config()?;
+    block_on(async move {
+        let session = node::open_session(cfg, !a.net.listen.is_empty()).await?;
+        // Give the session a moment to reach its peers.
+        tokio::time::sleep(std::time::Duration::from_millis(300)).await;
+        let live =
+            node::up::ps(&session, &keys, std::time::Duration::from_millis(a.wait_ms)).await?;
+        if live.is_empty() {
+            println!(
+                "no live components of robot '{}' (is `auvms up` running? --connect to reach it)",
+                a.net.robot
+            );
+        } else {
+            println!("| component | id |\n|---|---|");
+            for (c, id) in live {
+                println!("| {c} | {id} |");
+            }
+        }
+        let _ = session.close().await;
+        Ok(())
+    })
+}
+
+fn cmd_switch(a: SwitchArgs) -> anyhow::Result<()> {
+    let keys = a.net.keys()?;
+    let cfg = a.net.zenoh_config()?;
+    block_on(async move {
+        let session = node::open_session(cfg, !a.net.listen.is_empty()).await?;
+        tokio::time::sleep(std::time::Duration::from_millis(300)).await;
+        let reply = node::up::switch(
+            &session,
+            &keys,
+            &a.predictor,
+            std::time::Duration::from_millis(a.wait_ms),
+        )
+        .await;
+        let _ = session.close().await;
+        let reply = reply?;
+        if !reply.ok {
+            bail!("{}", reply.message);
+        }
+        println!("{} (selected: {})", reply.message, reply.selected);
+        Ok(())
+    })
+}
+
+fn cmd_schema() -> anyhow::Result<()> {
+    let all: serde_json::Map<String, serde_json::Value> = protocol::schemas()
+        .into_iter()
+        .map(|(name, schema)| (name.to_string(), schema))
+        .collect();
+    println!(
+        "{}",
+        serde_json::to_string_pretty(&serde_json::json!({
+            "schema_version": protocol::SCHEMA_VERSION,
+            "types": all,
+        }))?
+    );
+    Ok(())
+}
+
 fn main() -> ExitCode {
+    node::cap_zenoh_threads();
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
@@ -344,6 +764,13 @@ fn main() -> ExitCode {
         Command::Predict(a) => cmd_predict(a),
         Command::Plot(a) => cmd_plot(a),
         Command::Bench(a) => cmd_bench(a),
+        Command::Up(a) => cmd_up(a),
+        Command::VehicleSim(a) => cmd_vehicle_sim(a),
+        Command::Predictor(a) => cmd_predictor(a),
+        Command::Planner(a) => cmd_planner(a),
+        Command::Ps(a) => cmd_ps(a),
+        Command::Switch(a) => cmd_switch(a),
+        Command::Schema => cmd_schema(),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

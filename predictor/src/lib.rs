@@ -12,9 +12,11 @@
 
 mod ar;
 mod lstsq;
+pub mod score;
 
 pub use ar::ArPredictor;
 pub use lstsq::MinNormLstsq;
+pub use score::{Score, ShadowScorer};
 
 use std::fmt;
 use std::str::FromStr;

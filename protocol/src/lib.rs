@@ -1,0 +1,116 @@
+//! The auvms wire format, owned here and nowhere else: every message type, every key
+//! expression, the single encode/decode pair (JSON, so that a Zenoh client in any language can
+//! read it), a JSON Schema per type and the schema version.
+//!
+//! Every message starts with a [`Header`]: the control step `k`, a stamp in ns on the run's
+//! clock, the source id, an incarnation id that changes each time a process starts, and a
+//! sequence number per source and incarnation. Floats survive the wire bit for bit (shortest
+//! round-trip printing, `float_roundtrip` parsing).
+
+pub mod keys;
+mod messages;
+mod validate;
+
+pub use keys::{validate_chunk, Keys};
+pub use messages::*;
+pub use validate::{DropCounter, DropKind, SeqTracker};
+
+/// The version of the message schemas; a message with another version is dropped.
+pub const SCHEMA_VERSION: u32 = 1;
+
+/// Why a payload could not be taken.
+#[derive(Debug, thiserror::Error, Clone, PartialEq)]
+pub enum DecodeError {
+    /// Not JSON of the expected type.
+    #[error("malformed payload: {0}")]
+    Malformed(String),
+    /// Another schema version.
+    #[error("schema version {got}, this build speaks {SCHEMA_VERSION}")]
+    SchemaVersion {
+        /// The version in the message.
+        got: u32,
+    },
+    /// A NaN or infinite number (where JSON allowed one through, e.g. by overflow).
+    #[error("non-finite value in {field}")]
+    NonFinite {
+        /// The field.
+        field: &'static str,
+    },
+    /// A message whose content is inconsistent.
+    #[error("invalid message: {0}")]
+    Invalid(String),
+}
+
+impl DecodeError {
+    /// The counter this error goes to.
+    pub fn kind(&self) -> DropKind {
+        match self {
+            Self::Malformed(_) => DropKind::Malformed,
+            Self::SchemaVersion { .. } => DropKind::SchemaVersion,
+            Self::NonFinite { .. } => DropKind::NonFinite,
+            Self::Invalid(_) => DropKind::Invalid,
+        }
+    }
+}
+
+/// A message type of the protocol.
+pub trait Message: serde::Serialize + serde::de::DeserializeOwned + schemars::JsonSchema {
+    /// The type's name, as in the schema.
+    const NAME: &'static str;
+    /// The header.
+    fn header(&self) -> &Header;
+    /// Checks finiteness and consistency after parsing.
+    fn check(&self) -> Result<(), DecodeError>;
+}
+
+/// Encodes a message as JSON.
+pub fn encode<M: Message>(msg: &M) -> Vec<u8> {
+    // Serialising these plain data types cannot fail (no maps with non-string keys).
+    serde_json::to_vec(msg).unwrap_or_default()
+}
+
+/// Decodes and checks a message: JSON of the type, this schema version, finite numbers.
+pub fn decode<M: Message>(bytes: &[u8]) -> Result<M, DecodeError> {
+    // Check the version first so that another version's message is reported as such even
+    // when its fields changed.
+    #[derive(serde::Deserialize)]
+    struct Probe {
+        header: ProbeHeader,
+    }
+    #[derive(serde::Deserialize)]
+    struct ProbeHeader {
+        schema: u32,
+    }
+    if let Ok(p) = serde_json::from_slice::<Probe>(bytes) {
+        if p.header.schema != SCHEMA_VERSION {
+            return Err(DecodeError::SchemaVersion {
+                got: p.header.schema,
+            });
+        }
+    }
+    let msg: M =
+        serde_json::from_slice(bytes).map_err(|e| DecodeError::Malformed(e.to_string()))?;
+    msg.check()?;
+    Ok(msg)
+}
+
+/// The JSON Schema of every message type, by name.
+pub fn schemas() -> Vec<(&'static str, serde_json::Value)> {
+    fn one<M: Message>() -> (&'static str, serde_json::Value) {
+        (M::NAME, schemars::schema_for!(M).to_value())
+    }
+    vec![
+        one::<VehicleState>(),
+        one::<Disturbance>(),
+        one::<Forecast>(),
+        one::<ArmCommand>(),
+        one::<Target>(),
+        one::<PlannerStatus>(),
+        one::<ForecastSource>(),
+        one::<ForecastScore>(),
+        one::<SimTruth>(),
+        one::<SimSummary>(),
+        one::<SwitchRequest>(),
+        one::<SwitchReply>(),
+    ]
+}

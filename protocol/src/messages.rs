@@ -1,0 +1,428 @@
+//! The message types. Units are in the field names; frames are the reference scenario's
+//! (inertial NED {I}, body {B}).
+
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
+
+use crate::{DecodeError, Message};
+
+/// The header of every message.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Header {
+    /// Schema version ([`crate::SCHEMA_VERSION`]).
+    pub schema: u32,
+    /// Control step index k.
+    pub k: u64,
+    /// Stamp on the run's clock, ns: wall-clock epoch time in realtime, start epoch + k dT in
+    /// lockstep.
+    pub stamp_ns: u64,
+    /// The source's id (a key-expression chunk).
+    pub source: String,
+    /// Changes each time a process starts.
+    pub incarnation: u64,
+    /// Sequence number per source and incarnation, from 0.
+    pub seq: u64,
+}
+
+/// A 3x3 rotation, row-major.
+pub type Rotation = [[f64; 3]; 3];
+
+fn finite(field: &'static str, v: impl IntoIterator<Item = f64>) -> Result<(), DecodeError> {
+    if v.into_iter().all(f64::is_finite) {
+        Ok(())
+    } else {
+        Err(DecodeError::NonFinite { field })
+    }
+}
+
+fn flat(r: &Rotation) -> impl Iterator<Item = f64> + '_ {
+    r.iter().flatten().copied()
+}
+
+/// The measured state at step k (`vehicle/state`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct VehicleState {
+    /// Header; `k` is the step this state starts.
+    pub header: Header,
+    /// Time of the state, s from the start of the run.
+    pub t_secs: f64,
+    /// Joint angles, rad.
+    pub q_rad: [f64; 6],
+    /// Vehicle position in {I}, m.
+    pub vehicle_position_m: [f64; 3],
+    /// Vehicle attitude `R_IB` (body to inertial), row-major.
+    pub vehicle_rotation: Rotation,
+    /// Vehicle pose as `[x, y, z, roll, pitch, yaw]`, m and rad (for viewers).
+    pub vehicle_eta: [f64; 6],
+    /// Whether the arm driver has stopped the arm (no command within the timeout).
+    pub arm_stopped: bool,
+}
+
+impl Message for VehicleState {
+    const NAME: &'static str = "VehicleState";
+    fn header(&self) -> &Header {
+        &self.header
+    }
+    fn check(&self) -> Result<(), DecodeError> {
+        finite("t_secs", [self.t_secs])?;
+        finite("q_rad", self.q_rad)?;
+        finite("vehicle_position_m", self.vehicle_position_m)?;
+        finite("vehicle_rotation", flat(&self.vehicle_rotation))?;
+        finite("vehicle_eta", self.vehicle_eta)
+    }
+}
+
+/// The newest disturbance sample known at step k (`disturbance`): the body velocity of step
+/// k-1, observed after the fact; none at k = 0.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Disturbance {
+    /// Header; `k` is the step whose forecast this sample feeds.
+    pub header: Header,
+    /// The step the sample belongs to (k - 1), if any.
+    pub sample_step: Option<u64>,
+    /// Time of the sample's step, s.
+    pub sample_t_secs: Option<f64>,
+    /// Body velocity `[u v w p q r]` in {B}, m/s and rad/s.
+    pub nu: Option<[f64; 6]>,
+}
+
+impl Message for Disturbance {
+    const NAME: &'static str = "Disturbance";
+    fn header(&self) -> &Header {
+        &self.header
+    }
+    fn check(&self) -> Result<(), DecodeError> {
+        if let Some(nu) = self.nu {
+            finite("nu", nu)?;
+        }
+        if let Some(t) = self.sample_t_secs {
+            finite("sample_t_secs", [t])?;
+        }
+        if self.nu.is_some() != self.sample_step.is_some() {
+            return Err(DecodeError::Invalid(
+                "nu and sample_step must be both present or both absent".into(),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// A forecast of body velocity (`forecast/<predictor-id>`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Forecast {
+    /// Header; `k` is the step of the disturbance sample the forecast was made after.
+    pub header: Header,
+    /// The predictor's spec (`none`, `last`, `arP`, or any name for another predictor).
+    pub model: String,
+    /// The step of the first forecast row.
+    pub start_step: u64,
+    /// Spacing of the rows, s.
+    pub dt_secs: f64,
+    /// Body velocity `[u v w p q r]` for steps `start_step, start_step + 1, ...`.
+    pub steps: Vec<[f64; 6]>,
+}
+
+impl Message for Forecast {
+    const NAME: &'static str = "Forecast";
+    fn header(&self) -> &Header {
+        &self.header
+    }
+    fn check(&self) -> Result<(), DecodeError> {
+        finite("dt_secs", [self.dt_secs])?;
+        finite("steps", self.steps.iter().flatten().copied())?;
+        if self.steps.is_empty() {
+            return Err(DecodeError::Invalid(
+                "a forecast needs at least one step".into(),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// A joint-rate command for one step (`arm/command`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct ArmCommand {
+    /// Header; `k` is the step the command is for.
+    pub header: Header,
+    /// Joint rates over `[t_k, t_k + dT)`, rad/s.
+    pub qdot_rad_s: [f64; 6],
+}
+
+impl Message for ArmCommand {
+    const NAME: &'static str = "ArmCommand";
+    fn header(&self) -> &Header {
+        &self.header
+    }
+    fn check(&self) -> Result<(), DecodeError> {
+        finite("qdot_rad_s", self.qdot_rad_s)
+    }
+}
+
+/// The end-effector target pose in {I} (`target`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Target {
+    /// Header.
+    pub header: Header,
+    /// Target position, m.
+    pub position_m: [f64; 3],
+    /// Target attitude, row-major.
+    pub rotation: Rotation,
+}
+
+impl Message for Target {
+    const NAME: &'static str = "Target";
+    fn header(&self) -> &Header {
+        &self.header
+    }
+    fn check(&self) -> Result<(), DecodeError> {
+        finite("position_m", self.position_m)?;
+        finite("rotation", flat(&self.rotation))
+    }
+}
+
+/// Counts of dropped messages by reason.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct DropCounts {
+    /// Not JSON of the expected type.
+    pub malformed: u64,
+    /// Another schema version.
+    pub schema_version: u64,
+    /// NaN or infinite numbers.
+    pub non_finite: u64,
+    /// Repeated or old sequence number within one incarnation.
+    pub stale_sequence: u64,
+    /// A forecast shorter than the horizon after alignment.
+    pub short_forecast: u64,
+    /// Inconsistent content.
+    pub invalid: u64,
+}
+
+impl DropCounts {
+    /// All drops.
+    pub fn total(&self) -> u64 {
+        self.malformed
+            + self.schema_version
+            + self.non_finite
+            + self.stale_sequence
+            + self.short_forecast
+            + self.invalid
+    }
+}
+
+/// The planner's status for one step (`planner/status`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct PlannerStatus {
+    /// Header; `k` is the step planned.
+    pub header: Header,
+    /// The predictor id whose forecast the planner selected.
+    pub selected_source: String,
+    /// The forecast source actually used at this step: the selected id, or `fallback-last`.
+    pub used_source: String,
+    /// Whether this step used the planner's own last-value fallback.
+    pub fallback: bool,
+    /// How far the used forecast was shifted to reach this step (0 = on time).
+    pub forecast_shift_steps: u64,
+    /// Which path produced the command: active-set, clarabel, clarabel-fallback, safe-stop.
+    pub plan_source: String,
+    /// Status of the first backend.
+    pub primary_status: String,
+    /// Solver iterations.
+    pub iterations: u32,
+    /// QP solve time, us.
+    pub solve_time_us: f64,
+    /// Controller work of the step (error model, QP build, solve), us.
+    pub step_time_us: f64,
+    /// Steps planned so far.
+    pub steps: u64,
+    /// Steps that used the fallback forecast so far.
+    pub fallback_ticks: u64,
+    /// Steps that ended in the safe command so far.
+    pub safe_stops: u64,
+    /// Messages dropped so far, by reason.
+    pub dropped: DropCounts,
+}
+
+impl Message for PlannerStatus {
+    const NAME: &'static str = "PlannerStatus";
+    fn header(&self) -> &Header {
+        &self.header
+    }
+    fn check(&self) -> Result<(), DecodeError> {
+        finite("solve_time_us", [self.solve_time_us, self.step_time_us])
+    }
+}
+
+/// The planner's selected forecast source (`planner/forecast-source`), published on change.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct ForecastSource {
+    /// Header; `k` is the first step planned with it.
+    pub header: Header,
+    /// The selected predictor id.
+    pub predictor_id: String,
+}
+
+impl Message for ForecastSource {
+    const NAME: &'static str = "ForecastSource";
+    fn header(&self) -> &Header {
+        &self.header
+    }
+    fn check(&self) -> Result<(), DecodeError> {
+        Ok(())
+    }
+}
+
+/// The shadow score of one forecast stream (`forecast-score/<predictor-id>`): RMSE against the
+/// disturbance that then happened, per horizon step and axis, over a sliding window.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct ForecastScore {
+    /// Header.
+    pub header: Header,
+    /// The predictor id scored.
+    pub predictor_id: String,
+    /// Forecasts per horizon step the window holds.
+    pub samples: Vec<u64>,
+    /// RMSE per horizon step (row) and axis `[u v w p q r]` (m/s, rad/s).
+    pub rmse: Vec<[f64; 6]>,
+}
+
+impl Message for ForecastScore {
+    const NAME: &'static str = "ForecastScore";
+    fn header(&self) -> &Header {
+        &self.header
+    }
+    fn check(&self) -> Result<(), DecodeError> {
+        finite("rmse", self.rmse.iter().flatten().copied())
+    }
+}
+
+/// Ground truth of the simulation at step k (`sim/truth`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct SimTruth {
+    /// Header.
+    pub header: Header,
+    /// End-effector position error, mm.
+    pub pos_error_mm: f64,
+    /// End-effector angle error, deg.
+    pub ang_error_deg: f64,
+    /// End-effector position in {I}, m.
+    pub ee_position_m: [f64; 3],
+    /// End-effector attitude, row-major.
+    pub ee_rotation: Rotation,
+    /// Whether the command for the previous step was missing (realtime).
+    pub missed_tick: bool,
+    /// Whether the arm is stopped.
+    pub arm_stopped: bool,
+}
+
+impl Message for SimTruth {
+    const NAME: &'static str = "SimTruth";
+    fn header(&self) -> &Header {
+        &self.header
+    }
+    fn check(&self) -> Result<(), DecodeError> {
+        finite("pos_error_mm", [self.pos_error_mm, self.ang_error_deg])?;
+        finite("ee_position_m", self.ee_position_m)?;
+        finite("ee_rotation", flat(&self.ee_rotation))
+    }
+}
+
+/// The simulator's summary at the end of a run (`sim/summary`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct SimSummary {
+    /// Header.
+    pub header: Header,
+    /// Mean position error, mm.
+    pub pos_mean_mm: f64,
+    /// Population std of the position error, mm.
+    pub pos_std_mm: f64,
+    /// Mean angle error, deg.
+    pub ang_mean_deg: f64,
+    /// Population std of the angle error, deg.
+    pub ang_std_deg: f64,
+    /// Steps the metrics cover.
+    pub steps: u64,
+    /// Steps simulated.
+    pub ticks: u64,
+    /// Ticks whose command had not arrived (realtime) or timed out (lockstep).
+    pub missed_ticks: u64,
+    /// Ticks on which the arm was stopped for want of commands.
+    pub stopped_ticks: u64,
+    /// Commands beyond a speed or joint limit by more than 1e-9.
+    pub limit_violations: u64,
+    /// Messages the simulator dropped.
+    pub dropped: DropCounts,
+    /// State publish to command arrival, median, us.
+    pub latency_p50_us: f64,
+    /// State publish to command arrival, 99th percentile, us.
+    pub latency_p99_us: f64,
+    /// State publish to command arrival, maximum, us.
+    pub latency_max_us: f64,
+    /// Wall time of the run, s.
+    pub wall_secs: f64,
+}
+
+impl Message for SimSummary {
+    const NAME: &'static str = "SimSummary";
+    fn header(&self) -> &Header {
+        &self.header
+    }
+    fn check(&self) -> Result<(), DecodeError> {
+        Ok(())
+    }
+}
+
+/// A request to the planner's switch queryable.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct SwitchRequest {
+    /// Header.
+    pub header: Header,
+    /// The predictor id to use from the next tick on.
+    pub predictor_id: String,
+}
+
+impl Message for SwitchRequest {
+    const NAME: &'static str = "SwitchRequest";
+    fn header(&self) -> &Header {
+        &self.header
+    }
+    fn check(&self) -> Result<(), DecodeError> {
+        crate::validate_chunk("predictor id", &self.predictor_id).map_err(DecodeError::Invalid)
+    }
+}
+
+/// The planner's answer to a switch request.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct SwitchReply {
+    /// Header.
+    pub header: Header,
+    /// Whether the switch was accepted.
+    pub ok: bool,
+    /// What happened, or why not.
+    pub message: String,
+    /// The selected predictor id after the request.
+    pub selected: String,
+}
+
+impl Message for SwitchReply {
+    const NAME: &'static str = "SwitchReply";
+    fn header(&self) -> &Header {
+        &self.header
+    }
+    fn check(&self) -> Result<(), DecodeError> {
+        Ok(())
+    }
+}

@@ -1,0 +1,482 @@
+//! `auvms planner`: the MPC as a Zenoh process.
+//!
+//! For each state the planner takes the selected predictor's forecast for that step. In
+//! lockstep it waits for it (deterministic); in realtime it waits at most `forecast_wait`, then
+//! shifts the newest forecast to the current step, discarding what is past. When the selected
+//! predictor's liveliness token is gone, or its newest forecast is older than `stale_periods`,
+//! or too short after alignment, the planner uses its own last-value forecast at once, flags it
+//! in its status, and goes back when the predictor returns. `auvms switch` changes the
+//! selected predictor from the next tick on. Every forecast stream is scored against what then
+//! happened (`forecast-score/<id>`).
+
+use std::collections::{HashMap, HashSet};
+use std::time::{Duration, Instant};
+
+use kinematics::Transform;
+use nalgebra::{Matrix3, Vector3};
+use predictor::{LastValuePredictor, Predictor, ShadowScorer};
+use protocol::{
+    decode, encode, ArmCommand, Disturbance, DropCounter, DropKind, Forecast, ForecastScore,
+    ForecastSource, Keys, PlannerStatus, SeqTracker, SwitchReply, SwitchRequest, Target,
+    VehicleState,
+};
+use zenoh::sample::SampleKind;
+
+use crate::closed_loop::Controller;
+use crate::config::Scenario;
+use crate::node::{
+    control_publisher, data_publisher, drop_message, epoch_ns, put, ClockKind, Source,
+};
+
+/// The `used_source` of a step planned on the planner's own last-value forecast.
+pub const FALLBACK_SOURCE: &str = "fallback-last";
+
+/// Options of the planner process.
+#[derive(Debug, Clone)]
+pub struct PlannerOptions {
+    /// The scenario.
+    pub scenario: Scenario,
+    /// MPC horizon N.
+    pub horizon: usize,
+    /// Component id.
+    pub id: String,
+    /// Which clock.
+    pub clock: ClockKind,
+    /// The predictor id to use first.
+    pub predictor: String,
+    /// Realtime: how long to wait for the forecast of the current step.
+    pub forecast_wait: Duration,
+    /// A forecast older than this many periods is stale.
+    pub stale_periods: u64,
+    /// Forecasts per horizon step in the shadow score's window.
+    pub score_window: usize,
+    /// Publish scores every this many steps.
+    pub score_every: u64,
+    /// How long to wait for the selected predictor before announcing the planner.
+    pub startup_timeout: Duration,
+}
+
+/// What the planner did over its run.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct PlannerReport {
+    /// Steps planned.
+    pub steps: u64,
+    /// Steps on the fallback forecast.
+    pub fallback_ticks: u64,
+    /// Steps that ended in the safe command.
+    pub safe_stops: u64,
+    /// Messages dropped.
+    pub dropped: u64,
+}
+
+fn transform(position: &[f64; 3], rotation: &[[f64; 3]; 3]) -> Transform {
+    Transform {
+        rotation: Matrix3::from_fn(|r, c| rotation[r][c]),
+        translation: Vector3::from(*position),
+    }
+}
+
+struct Planner {
+    opts: PlannerOptions,
+    controller: Option<Controller>,
+    selected: String,
+    alive: HashSet<String>,
+    latest: HashMap<String, Forecast>,
+    fallback: LastValuePredictor,
+    fallback_last_step: Option<u64>,
+    scorer: ShadowScorer,
+    drops: DropCounter,
+    /// Sequence trackers per subscription: state, disturbance, forecasts.
+    seq: [SeqTracker; 3],
+    pending: Option<(VehicleState, Instant)>,
+    last_command: Option<ArmCommand>,
+    report: PlannerReport,
+    forecast_buf: Vec<f64>,
+    source_changed: bool,
+}
+
+enum Choice {
+    Wait,
+    Use { id: String, shift: u64 },
+    Fallback,
+}
+
+impl Planner {
+    fn choose(&mut self, k: u64, arrived: Instant) -> Choice {
+        let n = self.opts.horizon;
+        let selected_alive = self.alive.contains(&self.selected);
+        let latest = self.latest.get(&self.selected);
+        if selected_alive {
+            if let Some(f) = latest {
+                if f.start_step == k {
+                    if f.steps.len() >= n {
+                        return Choice::Use {
+                            id: self.selected.clone(),
+                            shift: 0,
+                        };
+                    }
+                    drop_message(
+                        &mut self.drops,
+                        DropKind::ShortForecast,
+                        &self.selected,
+                        &format!("{} steps, the horizon needs {n}", f.steps.len()),
+                    );
+                    return Choice::Fallback;
+                }
+            }
+            let waiting = match self.opts.clock {
+                ClockKind::Lockstep => true,
+                ClockKind::Realtime => arrived.elapsed() < self.opts.forecast_wait,
+            };
+            if waiting {
+                return Choice::Wait;
+            }
+            if let Some(f) = latest {
+                if f.start_step < k && k - f.start_step <= self.opts.stale_periods {
+                    let shift = k - f.start_step;
+                    if f.steps.len() as u64 >= n as u64 + shift {
+                        return Choice::Use {
+                            id: self.selected.clone(),
+                            shift,
+                        };
+                    }
+                    drop_message(
+                        &mut self.drops,
+                        DropKind::ShortForecast,
+                        &self.selected,
+                        &format!(
+                            "{} steps shifted by {shift}, the horizon needs {n}",
+                            f.steps.len()
+                        ),
+                    );
+                }
+            }
+        }
+        Choice::Fallback
+    }
+
+    /// Plans the pending state if its forecast is there (or will not come); returns the
+    /// command and status to publish.
+    fn try_plan(&mut self, src: &Source) -> Option<(ArmCommand, PlannerStatus)> {
+        let (state, arrived) = self.pending.as_ref()?;
+        let k = state.header.k;
+        self.controller.as_ref()?;
+        let n = self.opts.horizon;
+        let choice = self.choose(k, *arrived);
+        let (used, shift) = match choice {
+            Choice::Wait => return None,
+            Choice::Use { id, shift } => {
+                let f = &self.latest[&id];
+                for (row, src_row) in self
+                    .forecast_buf
+                    .chunks_exact_mut(6)
+                    .zip(&f.steps[shift as usize..])
+                {
+                    row.copy_from_slice(src_row);
+                }
+                (id, shift)
+            }
+            Choice::Fallback => {
+                // The planner's own last-value forecast.
+                if self.fallback.forecast(n, &mut self.forecast_buf).is_err() {
+                    self.forecast_buf.fill(0.0);
+                }
+                (FALLBACK_SOURCE.to_string(), 0)
+            }
+        };
+        let (state, _) = self.pending.take()?;
+        let controller = self.controller.as_mut()?;
+        let vehicle = transform(&state.vehicle_position_m, &state.vehicle_rotation);
+        let started = Instant::now();
+        let outcome = match controller.plan(&state.q_rad, &vehicle, &self.forecast_buf) {
+            Ok(o) => o,
+            Err(e) => {
+                tracing::error!(step = k, "planning failed: {e}");
+                return None;
+            }
+        };
+        let step_time_us = started.elapsed().as_secs_f64() * 1e6;
+        let fallback = used == FALLBACK_SOURCE;
+        self.report.steps += 1;
+        if fallback {
+            self.report.fallback_ticks += 1;
+        }
+        if outcome.source == planner::PlanSource::SafeStop {
+            self.report.safe_stops += 1;
+        }
+        let stamp = match self.opts.clock {
+            ClockKind::Lockstep => state.header.stamp_ns,
+            ClockKind::Realtime => epoch_ns(),
+        };
+        let cmd = ArmCommand {
+            header: src.header(k, stamp),
+            qdot_rad_s: outcome.qdot_rad_s,
+        };
+        let drops = self.drops.counts();
+        self.report.dropped = drops.total();
+        let status = PlannerStatus {
+            header: src.header(k, stamp),
+            selected_source: self.selected.clone(),
+            used_source: used,
+            fallback,
+            forecast_shift_steps: shift,
+            plan_source: serde_json::to_value(outcome.source)
+                .ok()
+                .and_then(|v| v.as_str().map(str::to_string))
+                .unwrap_or_default(),
+            primary_status: format!("{:?}", outcome.primary_status),
+            iterations: outcome.iterations,
+            solve_time_us: outcome.solve_time_us,
+            step_time_us,
+            steps: self.report.steps,
+            fallback_ticks: self.report.fallback_ticks,
+            safe_stops: self.report.safe_stops,
+            dropped: drops,
+        };
+        self.last_command = Some(cmd.clone());
+        Some((cmd, status))
+    }
+}
+
+/// Runs until `shutdown`.
+pub async fn run(
+    opts: PlannerOptions,
+    session: &zenoh::Session,
+    keys: &Keys,
+    shutdown: impl std::future::Future<Output = ()>,
+) -> anyhow::Result<PlannerReport> {
+    tokio::pin!(shutdown);
+    protocol::validate_chunk("--predictor", &opts.predictor).map_err(anyhow::Error::msg)?;
+    opts.scenario.mpc_config(opts.horizon).validate()?;
+    let src = Source::new(&opts.id)?;
+    let sub = |key: String| async move {
+        session
+            .declare_subscriber(key.clone())
+            .await
+            .map_err(|e| anyhow::anyhow!("subscribe {key}: {e}"))
+    };
+    let states = sub(keys.vehicle_state()).await?;
+    let samples = sub(keys.disturbance()).await?;
+    let forecasts = sub(keys.forecast_all()).await?;
+    let targets = sub(keys.target()).await?;
+    let alive = session
+        .liveliness()
+        .declare_subscriber(keys.alive("predictor", "*"))
+        .history(true)
+        .await
+        .map_err(|e| anyhow::anyhow!("liveliness subscriber: {e}"))?;
+    let switch = session
+        .declare_queryable(keys.planner_switch())
+        .await
+        .map_err(|e| anyhow::anyhow!("queryable {}: {e}", keys.planner_switch()))?;
+    let pub_cmd = control_publisher(session, keys.arm_command()).await?;
+    let pub_status = data_publisher(session, keys.planner_status()).await?;
+    let pub_source = data_publisher(session, keys.planner_forecast_source()).await?;
+    let mut score_pubs: HashMap<String, zenoh::pubsub::Publisher<'static>> = HashMap::new();
+    // The planner's own token is declared once its selected predictor is alive (or after
+    // `startup_timeout`): a simulator that waits for a planner then also has a forecast source,
+    // and a lockstep run starts the same way every time.
+    let mut token: Option<zenoh::liveliness::LivelinessToken> = None;
+    let startup_deadline = Instant::now() + opts.startup_timeout;
+    let token_key = keys.alive("planner", &opts.id);
+
+    let mut p = Planner {
+        selected: opts.predictor.clone(),
+        controller: None,
+        alive: HashSet::new(),
+        latest: HashMap::new(),
+        fallback: LastValuePredictor::new(6),
+        fallback_last_step: None,
+        scorer: ShadowScorer::new(opts.horizon, opts.score_window),
+        drops: DropCounter::default(),
+        seq: Default::default(),
+        pending: None,
+        last_command: None,
+        report: PlannerReport::default(),
+        forecast_buf: vec![0.0; opts.horizon * 6],
+        source_changed: true,
+        opts,
+    };
+    let mut last_scored = 0u64;
+    loop {
+        let wake = match (&p.pending, p.opts.clock) {
+            (Some((_, at)), ClockKind::Realtime) => *at + p.opts.forecast_wait,
+            _ if token.is_none() => Instant::now() + Duration::from_millis(50),
+            _ => Instant::now() + Duration::from_secs(3600),
+        };
+        tokio::select! {
+            _ = &mut shutdown => break,
+            s = states.recv_async() => {
+                let Ok(s) = s else { break };
+                let key = s.key_expr().as_str().to_string();
+                match decode::<VehicleState>(&s.payload().to_bytes()) {
+                    Err(e) => drop_message(&mut p.drops, e.kind(), &key, &e),
+                    Ok(st) if !p.seq[0].accept(&st.header) => drop_message(&mut p.drops, DropKind::StaleSequence, &key, &"repeated or old sequence number"),
+                    Ok(st) => {
+                        let k = st.header.k;
+                        match &p.last_command {
+                            // A resent state: the same command again, never solved twice.
+                            Some(c) if c.header.k == k => {
+                                let mut again = c.clone();
+                                again.header = src.header(k, c.header.stamp_ns);
+                                put(&pub_cmd, &again).await;
+                            }
+                            Some(c) if c.header.k > k => {}
+                            _ => p.pending = Some((st, Instant::now())),
+                        }
+                    }
+                }
+            }
+            s = samples.recv_async() => {
+                let Ok(s) = s else { break };
+                let key = s.key_expr().as_str().to_string();
+                match decode::<Disturbance>(&s.payload().to_bytes()) {
+                    Err(e) => drop_message(&mut p.drops, e.kind(), &key, &e),
+                    Ok(d) if !p.seq[1].accept(&d.header) => drop_message(&mut p.drops, DropKind::StaleSequence, &key, &"repeated or old sequence number"),
+                    Ok(d) => {
+                        if let (Some(step), Some(nu), Some(t)) = (d.sample_step, d.nu, d.sample_t_secs) {
+                            if p.fallback_last_step.is_none_or(|last| step > last) {
+                                p.fallback_last_step = Some(step);
+                                let _ = p.fallback.observe(t, &nu);
+                                p.scorer.add_actual(step, &nu);
+                            }
+                        }
+                    }
+                }
+            }
+            s = forecasts.recv_async() => {
+                let Ok(s) = s else { break };
+                let key = s.key_expr().as_str().to_string();
+                let Some(id) = keys.forecast_id(&key).map(str::to_string) else { continue };
+                match decode::<Forecast>(&s.payload().to_bytes()) {
+                    Err(e) => drop_message(&mut p.drops, e.kind(), &key, &e),
+                    Ok(f) if !p.seq[2].accept(&f.header) => drop_message(&mut p.drops, DropKind::StaleSequence, &key, &"repeated or old sequence number"),
+                    Ok(f) => {
+                        p.scorer.add_forecast(&id, f.start_step, &f.steps);
+                        let newer = p.latest.get(&id).is_none_or(|old| f.start_step >= old.start_step || f.header.incarnation != old.header.incarnation);
+                        if newer {
+                            p.latest.insert(id, f);
+                        }
+                    }
+                }
+            }
+            s = targets.recv_async() => {
+                let Ok(s) = s else { break };
+                let key = s.key_expr().as_str().to_string();
+                match decode::<Target>(&s.payload().to_bytes()) {
+                    Err(e) => drop_message(&mut p.drops, e.kind(), &key, &e),
+                    Ok(t) => {
+                        if p.controller.is_none() {
+                            let target = transform(&t.position_m, &t.rotation);
+                            match Controller::new(&p.opts.scenario, p.opts.horizon, target) {
+                                Ok(c) => p.controller = Some(c),
+                                Err(e) => tracing::error!("cannot build the controller: {e}"),
+                            }
+                        }
+                    }
+                }
+            }
+            s = alive.recv_async() => {
+                let Ok(s) = s else { break };
+                let key = s.key_expr().as_str().to_string();
+                if let Some((_, id)) = keys.parse_alive(&key) {
+                    match s.kind() {
+                        SampleKind::Put => { p.alive.insert(id.to_string()); }
+                        SampleKind::Delete => {
+                            p.alive.remove(id);
+                            p.latest.remove(id);
+                            if id == p.selected {
+                                tracing::warn!(predictor = id, "selected predictor gone: planning on the fallback");
+                            }
+                        }
+                    }
+                }
+            }
+            q = switch.recv_async() => {
+                let Ok(q) = q else { break };
+                let req = q.payload().map(|b| b.to_bytes().to_vec()).unwrap_or_default();
+                let (ok, message) = match decode::<SwitchRequest>(&req) {
+                    Err(e) => (false, format!("bad request: {e}")),
+                    Ok(r) if p.alive.contains(&r.predictor_id) => {
+                        if r.predictor_id != p.selected {
+                            p.selected = r.predictor_id.clone();
+                            p.source_changed = true;
+                        }
+                        (true, format!("using {} from the next tick on", r.predictor_id))
+                    }
+                    Ok(r) => {
+                        let mut alive: Vec<&String> = p.alive.iter().collect();
+                        alive.sort();
+                        (false, format!(
+                            "no live predictor '{}' (alive: {})",
+                            r.predictor_id,
+                            if alive.is_empty() { "none".to_string() } else { alive.iter().map(|s| s.as_str()).collect::<Vec<_>>().join(", ") }
+                        ))
+                    }
+                };
+                let reply = SwitchReply { header: src.header(0, epoch_ns()), ok, message, selected: p.selected.clone() };
+                if let Err(e) = q.reply(q.key_expr().clone(), encode(&reply)).await {
+                    tracing::warn!("switch reply failed: {e}");
+                }
+            }
+            _ = tokio::time::sleep_until(wake.into()) => {}
+        }
+        if token.is_none() && (p.alive.contains(&p.selected) || Instant::now() >= startup_deadline)
+        {
+            if !p.alive.contains(&p.selected) {
+                tracing::warn!(predictor = %p.selected, "selected predictor not alive: starting on the fallback");
+            }
+            token = Some(
+                session
+                    .liveliness()
+                    .declare_token(token_key.clone())
+                    .await
+                    .map_err(|e| anyhow::anyhow!("liveliness token: {e}"))?,
+            );
+        }
+        if let Some((cmd, status)) = p.try_plan(&src) {
+            put(&pub_cmd, &cmd).await;
+            if p.source_changed {
+                p.source_changed = false;
+                put(
+                    &pub_source,
+                    &ForecastSource {
+                        header: src.header(cmd.header.k, cmd.header.stamp_ns),
+                        predictor_id: p.selected.clone(),
+                    },
+                )
+                .await;
+            }
+            put(&pub_status, &status).await;
+            let k = cmd.header.k;
+            if k >= last_scored + p.opts.score_every {
+                last_scored = k;
+                let ids: Vec<String> = p.scorer.ids().map(str::to_string).collect();
+                for id in ids {
+                    let Some(score) = p.scorer.score(&id) else {
+                        continue;
+                    };
+                    if !score_pubs.contains_key(&id) {
+                        score_pubs.insert(
+                            id.clone(),
+                            data_publisher(session, keys.forecast_score(&id)).await?,
+                        );
+                    }
+                    if let Some(publisher) = score_pubs.get(&id) {
+                        put(
+                            publisher,
+                            &ForecastScore {
+                                header: src.header(k, cmd.header.stamp_ns),
+                                predictor_id: id.clone(),
+                                samples: score.samples,
+                                rmse: score.rmse,
+                            },
+                        )
+                        .await;
+                    }
+                }
+            }
+        }
+    }
+    Ok(p.report)
+}

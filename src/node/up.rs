@@ -1,0 +1,388 @@
+//! `auvms up`: every component as its own OS process on one Zenoh session, a live summary, the
+//! metrics table at the end, and a clean stop of every child. Also `auvms ps` and
+//! `auvms switch`.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::PathBuf;
+use std::process::Stdio;
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context};
+use indicatif::{ProgressBar, ProgressStyle};
+use protocol::{
+    decode, encode, ForecastScore, Keys, PlannerStatus, SimSummary, SimTruth, SwitchReply,
+    SwitchRequest,
+};
+use serde::Serialize;
+use tokio::process::{Child, Command};
+
+use crate::node::{epoch_ns, ClockKind, Source};
+use crate::stats::percentile;
+
+/// The result of `up`, with the fields of `sweep --json` and the runtime's own.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct UpMetrics {
+    /// MPC horizon N.
+    pub horizon: usize,
+    /// The predictor the planner started on.
+    pub predictor: String,
+    /// Mean end-effector position error, mm.
+    pub pos_mean_mm: f64,
+    /// Population std of the position error, mm.
+    pub pos_std_mm: f64,
+    /// Mean angle error, deg.
+    pub ang_mean_deg: f64,
+    /// Population std of the angle error, deg.
+    pub ang_std_deg: f64,
+    /// Steps the metrics cover.
+    pub steps: u64,
+    /// Median QP solve time, us.
+    pub solve_p50_us: f64,
+    /// 99th percentile QP solve time, us.
+    pub solve_p99_us: f64,
+    /// Median controller step time in the planner, us.
+    pub step_p50_us: f64,
+    /// 99th percentile controller step time in the planner, us.
+    pub step_p99_us: f64,
+    /// Commands beyond a speed or joint limit by more than 1e-9.
+    pub limit_violations: u64,
+    /// Ticks whose command was missing.
+    pub missed_ticks: u64,
+    /// Steps planned on the fallback forecast.
+    pub fallback_ticks: u64,
+    /// Steps that ended in the safe command.
+    pub safe_stops: u64,
+    /// Messages dropped by the simulator and the planner.
+    pub dropped_messages: u64,
+    /// State publish to command arrival at the simulator, median, us.
+    pub latency_p50_us: f64,
+    /// State publish to command arrival at the simulator, 99th percentile, us.
+    pub latency_p99_us: f64,
+}
+
+/// One predictor to start: its spec and id.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct PredictorLaunch {
+    /// `none`, `last`, `arP`.
+    pub spec: predictor::PredictorSpec,
+    /// Its id (default: the spec).
+    pub id: String,
+}
+
+impl std::str::FromStr for PredictorLaunch {
+    type Err = String;
+    /// `SPEC` or `SPEC:ID` (`ar2`, `ar3:topside-ar3`).
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let (spec, id) = s.split_once(':').unwrap_or((s, s));
+        let spec: predictor::PredictorSpec = spec.parse().map_err(|e| format!("{e}"))?;
+        let id = if id == s {
+            spec.to_string()
+        } else {
+            id.to_string()
+        };
+        protocol::validate_chunk("predictor id", &id)?;
+        Ok(Self { spec, id })
+    }
+}
+
+/// Options of `up`.
+#[derive(Debug, Clone)]
+pub struct UpOptions {
+    /// The auvms executable to start the components with.
+    pub exe: PathBuf,
+    /// Scenario flags passed to every component (`--config`, `--motion`, ...).
+    pub scenario_flags: Vec<String>,
+    /// Robot id.
+    pub robot: String,
+    /// Which clock.
+    pub clock: ClockKind,
+    /// Horizon N.
+    pub horizon: usize,
+    /// Predictors; the planner starts on the first.
+    pub predictors: Vec<PredictorLaunch>,
+    /// Endpoints the children connect to (up's own listen endpoint, or --connect).
+    pub child_connect: Vec<String>,
+    /// Steps in the run (for the progress display).
+    pub steps: u64,
+    /// Draw the live summary.
+    pub live: bool,
+}
+
+/// A child process of `up`.
+struct Proc {
+    name: String,
+    child: Child,
+}
+
+async fn spawn(opts: &UpOptions, name: &str, args: Vec<String>) -> anyhow::Result<Proc> {
+    let mut cmd = Command::new(&opts.exe);
+    cmd.args(&args)
+        .arg("--robot")
+        .arg(&opts.robot)
+        .arg("--parent-pid")
+        .arg(std::process::id().to_string())
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::inherit())
+        .kill_on_drop(true);
+    for e in &opts.child_connect {
+        cmd.arg("--connect").arg(e);
+    }
+    let child = cmd
+        .spawn()
+        .with_context(|| format!("cannot start {name} ({})", opts.exe.display()))?;
+    Ok(Proc {
+        name: name.to_string(),
+        child,
+    })
+}
+
+/// Stops every child: SIGTERM, then SIGKILL after `grace`.
+async fn stop_all(procs: &mut [Proc], grace: Duration) {
+    for p in procs.iter() {
+        if let Some(pid) = p.child.id() {
+            // SAFETY: kill(2) on a child we started and have not reaped.
+            unsafe {
+                libc::kill(pid as i32, libc::SIGTERM);
+            }
+        }
+    }
+    let deadline = Instant::now() + grace;
+    for p in procs.iter_mut() {
+        let left = deadline.saturating_duration_since(Instant::now());
+        match tokio::time::timeout(left, p.child.wait()).await {
+            Ok(_) => {}
+            Err(_) => {
+                tracing::warn!(child = %p.name, "did not stop in time: killing it");
+                let _ = p.child.kill().await;
+            }
+        }
+    }
+}
+
+/// Runs the whole system until the simulator's summary, Ctrl-C or a child's failure.
+pub async fn run(
+    opts: UpOptions,
+    session: &zenoh::Session,
+    keys: &Keys,
+    shutdown: impl std::future::Future<Output = ()>,
+) -> anyhow::Result<Option<UpMetrics>> {
+    tokio::pin!(shutdown);
+    if opts.predictors.is_empty() {
+        bail!("--predictor needs at least one predictor");
+    }
+    let statuses = session
+        .declare_subscriber(keys.planner_status())
+        .await
+        .map_err(anyhow::Error::msg)?;
+    let truths = session
+        .declare_subscriber(keys.sim_truth())
+        .await
+        .map_err(anyhow::Error::msg)?;
+    let summaries = session
+        .declare_subscriber(keys.sim_summary())
+        .await
+        .map_err(anyhow::Error::msg)?;
+    let scores = session
+        .declare_subscriber(keys.forecast_score_all())
+        .await
+        .map_err(anyhow::Error::msg)?;
+
+    let clock = opts.clock.as_str().to_string();
+    let mut procs = Vec::new();
+    let predictor_steps = (opts.horizon + 2).to_string();
+    for p in &opts.predictors {
+        let mut args = vec![
+            "predictor".to_string(),
+            "--model".into(),
+            p.spec.to_string(),
+            "--id".into(),
+            p.id.clone(),
+            "--steps".into(),
+            predictor_steps.clone(),
+            "--clock".into(),
+            clock.clone(),
+        ];
+        args.extend(
+            opts.scenario_flags
+                .iter()
+                .filter(|f| !f.is_empty())
+                .cloned(),
+        );
+        procs.push(spawn(&opts, &format!("predictor {}", p.id), args).await?);
+    }
+    let mut args = vec![
+        "planner".to_string(),
+        "--horizon".into(),
+        opts.horizon.to_string(),
+        "--predictor".into(),
+        opts.predictors[0].id.clone(),
+        "--clock".into(),
+        clock.clone(),
+    ];
+    args.extend(opts.scenario_flags.iter().cloned());
+    procs.push(spawn(&opts, "planner", args).await?);
+    let mut args = vec!["vehicle-sim".to_string(), "--clock".into(), clock.clone()];
+    args.extend(opts.scenario_flags.iter().cloned());
+    procs.push(spawn(&opts, "vehicle-sim", args).await?);
+
+    let bar = if opts.live {
+        let b = ProgressBar::new(opts.steps);
+        if let Ok(style) = ProgressStyle::with_template("{bar:25.cyan/blue} {pos}/{len} {msg}") {
+            b.set_style(style.progress_chars("=> "));
+        }
+        b
+    } else {
+        ProgressBar::hidden()
+    };
+    let mut solve_us: Vec<f64> = Vec::new();
+    let mut step_us: Vec<f64> = Vec::new();
+    let mut last_status: Option<PlannerStatus> = None;
+    let mut last_truth: Option<SimTruth> = None;
+    let mut score_line: BTreeMap<String, f64> = BTreeMap::new();
+    let mut summary: Option<SimSummary> = None;
+    let mut redraw = tokio::time::interval(Duration::from_millis(250));
+    let mut failure: Option<String> = None;
+    loop {
+        tokio::select! {
+            _ = &mut shutdown => break,
+            s = statuses.recv_async() => if let Ok(s) = s {
+                if let Ok(st) = decode::<PlannerStatus>(&s.payload().to_bytes()) {
+                    solve_us.push(st.solve_time_us);
+                    step_us.push(st.step_time_us);
+                    last_status = Some(st);
+                }
+            },
+            s = truths.recv_async() => if let Ok(s) = s {
+                if let Ok(t) = decode::<SimTruth>(&s.payload().to_bytes()) {
+                    bar.set_position(t.header.k + 1);
+                    last_truth = Some(t);
+                }
+            },
+            s = scores.recv_async() => if let Ok(s) = s {
+                if let Ok(sc) = decode::<ForecastScore>(&s.payload().to_bytes()) {
+                    if let Some(first) = sc.rmse.first() {
+                        score_line.insert(sc.predictor_id.clone(), first.iter().sum::<f64>() / 6.0);
+                    }
+                }
+            },
+            s = summaries.recv_async() => if let Ok(s) = s {
+                if let Ok(sm) = decode::<SimSummary>(&s.payload().to_bytes()) {
+                    summary = Some(sm);
+                    break;
+                }
+            },
+            _ = redraw.tick() => {
+                for p in procs.iter_mut() {
+                    if let Ok(Some(status)) = p.child.try_wait() {
+                        failure = Some(format!("{} exited ({status}) before the run ended", p.name));
+                    }
+                }
+                if failure.is_some() {
+                    break;
+                }
+                let mut s = solve_us.clone();
+                let p99 = percentile(&mut s, 99.0);
+                let (pos, ang) = last_truth.as_ref().map_or((f64::NAN, f64::NAN), |t| (t.pos_error_mm, t.ang_error_deg));
+                let (src, fb) = last_status.as_ref().map_or(("-".to_string(), 0), |s| (s.used_source.clone(), s.fallback_ticks));
+                let scores: Vec<String> = score_line.iter().map(|(id, v)| format!("{id} {v:.4}")).collect();
+                bar.set_message(format!(
+                    "err {pos:.3} mm {ang:.4} deg | solve p99 {p99:.1} us | source {src} | fallbacks {fb} | rmse@1 {}",
+                    if scores.is_empty() { "-".into() } else { scores.join(", ") }
+                ));
+            }
+        }
+    }
+    bar.finish_and_clear();
+    stop_all(&mut procs, Duration::from_secs(3)).await;
+    if let Some(f) = failure {
+        bail!("{f}");
+    }
+    let Some(sm) = summary else {
+        return Ok(None);
+    };
+    let (fallback_ticks, safe_stops, planner_drops) = last_status.as_ref().map_or((0, 0, 0), |s| {
+        (s.fallback_ticks, s.safe_stops, s.dropped.total())
+    });
+    Ok(Some(UpMetrics {
+        horizon: opts.horizon,
+        predictor: opts.predictors[0].id.clone(),
+        pos_mean_mm: sm.pos_mean_mm,
+        pos_std_mm: sm.pos_std_mm,
+        ang_mean_deg: sm.ang_mean_deg,
+        ang_std_deg: sm.ang_std_deg,
+        steps: sm.steps,
+        solve_p50_us: percentile(&mut solve_us, 50.0),
+        solve_p99_us: percentile(&mut solve_us, 99.0),
+        step_p50_us: percentile(&mut step_us, 50.0),
+        step_p99_us: percentile(&mut step_us, 99.0),
+        limit_violations: sm.limit_violations,
+        missed_ticks: sm.missed_ticks,
+        fallback_ticks,
+        safe_stops,
+        dropped_messages: sm.dropped.total() + planner_drops,
+        latency_p50_us: sm.latency_p50_us,
+        latency_p99_us: sm.latency_p99_us,
+    }))
+}
+
+/// `auvms ps`: the live components of a robot, from their liveliness tokens.
+pub async fn ps(
+    session: &zenoh::Session,
+    keys: &Keys,
+    wait: Duration,
+) -> anyhow::Result<BTreeSet<(String, String)>> {
+    let replies = session
+        .liveliness()
+        .get(keys.alive_all())
+        .timeout(wait)
+        .await
+        .map_err(|e| anyhow::anyhow!("liveliness query: {e}"))?;
+    let mut out = BTreeSet::new();
+    while let Ok(reply) = replies.recv_async().await {
+        if let Ok(sample) = reply.result() {
+            if let Some((c, id)) = keys.parse_alive(sample.key_expr().as_str()) {
+                out.insert((c.to_string(), id.to_string()));
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// `auvms switch`: asks the planner to use another predictor.
+pub async fn switch(
+    session: &zenoh::Session,
+    keys: &Keys,
+    predictor_id: &str,
+    wait: Duration,
+) -> anyhow::Result<SwitchReply> {
+    protocol::validate_chunk("--predictor", predictor_id).map_err(anyhow::Error::msg)?;
+    let src = Source::new("switch")?;
+    let req = SwitchRequest {
+        header: src.header(0, epoch_ns()),
+        predictor_id: predictor_id.to_string(),
+    };
+    let replies = session
+        .get(keys.planner_switch())
+        .payload(encode(&req))
+        .timeout(wait)
+        .await
+        .map_err(|e| anyhow::anyhow!("query {}: {e}", keys.planner_switch()))?;
+    if let Ok(reply) = replies.recv_async().await {
+        match reply.result() {
+            Ok(sample) => {
+                return decode::<SwitchReply>(&sample.payload().to_bytes())
+                    .map_err(|e| anyhow::anyhow!("bad reply from the planner: {e}"));
+            }
+            Err(e) => bail!(
+                "the planner answered with an error: {}",
+                String::from_utf8_lossy(&e.payload().to_bytes())
+            ),
+        }
+    }
+    bail!(
+        "no planner answered on {} within {:?}: is a planner running for this robot (auvms ps)?",
+        keys.planner_switch(),
+        wait
+    )
+}
