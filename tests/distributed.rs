@@ -1,0 +1,550 @@
+//! The distributed runtime with real processes on loopback: lockstep equals the in-process
+//! sweep bit for bit, runtime swap, predictor and planner deaths, garbage on the command key,
+//! no orphans. One multi-process test at a time; a timeout around every wait.
+
+#![allow(clippy::expect_used, clippy::unwrap_used)]
+
+mod common;
+
+use std::process::{Child, Command, Stdio};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+use auvms::closed_loop::{self, RunSpec};
+use auvms::config::Scenario;
+use protocol::{decode, Keys, PlannerStatus, SimSummary, SimTruth};
+
+/// Serialises the multi-process tests of this file.
+static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .expect("bind")
+        .local_addr()
+        .expect("addr")
+        .port()
+}
+
+/// A child process killed when dropped.
+struct Proc(Child);
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn spawn(args: &[&str]) -> Proc {
+    Proc(
+        Command::new(env!("CARGO_BIN_EXE_auvms"))
+            .args(args)
+            .current_dir(common::workspace_root())
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("spawn auvms"),
+    )
+}
+
+/// A test's own Zenoh session, listening on a free loopback port that the components join.
+struct Bus {
+    rt: tokio::runtime::Runtime,
+    session: zenoh::Session,
+    endpoint: String,
+    robot: String,
+}
+
+impl Bus {
+    fn new(robot: &str) -> Self {
+        let rt = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(1)
+            .enable_all()
+            .build()
+            .expect("runtime");
+        let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+        let mut cfg = zenoh::Config::default();
+        cfg.insert_json5("scouting/multicast/enabled", "false")
+            .unwrap();
+        cfg.insert_json5("listen/endpoints", &format!("[\"{endpoint}\"]"))
+            .unwrap();
+        let session = rt
+            .block_on(async { zenoh::open(cfg).await })
+            .expect("session");
+        Self {
+            rt,
+            session,
+            endpoint,
+            robot: robot.to_string(),
+        }
+    }
+
+    fn keys(&self) -> Keys {
+        Keys::new(&self.robot).unwrap()
+    }
+
+    /// Starts a component joined to this bus.
+    fn component(&self, args: &[&str]) -> Proc {
+        let mut all: Vec<&str> = args.to_vec();
+        all.extend(["--robot", &self.robot, "--connect", &self.endpoint]);
+        spawn(&all)
+    }
+}
+
+/// Collects planner statuses and sim truths until the sim's summary (or the timeout).
+struct Run {
+    statuses: Vec<PlannerStatus>,
+    truths: Vec<SimTruth>,
+    summary: Option<SimSummary>,
+}
+
+fn collect(bus: &Bus, timeout: Duration, mut on_status: impl FnMut(&PlannerStatus)) -> Run {
+    let keys = bus.keys();
+    bus.rt.block_on(async {
+        let st = bus.session.declare_subscriber(keys.planner_status()).await.unwrap();
+        let tr = bus.session.declare_subscriber(keys.sim_truth()).await.unwrap();
+        let sm = bus.session.declare_subscriber(keys.sim_summary()).await.unwrap();
+        let mut run = Run { statuses: Vec::new(), truths: Vec::new(), summary: None };
+        let deadline = tokio::time::Instant::now() + timeout;
+        loop {
+            tokio::select! {
+                s = st.recv_async() => if let Ok(s) = s {
+                    let s: PlannerStatus = decode(&s.payload().to_bytes()).unwrap();
+                    on_status(&s);
+                    run.statuses.push(s);
+                },
+                s = tr.recv_async() => if let Ok(s) = s { run.truths.push(decode(&s.payload().to_bytes()).unwrap()); },
+                s = sm.recv_async() => if let Ok(s) = s { run.summary = Some(decode(&s.payload().to_bytes()).unwrap()); break; },
+                _ = tokio::time::sleep_until(deadline) => break,
+            }
+        }
+        run
+    })
+}
+
+fn sweep_metrics(spec: &str, horizon: usize, duration: f64) -> auvms::closed_loop::RunMetrics {
+    let mut scn = Scenario::reference();
+    scn.timing.duration_secs = duration;
+    let series = auvms::disturbance::load(&scn, None, scn.disturbance.seed).unwrap();
+    let window = series.window(0.0, duration).unwrap();
+    closed_loop::run(
+        &scn,
+        window,
+        RunSpec {
+            predictor: spec.parse().unwrap(),
+            horizon,
+        },
+        false,
+        |_| {},
+    )
+    .unwrap()
+    .metrics
+}
+
+#[test]
+fn lockstep_up_equals_sweep_bit_for_bit() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let port = free_port().to_string();
+    let listen = format!("tcp/127.0.0.1:{port}");
+    for (spec, horizon) in [("ar2", 3), ("last", 1), ("none", 5)] {
+        let json = dir.path().join(format!("{spec}.json"));
+        let out = Command::new(env!("CARGO_BIN_EXE_auvms"))
+            .args([
+                "up",
+                "--clock",
+                "lockstep",
+                "--quiet",
+                "--duration",
+                "30",
+                "--horizon",
+                &horizon.to_string(),
+                "--predictor",
+                spec,
+                "--listen",
+                &listen,
+                "--robot",
+                &format!("eq{spec}"),
+                "--json",
+                json.to_str().unwrap(),
+            ])
+            .current_dir(common::workspace_root())
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let up: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        let sw = sweep_metrics(spec, horizon, 30.0);
+        for (field, value) in [
+            ("pos_mean_mm", sw.pos_mean_mm),
+            ("pos_std_mm", sw.pos_std_mm),
+            ("ang_mean_deg", sw.ang_mean_deg),
+            ("ang_std_deg", sw.ang_std_deg),
+        ] {
+            let got = up[field].as_f64().unwrap();
+            assert_eq!(
+                got.to_bits(),
+                value.to_bits(),
+                "{spec} N={horizon} {field}: up {got} vs sweep {value}"
+            );
+        }
+        assert_eq!(up["steps"], sw.steps);
+        for field in [
+            "missed_ticks",
+            "fallback_ticks",
+            "safe_stops",
+            "dropped_messages",
+            "limit_violations",
+        ] {
+            assert_eq!(up[field], 0, "{spec}: {field}");
+        }
+        for field in [
+            "solve_p50_us",
+            "solve_p99_us",
+            "step_p50_us",
+            "step_p99_us",
+            "latency_p50_us",
+            "latency_p99_us",
+        ] {
+            assert!(up[field].as_f64().unwrap() > 0.0, "{field}");
+        }
+    }
+}
+
+#[test]
+fn a_swap_mid_run_takes_effect_on_the_next_tick_with_no_tick_missed() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let bus = Bus::new("swap");
+    let _p1 = bus.component(&["predictor", "--model", "ar2", "--clock", "lockstep"]);
+    let _p2 = bus.component(&[
+        "predictor",
+        "--model",
+        "last",
+        "--id",
+        "backup-last",
+        "--clock",
+        "lockstep",
+    ]);
+    let _planner = bus.component(&["planner", "--predictor", "ar2", "--clock", "lockstep"]);
+    let _sim = bus.component(&["vehicle-sim", "--clock", "lockstep", "--duration", "120"]);
+    let keys = bus.keys();
+    let mut switched_at: Option<u64> = None;
+    let session = bus.session.clone();
+    let run = collect(&bus, Duration::from_secs(120), |s| {
+        if switched_at.is_none() && s.header.k == 600 {
+            // Ask from another thread: the collector keeps draining meanwhile.
+            let (session, keys) = (session.clone(), keys.clone());
+            std::thread::spawn(move || {
+                let rt = tokio::runtime::Builder::new_current_thread()
+                    .enable_all()
+                    .build()
+                    .unwrap();
+                let _ = rt.block_on(async {
+                    auvms::node::up::switch(&session, &keys, "backup-last", Duration::from_secs(10))
+                        .await
+                });
+            });
+            switched_at = Some(s.header.k);
+        }
+    });
+    let summary = run.summary.expect("the run finished");
+    assert_eq!(summary.missed_ticks, 0);
+    assert_eq!(run.statuses.len(), 2400, "every tick planned once");
+    for (i, s) in run.statuses.iter().enumerate() {
+        assert_eq!(s.header.k, i as u64, "no tick missed or repeated");
+        assert!(!s.fallback, "tick {i} fell back");
+    }
+    let first_new = run
+        .statuses
+        .iter()
+        .position(|s| s.used_source == "backup-last")
+        .expect("the swap happened");
+    assert!(first_new > 600, "swapped after it was asked: {first_new}");
+    assert!(run.statuses[..first_new]
+        .iter()
+        .all(|s| s.used_source == "ar2"));
+    assert!(run.statuses[first_new..]
+        .iter()
+        .all(|s| s.used_source == "backup-last" && s.selected_source == "backup-last"));
+    // An unknown predictor is refused with a clear error.
+    let err = bus.rt.block_on(auvms::node::up::switch(
+        &bus.session,
+        &bus.keys(),
+        "nosuch",
+        Duration::from_secs(5),
+    ));
+    let reply = err.expect("a planner answered");
+    assert!(
+        !reply.ok && reply.message.contains("no live predictor 'nosuch'"),
+        "{}",
+        reply.message
+    );
+}
+
+#[test]
+fn a_killed_predictor_falls_back_at_once_and_is_taken_back_when_it_returns() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let bus = Bus::new("health");
+    let mut predictor =
+        Some(bus.component(&["predictor", "--model", "ar2", "--clock", "lockstep"]));
+    let _planner = bus.component(&["planner", "--predictor", "ar2", "--clock", "lockstep"]);
+    let _sim = bus.component(&["vehicle-sim", "--clock", "lockstep", "--duration", "150"]);
+    let mut killed_at = None;
+    let mut restarted: Option<Proc> = None;
+    let run = collect(&bus, Duration::from_secs(150), |s| {
+        if killed_at.is_none() && s.header.k == 500 {
+            if let Some(mut p) = predictor.take() {
+                // kill -9
+                p.0.kill().unwrap();
+                p.0.wait().unwrap();
+            }
+            killed_at = Some(s.header.k);
+        }
+        if restarted.is_none() && killed_at.is_some() && s.header.k >= 1500 {
+            restarted =
+                Some(bus.component(&["predictor", "--model", "ar2", "--clock", "lockstep"]));
+        }
+    });
+    let summary = run.summary.expect("the run finished");
+    assert_eq!(run.statuses.len(), 3000, "every step still solved");
+    assert_eq!(summary.missed_ticks, 0, "no tick without a command");
+    assert_eq!(summary.stopped_ticks, 0);
+    let fb: Vec<u64> = run
+        .statuses
+        .iter()
+        .filter(|s| s.fallback)
+        .map(|s| s.header.k)
+        .collect();
+    assert!(!fb.is_empty(), "the fallback was used after the kill");
+    assert!(fb[0] > 500, "no fallback before the kill: {}", fb[0]);
+    assert!(run
+        .statuses
+        .iter()
+        .filter(|s| s.fallback)
+        .all(|s| s.used_source == "fallback-last" && s.plan_source == "active-set"));
+    let back = run.statuses.iter().rposition(|s| s.fallback).unwrap() + 1;
+    assert!(back < 3000, "the restarted predictor was taken back");
+    assert!(run.statuses[back..].iter().all(|s| s.used_source == "ar2"));
+    assert!(run.statuses[back].header.k > 1500);
+}
+
+#[test]
+fn a_killed_planner_stops_the_arm() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let bus = Bus::new("stop");
+    let _predictor = bus.component(&["predictor", "--model", "ar2", "--clock", "lockstep"]);
+    let mut planner =
+        Some(bus.component(&["planner", "--predictor", "ar2", "--clock", "lockstep"]));
+    let _sim = bus.component(&["vehicle-sim", "--clock", "lockstep", "--duration", "60"]);
+    let run = collect(&bus, Duration::from_secs(120), |s| {
+        if s.header.k == 400 {
+            if let Some(mut p) = planner.take() {
+                p.0.kill().unwrap();
+                p.0.wait().unwrap();
+            }
+        }
+    });
+    let summary = run.summary.expect("the simulator finished on its own");
+    assert_eq!(summary.ticks, 1200);
+    assert!(summary.stopped_ticks > 700, "{summary:?}");
+    let stopped: Vec<&SimTruth> = run.truths.iter().filter(|t| t.arm_stopped).collect();
+    assert!(!stopped.is_empty());
+    assert!(stopped[0].header.k > 400);
+    assert!(
+        run.truths.last().unwrap().arm_stopped,
+        "still stopped at the end"
+    );
+}
+
+#[test]
+fn garbage_on_the_command_key_is_counted_and_the_loop_goes_on() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let bus = Bus::new("garbage");
+    let _predictor = bus.component(&["predictor", "--model", "ar2", "--clock", "lockstep"]);
+    let _planner = bus.component(&["planner", "--predictor", "ar2", "--clock", "lockstep"]);
+    let _sim = bus.component(&["vehicle-sim", "--clock", "lockstep", "--duration", "30"]);
+    // A flood of garbage from another thread while the loop runs.
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let (session, keys, flag) = (bus.session.clone(), bus.keys(), stop.clone());
+    let flooder = std::thread::spawn(move || {
+        let rt = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+            .unwrap();
+        rt.block_on(async move {
+            let flood = auvms::node::control_publisher(&session, keys.arm_command()).await.unwrap();
+            let mut sent = 0u64;
+            let mut k = 0u64;
+            while !flag.load(std::sync::atomic::Ordering::Relaxed) {
+                let header = format!("\"header\":{{\"schema\":1,\"k\":{k},\"stamp_ns\":0,\"source\":\"evil\",\"incarnation\":1,\"seq\":{k}}}");
+                let payloads: Vec<Vec<u8>> = vec![
+                    b"not json at all".to_vec(),
+                    b"{\"header\":{}}".to_vec(),
+                    format!("{{{header},\"qdot_rad_s\":[1e999,0,0,0,0,0]}}").into_bytes(),
+                    format!("{{\"header\":{{\"schema\":99,\"k\":{k},\"stamp_ns\":0,\"source\":\"evil\",\"incarnation\":1,\"seq\":{k}}},\"qdot_rad_s\":[0,0,0,0,0,0]}}").into_bytes(),
+                    vec![0xff, 0xfe, 0x00],
+                ];
+                for p in payloads {
+                    flood.put(p).await.unwrap();
+                    sent += 1;
+                }
+                k += 1;
+                tokio::time::sleep(Duration::from_millis(2)).await;
+            }
+            sent
+        })
+    });
+    let run = collect(&bus, Duration::from_secs(60), |_| {});
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    let sent = flooder.join().unwrap();
+    println!("{sent} garbage messages sent");
+    let summary = run.summary.expect("the loop went on to the end");
+    assert_eq!(summary.ticks, 600);
+    assert_eq!(run.statuses.len(), 600);
+    assert_eq!(summary.missed_ticks, 0);
+    assert!(
+        sent >= 250 && summary.dropped.total() >= 250,
+        "{sent} sent, {:?}",
+        summary.dropped
+    );
+    assert!(
+        summary.dropped.malformed > 0 && summary.dropped.schema_version > 0,
+        "{:?}",
+        summary.dropped
+    );
+    assert!(summary.pos_mean_mm.is_finite());
+    let clean = sweep_metrics("ar2", 3, 30.0);
+    assert_eq!(
+        summary.pos_mean_mm.to_bits(),
+        clean.pos_mean_mm.to_bits(),
+        "garbage changed nothing"
+    );
+}
+
+fn children_of(pid: u32) -> Vec<u32> {
+    let mut out = Vec::new();
+    if let Ok(entries) = std::fs::read_dir("/proc") {
+        for e in entries.flatten() {
+            let Ok(p) = e.file_name().to_string_lossy().parse::<u32>() else {
+                continue;
+            };
+            if let Ok(stat) = std::fs::read_to_string(format!("/proc/{p}/stat")) {
+                // ppid is the 4th field, after the ")" that closes the command name.
+                if let Some(rest) = stat.rsplit_once(')').map(|(_, r)| r) {
+                    let fields: Vec<&str> = rest.split_whitespace().collect();
+                    if fields.get(1).and_then(|f| f.parse::<u32>().ok()) == Some(pid) {
+                        out.push(p);
+                    }
+                }
+            }
+        }
+    }
+    out
+}
+
+fn alive(pid: u32) -> bool {
+    std::fs::read_to_string(format!("/proc/{pid}/stat"))
+        .map(|s| {
+            !s.rsplit_once(')')
+                .map(|(_, r)| r.trim_start().starts_with('Z'))
+                .unwrap_or(true)
+        })
+        .unwrap_or(false)
+}
+
+#[test]
+fn up_leaves_no_orphans_when_stopped_or_killed() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    for signal in [libc::SIGINT, libc::SIGKILL] {
+        let listen = format!("tcp/127.0.0.1:{}", free_port());
+        let mut up = spawn(&[
+            "up",
+            "--quiet",
+            "--duration",
+            "600",
+            "--listen",
+            &listen,
+            "--robot",
+            "orphans",
+        ]);
+        let pid = up.0.id();
+        let deadline = Instant::now() + Duration::from_secs(20);
+        let mut kids = Vec::new();
+        while Instant::now() < deadline {
+            kids = children_of(pid);
+            if kids.len() >= 3 {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        assert_eq!(kids.len(), 3, "predictor, planner and vehicle-sim started");
+        std::thread::sleep(Duration::from_millis(500));
+        // SAFETY: kill(2) on our own child.
+        unsafe {
+            libc::kill(pid as i32, signal);
+        }
+        let _ = up.0.wait();
+        let deadline = Instant::now() + Duration::from_secs(10);
+        while Instant::now() < deadline && kids.iter().any(|k| alive(*k)) {
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        let left: Vec<u32> = kids.iter().copied().filter(|k| alive(*k)).collect();
+        assert!(
+            left.is_empty(),
+            "signal {signal}: children {left:?} outlived up"
+        );
+    }
+}
+
+#[test]
+fn a_port_in_use_is_a_clear_error_naming_both_flags() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let taken = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let port = taken.local_addr().unwrap().port();
+    let out = common::auvms(&[
+        "up",
+        "--quiet",
+        "--duration",
+        "5",
+        "--listen",
+        &format!("tcp/127.0.0.1:{port}"),
+    ]);
+    let err = common::stderr(&out);
+    assert!(!out.status.success());
+    assert!(
+        err.contains("--listen") && err.contains("--connect"),
+        "{err}"
+    );
+    assert!(!err.contains("panicked"), "{err}");
+}
+
+#[test]
+fn ps_lists_the_live_components() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let bus = Bus::new("pslist");
+    let _p = bus.component(&["predictor", "--model", "last", "--id", "topside-last"]);
+    let _planner = bus.component(&["planner", "--predictor", "topside-last"]);
+    let deadline = Instant::now() + Duration::from_secs(20);
+    loop {
+        let out = common::auvms(&[
+            "ps",
+            "--robot",
+            "pslist",
+            "--connect",
+            &bus.endpoint,
+            "--wait-ms",
+            "500",
+        ]);
+        let text = common::stdout(&out);
+        if text.contains("| predictor | topside-last |") && text.contains("| planner | planner |") {
+            break;
+        }
+        assert!(Instant::now() < deadline, "ps never listed both: {text}");
+        std::thread::sleep(Duration::from_millis(200));
+    }
+}
