@@ -109,6 +109,9 @@ struct SimArgs {
     /// Seconds to wait for a planner before the first step.
     #[arg(long, default_value_t = 30.0)]
     startup_timeout: f64,
+    /// Write the run's summary (the sim/summary message) as JSON to this file at the end.
+    #[arg(long, value_name = "FILE")]
+    summary_json: Option<PathBuf>,
     #[arg(long, hide = true)]
     parent_pid: Option<u32>,
 }
@@ -156,6 +159,10 @@ struct PlannerArgs {
     /// Seconds to wait for the selected predictor before starting on the fallback.
     #[arg(long, default_value_t = 10.0)]
     startup_timeout: f64,
+    /// Write what the planner did (steps, fallbacks, shifted forecasts, sources used) as JSON to
+    /// this file when it stops.
+    #[arg(long, value_name = "FILE")]
+    report_json: Option<PathBuf>,
     #[arg(long, hide = true)]
     parent_pid: Option<u32>,
 }
@@ -533,6 +540,10 @@ fn cmd_vehicle_sim(a: SimArgs) -> anyhow::Result<()> {
             pos_mean_mm = summary.pos_mean_mm,
             "vehicle-sim done"
         );
+        if let Some(path) = &a.summary_json {
+            std::fs::write(path, protocol::encode(&summary))
+                .with_context(|| format!("cannot write {}", path.display()))?;
+        }
         let _ = session.close().await;
         Ok(())
     })
@@ -597,6 +608,10 @@ fn cmd_planner(a: PlannerArgs) -> anyhow::Result<()> {
             fallbacks = r.fallback_ticks,
             "planner done"
         );
+        if let Some(path) = &a.report_json {
+            std::fs::write(path, serde_json::to_string_pretty(&r)? + "\n")
+                .with_context(|| format!("cannot write {}", path.display()))?;
+        }
         let _ = session.close().await;
         Ok(())
     })

@@ -548,3 +548,107 @@ fn ps_lists_the_live_components() {
         std::thread::sleep(Duration::from_millis(200));
     }
 }
+
+/// Whether python3 with the eclipse-zenoh package is here; under CI=true its absence fails.
+fn python_zenoh() -> bool {
+    let ok = Command::new("python3")
+        .args(["-c", "import zenoh"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !ok {
+        assert!(
+            !std::env::var("CI").is_ok_and(|v| v == "true"),
+            "CI=true and python3 cannot import zenoh (.ci/run installs eclipse-zenoh)"
+        );
+        println!("SKIP: python3 cannot import zenoh (pip install eclipse-zenoh==1.10.2)");
+    }
+    ok
+}
+
+#[test]
+fn the_planner_swaps_to_a_python_predictor() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    if !python_zenoh() {
+        return;
+    }
+    let bus = Bus::new("python");
+    let _rust = bus.component(&["predictor", "--model", "ar2", "--clock", "lockstep"]);
+    let script = common::workspace_root().join("examples/python_predictor.py");
+    let _py = Proc(
+        Command::new("python3")
+            .arg(&script)
+            .args([
+                "--connect",
+                &bus.endpoint,
+                "--robot",
+                "python",
+                "--id",
+                "python-lin",
+            ])
+            .stdout(Stdio::null())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .expect("python3 runs"),
+    );
+    // Wait until the Python predictor is alive.
+    let keys = bus.keys();
+    let deadline = Instant::now() + Duration::from_secs(30);
+    loop {
+        let live = bus
+            .rt
+            .block_on(auvms::node::up::ps(
+                &bus.session,
+                &keys,
+                Duration::from_millis(300),
+            ))
+            .unwrap();
+        if live.contains(&("predictor".to_string(), "python-lin".to_string())) {
+            break;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "the python predictor never came up: {live:?}"
+        );
+    }
+    let _planner = bus.component(&["planner", "--predictor", "ar2", "--clock", "lockstep"]);
+    let _sim = bus.component(&["vehicle-sim", "--clock", "lockstep", "--duration", "60"]);
+    let session = bus.session.clone();
+    let mut asked = false;
+    let reply = std::sync::Arc::new(Mutex::new(None));
+    let run = collect(&bus, Duration::from_secs(120), |s| {
+        if !asked && s.header.k == 300 {
+            asked = true;
+            let (session, keys, reply) = (session.clone(), keys.clone(), reply.clone());
+            std::thread::spawn(move || {
+                let rt = tokio::runtime::Builder::new_current_thread()
+                    .enable_all()
+                    .build()
+                    .unwrap();
+                let r = rt.block_on(auvms::node::up::switch(
+                    &session,
+                    &keys,
+                    "python-lin",
+                    Duration::from_secs(10),
+                ));
+                *reply.lock().unwrap() = Some(r.map(|r| r.ok));
+            });
+        }
+    });
+    let summary = run.summary.expect("finished");
+    assert_eq!(summary.missed_ticks, 0);
+    assert_eq!(run.statuses.len(), 1200);
+    assert!(
+        matches!(*reply.lock().unwrap(), Some(Ok(true))),
+        "the switch was acknowledged"
+    );
+    let first = run
+        .statuses
+        .iter()
+        .position(|s| s.used_source == "python-lin")
+        .expect("the planner used the python forecasts");
+    assert!(run.statuses[first..]
+        .iter()
+        .all(|s| s.used_source == "python-lin" && !s.fallback));
+    assert!(run.statuses[..first].iter().all(|s| s.used_source == "ar2"));
+    assert_eq!(summary.dropped.total(), 0);
+}

@@ -57,7 +57,7 @@ pub struct PlannerOptions {
 }
 
 /// What the planner did over its run.
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
 pub struct PlannerReport {
     /// Steps planned.
     pub steps: u64,
@@ -67,6 +67,10 @@ pub struct PlannerReport {
     pub safe_stops: u64,
     /// Messages dropped.
     pub dropped: u64,
+    /// Steps planned on a forecast shifted because it arrived late.
+    pub shifted_ticks: u64,
+    /// Steps per forecast source used.
+    pub used_sources: std::collections::BTreeMap<String, u64>,
 }
 
 fn transform(position: &[f64; 3], rotation: &[[f64; 3]; 3]) -> Transform {
@@ -198,6 +202,10 @@ impl Planner {
         let step_time_us = started.elapsed().as_secs_f64() * 1e6;
         let fallback = used == FALLBACK_SOURCE;
         self.report.steps += 1;
+        *self.report.used_sources.entry(used.clone()).or_insert(0) += 1;
+        if shift > 0 {
+            self.report.shifted_ticks += 1;
+        }
         if fallback {
             self.report.fallback_ticks += 1;
         }
