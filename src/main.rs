@@ -109,6 +109,10 @@ struct SimArgs {
     /// Seconds to wait for a planner before the first step.
     #[arg(long, default_value_t = 30.0)]
     startup_timeout: f64,
+    /// Lockstep: poll for the command this many microseconds before parking the task (lower
+    /// latency and more ticks per second for more CPU); 0 parks at once. Realtime never polls.
+    #[arg(long, default_value_t = 1000)]
+    spin_us: u64,
     /// Write the run's summary (the sim/summary message) as JSON to this file at the end.
     #[arg(long, value_name = "FILE")]
     summary_json: Option<PathBuf>,
@@ -529,6 +533,7 @@ fn cmd_vehicle_sim(a: SimArgs) -> anyhow::Result<()> {
         resend: std::time::Duration::from_millis(200),
         lockstep_timeout: std::time::Duration::from_secs(10),
         startup_timeout: std::time::Duration::from_secs_f64(a.startup_timeout.max(0.0)),
+        spin: std::time::Duration::from_micros(a.spin_us),
     };
     let cfg = a.net.zenoh_config()?;
     block_on(async move {
@@ -685,12 +690,13 @@ fn cmd_up(a: UpArgs) -> anyhow::Result<()> {
             m.steps,
             started.elapsed().as_secs_f64()
         );
-        println!("| predictor | pos mean mm | pos std mm | ang mean deg | ang std deg | solve p50/p99 us | latency p50/p99 us | missed | fallbacks | safe stops | dropped | limit violations |");
-        println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
+        println!("| predictor | pos mean mm | pos std mm | ang mean deg | ang std deg | solve p50/p99 us | latency p50/p99/max us | ticks/s | missed | fallbacks | safe stops | dropped | limit violations |");
+        println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|");
         println!(
-            "| {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.1} / {:.1} | {:.0} / {:.0} | {} | {} | {} | {} | {} |",
+            "| {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.1} / {:.1} | {:.0} / {:.0} / {:.0} | {:.0} | {} | {} | {} | {} | {} |",
             m.predictor, m.pos_mean_mm, m.pos_std_mm, m.ang_mean_deg, m.ang_std_deg, m.solve_p50_us, m.solve_p99_us,
-            m.latency_p50_us, m.latency_p99_us, m.missed_ticks, m.fallback_ticks, m.safe_stops, m.dropped_messages, m.limit_violations
+            m.latency_p50_us, m.latency_p99_us, m.latency_max_us, m.ticks_per_sec, m.missed_ticks, m.fallback_ticks,
+            m.safe_stops, m.dropped_messages, m.limit_violations
         );
         if let Some(path) = &a.json {
             std::fs::write(path, serde_json::to_string_pretty(&m)? + "\n")

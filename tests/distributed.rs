@@ -54,6 +54,9 @@ struct Bus {
     session: zenoh::Session,
     endpoint: String,
     robot: String,
+    /// Declared before any component starts, so that no early message is missed.
+    subs:
+        [zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>; 3],
 }
 
 impl Bus {
@@ -72,11 +75,25 @@ impl Bus {
         let session = rt
             .block_on(async { zenoh::open(cfg).await })
             .expect("session");
+        let keys = Keys::new(robot).unwrap();
+        let subs = rt.block_on(async {
+            let sub = |k: String| {
+                session
+                    .declare_subscriber(k)
+                    .with(zenoh::handlers::FifoChannel::new(100_000))
+            };
+            [
+                sub(keys.planner_status()).await.unwrap(),
+                sub(keys.sim_truth()).await.unwrap(),
+                sub(keys.sim_summary()).await.unwrap(),
+            ]
+        });
         Self {
             rt,
             session,
             endpoint,
             robot: robot.to_string(),
+            subs,
         }
     }
 
@@ -100,11 +117,8 @@ struct Run {
 }
 
 fn collect(bus: &Bus, timeout: Duration, mut on_status: impl FnMut(&PlannerStatus)) -> Run {
-    let keys = bus.keys();
     bus.rt.block_on(async {
-        let st = bus.session.declare_subscriber(keys.planner_status()).await.unwrap();
-        let tr = bus.session.declare_subscriber(keys.sim_truth()).await.unwrap();
-        let sm = bus.session.declare_subscriber(keys.sim_summary()).await.unwrap();
+        let [st, tr, sm] = &bus.subs;
         let mut run = Run { statuses: Vec::new(), truths: Vec::new(), summary: None };
         let deadline = tokio::time::Instant::now() + timeout;
         loop {
@@ -115,7 +129,24 @@ fn collect(bus: &Bus, timeout: Duration, mut on_status: impl FnMut(&PlannerStatu
                     run.statuses.push(s);
                 },
                 s = tr.recv_async() => if let Ok(s) = s { run.truths.push(decode(&s.payload().to_bytes()).unwrap()); },
-                s = sm.recv_async() => if let Ok(s) = s { run.summary = Some(decode(&s.payload().to_bytes()).unwrap()); break; },
+                s = sm.recv_async() => if let Ok(s) = s {
+                    let summary: SimSummary = decode(&s.payload().to_bytes()).unwrap();
+                    // The planner's last statuses may still be on their way from another process.
+                    let last = summary.ticks.saturating_sub(1);
+                    let grace = tokio::time::Instant::now() + Duration::from_secs(2);
+                    while run.statuses.last().is_none_or(|x| x.header.k < last) {
+                        tokio::select! {
+                            s = st.recv_async() => if let Ok(s) = s {
+                                let s: PlannerStatus = decode(&s.payload().to_bytes()).unwrap();
+                                on_status(&s);
+                                run.statuses.push(s);
+                            },
+                            _ = tokio::time::sleep_until(grace) => break,
+                        }
+                    }
+                    run.summary = Some(summary);
+                    break;
+                },
                 _ = tokio::time::sleep_until(deadline) => break,
             }
         }
@@ -311,7 +342,13 @@ fn a_killed_predictor_falls_back_at_once_and_is_taken_back_when_it_returns() {
         }
     });
     let summary = run.summary.expect("the run finished");
-    assert_eq!(run.statuses.len(), 3000, "every step still solved");
+    let ks: std::collections::BTreeSet<u64> = run.statuses.iter().map(|s| s.header.k).collect();
+    let missing: Vec<u64> = (0..3000).filter(|k| !ks.contains(k)).collect();
+    assert_eq!(
+        run.statuses.len(),
+        3000,
+        "every step still solved; missing {missing:?}, {summary:?}"
+    );
     assert_eq!(summary.missed_ticks, 0, "no tick without a command");
     assert_eq!(summary.stopped_ticks, 0);
     let fb: Vec<u64> = run

@@ -10,6 +10,7 @@
 //! happened (`forecast-score/<id>`).
 
 use std::collections::{HashMap, HashSet};
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use kinematics::Transform;
@@ -21,6 +22,7 @@ use protocol::{
     VehicleState,
 };
 use zenoh::sample::SampleKind;
+use zenoh::Wait;
 
 use crate::closed_loop::Controller;
 use crate::config::Scenario;
@@ -246,7 +248,133 @@ impl Planner {
     }
 }
 
-/// Runs until `shutdown`.
+/// The planner's publishers, shared with the subscriber callbacks.
+struct Outputs {
+    src: Source,
+    cmd: zenoh::pubsub::Publisher<'static>,
+    status: zenoh::pubsub::Publisher<'static>,
+    source: zenoh::pubsub::Publisher<'static>,
+}
+
+fn publish<M: protocol::Message>(publisher: &zenoh::pubsub::Publisher<'_>, msg: &M) {
+    if let Err(e) = publisher.put(encode(msg)).wait() {
+        tracing::warn!(key = %publisher.key_expr(), "publish failed: {e}");
+    }
+}
+
+impl Planner {
+    /// Plans if it can and publishes the command, the status and a changed source.
+    fn plan_and_publish(&mut self, out: &Outputs) {
+        if let Some((cmd, status)) = self.try_plan(&out.src) {
+            publish(&out.cmd, &cmd);
+            if self.source_changed {
+                self.source_changed = false;
+                publish(
+                    &out.source,
+                    &ForecastSource {
+                        header: out.src.header(cmd.header.k, cmd.header.stamp_ns),
+                        predictor_id: self.selected.clone(),
+                    },
+                );
+            }
+            publish(&out.status, &status);
+        }
+    }
+
+    fn on_state(&mut self, key: &str, bytes: &[u8], out: &Outputs) {
+        match decode::<VehicleState>(bytes) {
+            Err(e) => drop_message(&mut self.drops, e.kind(), key, &e),
+            Ok(st) if !self.seq[0].accept(&st.header) => drop_message(
+                &mut self.drops,
+                DropKind::StaleSequence,
+                key,
+                &"repeated or old sequence number",
+            ),
+            Ok(st) => {
+                let k = st.header.k;
+                match &self.last_command {
+                    // A resent state: the same command again, never solved twice.
+                    Some(c) if c.header.k == k => {
+                        let mut again = c.clone();
+                        again.header = out.src.header(k, c.header.stamp_ns);
+                        publish(&out.cmd, &again);
+                    }
+                    Some(c) if c.header.k > k => {}
+                    _ => {
+                        self.pending = Some((st, Instant::now()));
+                        self.plan_and_publish(out);
+                    }
+                }
+            }
+        }
+    }
+
+    fn on_sample(&mut self, key: &str, bytes: &[u8]) {
+        match decode::<Disturbance>(bytes) {
+            Err(e) => drop_message(&mut self.drops, e.kind(), key, &e),
+            Ok(d) if !self.seq[1].accept(&d.header) => drop_message(
+                &mut self.drops,
+                DropKind::StaleSequence,
+                key,
+                &"repeated or old sequence number",
+            ),
+            Ok(d) => {
+                if let (Some(step), Some(nu), Some(t)) = (d.sample_step, d.nu, d.sample_t_secs) {
+                    if self.fallback_last_step.is_none_or(|last| step > last) {
+                        self.fallback_last_step = Some(step);
+                        let _ = self.fallback.observe(t, &nu);
+                        self.scorer.add_actual(step, &nu);
+                    }
+                }
+            }
+        }
+    }
+
+    fn on_forecast(&mut self, id: &str, key: &str, bytes: &[u8], out: &Outputs) {
+        match decode::<Forecast>(bytes) {
+            Err(e) => drop_message(&mut self.drops, e.kind(), key, &e),
+            Ok(f) if !self.seq[2].accept(&f.header) => drop_message(
+                &mut self.drops,
+                DropKind::StaleSequence,
+                key,
+                &"repeated or old sequence number",
+            ),
+            Ok(f) => {
+                self.scorer.add_forecast(id, f.start_step, &f.steps);
+                let newer = self.latest.get(id).is_none_or(|old| {
+                    f.start_step >= old.start_step || f.header.incarnation != old.header.incarnation
+                });
+                if newer {
+                    self.latest.insert(id.to_string(), f);
+                }
+                if id == self.selected {
+                    self.plan_and_publish(out);
+                }
+            }
+        }
+    }
+
+    fn on_target(&mut self, key: &str, bytes: &[u8], out: &Outputs) {
+        match decode::<Target>(bytes) {
+            Err(e) => drop_message(&mut self.drops, e.kind(), key, &e),
+            Ok(t) => {
+                if self.controller.is_none() {
+                    let target = transform(&t.position_m, &t.rotation);
+                    match Controller::new(&self.opts.scenario, self.opts.horizon, target) {
+                        Ok(c) => self.controller = Some(c),
+                        Err(e) => tracing::error!("cannot build the controller: {e}"),
+                    }
+                    self.plan_and_publish(out);
+                }
+            }
+        }
+    }
+}
+
+/// Runs until `shutdown`. States, forecasts, samples and targets are handled in their
+/// subscribers' callbacks, on the thread that received them (no hand-off between threads on
+/// the control path); liveliness, switch queries, the realtime deadline and the scores in
+/// the async loop.
 pub async fn run(
     opts: PlannerOptions,
     session: &zenoh::Session,
@@ -256,39 +384,14 @@ pub async fn run(
     tokio::pin!(shutdown);
     protocol::validate_chunk("--predictor", &opts.predictor).map_err(anyhow::Error::msg)?;
     opts.scenario.mpc_config(opts.horizon).validate()?;
-    let src = Source::new(&opts.id)?;
-    let sub = |key: String| async move {
-        session
-            .declare_subscriber(key.clone())
-            .await
-            .map_err(|e| anyhow::anyhow!("subscribe {key}: {e}"))
-    };
-    let states = sub(keys.vehicle_state()).await?;
-    let samples = sub(keys.disturbance()).await?;
-    let forecasts = sub(keys.forecast_all()).await?;
-    let targets = sub(keys.target()).await?;
-    let alive = session
-        .liveliness()
-        .declare_subscriber(keys.alive("predictor", "*"))
-        .history(true)
-        .await
-        .map_err(|e| anyhow::anyhow!("liveliness subscriber: {e}"))?;
-    let switch = session
-        .declare_queryable(keys.planner_switch())
-        .await
-        .map_err(|e| anyhow::anyhow!("queryable {}: {e}", keys.planner_switch()))?;
-    let pub_cmd = control_publisher(session, keys.arm_command()).await?;
-    let pub_status = data_publisher(session, keys.planner_status()).await?;
-    let pub_source = data_publisher(session, keys.planner_forecast_source()).await?;
-    let mut score_pubs: HashMap<String, zenoh::pubsub::Publisher<'static>> = HashMap::new();
-    // The planner's own token is declared once its selected predictor is alive (or after
-    // `startup_timeout`): a simulator that waits for a planner then also has a forecast source,
-    // and a lockstep run starts the same way every time.
-    let mut token: Option<zenoh::liveliness::LivelinessToken> = None;
-    let startup_deadline = Instant::now() + opts.startup_timeout;
-    let token_key = keys.alive("planner", &opts.id);
-
-    let mut p = Planner {
+    let out = Arc::new(Outputs {
+        src: Source::new(&opts.id)?,
+        cmd: control_publisher(session, keys.arm_command()).await?,
+        status: data_publisher(session, keys.planner_status()).await?,
+        source: data_publisher(session, keys.planner_forecast_source()).await?,
+    });
+    let startup_timeout = opts.startup_timeout;
+    let planner = Arc::new(Mutex::new(Planner {
         selected: opts.predictor.clone(),
         controller: None,
         alive: HashSet::new(),
@@ -304,90 +407,63 @@ pub async fn run(
         forecast_buf: vec![0.0; opts.horizon * 6],
         source_changed: true,
         opts,
-    };
+    }));
+    macro_rules! callback_sub {
+        ($key:expr, |$p:ident, $k:ident, $bytes:ident, $out:ident| $body:expr) => {{
+            let (pl, o) = (planner.clone(), out.clone());
+            let key = $key;
+            session
+                .declare_subscriber(key.clone())
+                .callback(move |sample| {
+                    let $k = sample.key_expr().as_str();
+                    let $bytes = sample.payload().to_bytes();
+                    let $out: &Outputs = &o;
+                    if let Ok(mut guard) = pl.lock() {
+                        let $p: &mut Planner = &mut guard;
+                        $body;
+                    }
+                })
+                .await
+                .map_err(|e| anyhow::anyhow!("subscribe {key}: {e}"))?
+        }};
+    }
+    let _states = callback_sub!(keys.vehicle_state(), |p, k, b, o| p.on_state(k, &b, o));
+    let _samples = callback_sub!(keys.disturbance(), |p, k, b, _o| p.on_sample(k, &b));
+    let keys_for_ids = keys.clone();
+    let _forecasts = callback_sub!(keys.forecast_all(), |p, k, b, o| {
+        if let Some(id) = keys_for_ids.forecast_id(k) {
+            let id = id.to_string();
+            p.on_forecast(&id, k, &b, o);
+        }
+    });
+    let _targets = callback_sub!(keys.target(), |p, k, b, o| p.on_target(k, &b, o));
+    let alive = session
+        .liveliness()
+        .declare_subscriber(keys.alive("predictor", "*"))
+        .history(true)
+        .await
+        .map_err(|e| anyhow::anyhow!("liveliness subscriber: {e}"))?;
+    let switch = session
+        .declare_queryable(keys.planner_switch())
+        .await
+        .map_err(|e| anyhow::anyhow!("queryable {}: {e}", keys.planner_switch()))?;
+    let mut score_pubs: HashMap<String, zenoh::pubsub::Publisher<'static>> = HashMap::new();
+    // The planner's own token is declared once its selected predictor is alive (or after
+    // `startup_timeout`): a simulator that waits for a planner then also has a forecast source,
+    // and a lockstep run starts the same way every time.
+    let mut token: Option<zenoh::liveliness::LivelinessToken> = None;
+    let startup_deadline = Instant::now() + startup_timeout;
+    let token_key = keys.alive("planner", &opts_id(&planner));
     let mut last_scored = 0u64;
+    let mut tick = tokio::time::interval(Duration::from_millis(5));
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     loop {
-        let wake = match (&p.pending, p.opts.clock) {
-            (Some((_, at)), ClockKind::Realtime) => *at + p.opts.forecast_wait,
-            _ if token.is_none() => Instant::now() + Duration::from_millis(50),
-            _ => Instant::now() + Duration::from_secs(3600),
-        };
         tokio::select! {
             _ = &mut shutdown => break,
-            s = states.recv_async() => {
-                let Ok(s) = s else { break };
-                let key = s.key_expr().as_str().to_string();
-                match decode::<VehicleState>(&s.payload().to_bytes()) {
-                    Err(e) => drop_message(&mut p.drops, e.kind(), &key, &e),
-                    Ok(st) if !p.seq[0].accept(&st.header) => drop_message(&mut p.drops, DropKind::StaleSequence, &key, &"repeated or old sequence number"),
-                    Ok(st) => {
-                        let k = st.header.k;
-                        match &p.last_command {
-                            // A resent state: the same command again, never solved twice.
-                            Some(c) if c.header.k == k => {
-                                let mut again = c.clone();
-                                again.header = src.header(k, c.header.stamp_ns);
-                                put(&pub_cmd, &again).await;
-                            }
-                            Some(c) if c.header.k > k => {}
-                            _ => p.pending = Some((st, Instant::now())),
-                        }
-                    }
-                }
-            }
-            s = samples.recv_async() => {
-                let Ok(s) = s else { break };
-                let key = s.key_expr().as_str().to_string();
-                match decode::<Disturbance>(&s.payload().to_bytes()) {
-                    Err(e) => drop_message(&mut p.drops, e.kind(), &key, &e),
-                    Ok(d) if !p.seq[1].accept(&d.header) => drop_message(&mut p.drops, DropKind::StaleSequence, &key, &"repeated or old sequence number"),
-                    Ok(d) => {
-                        if let (Some(step), Some(nu), Some(t)) = (d.sample_step, d.nu, d.sample_t_secs) {
-                            if p.fallback_last_step.is_none_or(|last| step > last) {
-                                p.fallback_last_step = Some(step);
-                                let _ = p.fallback.observe(t, &nu);
-                                p.scorer.add_actual(step, &nu);
-                            }
-                        }
-                    }
-                }
-            }
-            s = forecasts.recv_async() => {
-                let Ok(s) = s else { break };
-                let key = s.key_expr().as_str().to_string();
-                let Some(id) = keys.forecast_id(&key).map(str::to_string) else { continue };
-                match decode::<Forecast>(&s.payload().to_bytes()) {
-                    Err(e) => drop_message(&mut p.drops, e.kind(), &key, &e),
-                    Ok(f) if !p.seq[2].accept(&f.header) => drop_message(&mut p.drops, DropKind::StaleSequence, &key, &"repeated or old sequence number"),
-                    Ok(f) => {
-                        p.scorer.add_forecast(&id, f.start_step, &f.steps);
-                        let newer = p.latest.get(&id).is_none_or(|old| f.start_step >= old.start_step || f.header.incarnation != old.header.incarnation);
-                        if newer {
-                            p.latest.insert(id, f);
-                        }
-                    }
-                }
-            }
-            s = targets.recv_async() => {
-                let Ok(s) = s else { break };
-                let key = s.key_expr().as_str().to_string();
-                match decode::<Target>(&s.payload().to_bytes()) {
-                    Err(e) => drop_message(&mut p.drops, e.kind(), &key, &e),
-                    Ok(t) => {
-                        if p.controller.is_none() {
-                            let target = transform(&t.position_m, &t.rotation);
-                            match Controller::new(&p.opts.scenario, p.opts.horizon, target) {
-                                Ok(c) => p.controller = Some(c),
-                                Err(e) => tracing::error!("cannot build the controller: {e}"),
-                            }
-                        }
-                    }
-                }
-            }
             s = alive.recv_async() => {
                 let Ok(s) = s else { break };
                 let key = s.key_expr().as_str().to_string();
-                if let Some((_, id)) = keys.parse_alive(&key) {
+                if let (Some((_, id)), Ok(mut p)) = (keys.parse_alive(&key), planner.lock()) {
                     match s.kind() {
                         SampleKind::Put => { p.alive.insert(id.to_string()); }
                         SampleKind::Delete => {
@@ -398,41 +474,60 @@ pub async fn run(
                             }
                         }
                     }
+                    p.plan_and_publish(&out);
                 }
             }
             q = switch.recv_async() => {
                 let Ok(q) = q else { break };
                 let req = q.payload().map(|b| b.to_bytes().to_vec()).unwrap_or_default();
-                let (ok, message) = match decode::<SwitchRequest>(&req) {
-                    Err(e) => (false, format!("bad request: {e}")),
-                    Ok(r) if p.alive.contains(&r.predictor_id) => {
-                        if r.predictor_id != p.selected {
-                            p.selected = r.predictor_id.clone();
-                            p.source_changed = true;
-                        }
-                        (true, format!("using {} from the next tick on", r.predictor_id))
+                let reply = match planner.lock() {
+                    Ok(mut p) => {
+                        let (ok, message) = match decode::<SwitchRequest>(&req) {
+                            Err(e) => (false, format!("bad request: {e}")),
+                            Ok(r) if p.alive.contains(&r.predictor_id) => {
+                                if r.predictor_id != p.selected {
+                                    p.selected = r.predictor_id.clone();
+                                    p.source_changed = true;
+                                }
+                                (true, format!("using {} from the next tick on", r.predictor_id))
+                            }
+                            Ok(r) => {
+                                let mut alive: Vec<&String> = p.alive.iter().collect();
+                                alive.sort();
+                                let list = if alive.is_empty() { "none".to_string() } else { alive.iter().map(|s| s.as_str()).collect::<Vec<_>>().join(", ") };
+                                (false, format!("no live predictor '{}' (alive: {list})", r.predictor_id))
+                            }
+                        };
+                        SwitchReply { header: out.src.header(0, epoch_ns()), ok, message, selected: p.selected.clone() }
                     }
-                    Ok(r) => {
-                        let mut alive: Vec<&String> = p.alive.iter().collect();
-                        alive.sort();
-                        (false, format!(
-                            "no live predictor '{}' (alive: {})",
-                            r.predictor_id,
-                            if alive.is_empty() { "none".to_string() } else { alive.iter().map(|s| s.as_str()).collect::<Vec<_>>().join(", ") }
-                        ))
-                    }
+                    Err(_) => break,
                 };
-                let reply = SwitchReply { header: src.header(0, epoch_ns()), ok, message, selected: p.selected.clone() };
                 if let Err(e) = q.reply(q.key_expr().clone(), encode(&reply)).await {
                     tracing::warn!("switch reply failed: {e}");
                 }
             }
-            _ = tokio::time::sleep_until(wake.into()) => {}
+            _ = tick.tick() => {}
         }
-        if token.is_none() && (p.alive.contains(&p.selected) || Instant::now() >= startup_deadline)
-        {
-            if !p.alive.contains(&p.selected) {
-                tracing::warn!(predictor = %p.selected, "selected predictor not alive: starting on the fallback");
+        let mut scores = Vec::new();
+        let ready = {
+            let Ok(mut p) = planner.lock() else { break };
+            // The realtime deadline of a pending state.
+            p.plan_and_publish(&out);
+            let k = p.report.steps;
+            if k >= last_scored + p.opts.score_every {
+                last_scored = k;
+                let ids: Vec<String> = p.scorer.ids().map(str::to_string).collect();
+                for id in ids {
+                    if let Some(score) = p.scorer.score(&id) {
+                        scores.push((id, score));
+                    }
+                }
+            }
+            p.alive.contains(&p.selected)
+        };
+        if token.is_none() && (ready || Instant::now() >= startup_deadline) {
+            if !ready {
+                tracing::warn!("selected predictor not alive: starting on the fallback");
             }
             token = Some(
                 session
@@ -442,49 +537,34 @@ pub async fn run(
                     .map_err(|e| anyhow::anyhow!("liveliness token: {e}"))?,
             );
         }
-        if let Some((cmd, status)) = p.try_plan(&src) {
-            put(&pub_cmd, &cmd).await;
-            if p.source_changed {
-                p.source_changed = false;
+        for (id, score) in scores {
+            if !score_pubs.contains_key(&id) {
+                score_pubs.insert(
+                    id.clone(),
+                    data_publisher(session, keys.forecast_score(&id)).await?,
+                );
+            }
+            if let Some(publisher) = score_pubs.get(&id) {
                 put(
-                    &pub_source,
-                    &ForecastSource {
-                        header: src.header(cmd.header.k, cmd.header.stamp_ns),
-                        predictor_id: p.selected.clone(),
+                    publisher,
+                    &ForecastScore {
+                        header: out.src.header(last_scored, epoch_ns()),
+                        predictor_id: id.clone(),
+                        samples: score.samples,
+                        rmse: score.rmse,
                     },
                 )
                 .await;
             }
-            put(&pub_status, &status).await;
-            let k = cmd.header.k;
-            if k >= last_scored + p.opts.score_every {
-                last_scored = k;
-                let ids: Vec<String> = p.scorer.ids().map(str::to_string).collect();
-                for id in ids {
-                    let Some(score) = p.scorer.score(&id) else {
-                        continue;
-                    };
-                    if !score_pubs.contains_key(&id) {
-                        score_pubs.insert(
-                            id.clone(),
-                            data_publisher(session, keys.forecast_score(&id)).await?,
-                        );
-                    }
-                    if let Some(publisher) = score_pubs.get(&id) {
-                        put(
-                            publisher,
-                            &ForecastScore {
-                                header: src.header(k, cmd.header.stamp_ns),
-                                predictor_id: id.clone(),
-                                samples: score.samples,
-                                rmse: score.rmse,
-                            },
-                        )
-                        .await;
-                    }
-                }
-            }
         }
     }
-    Ok(p.report)
+    let report = planner.lock().map(|p| p.report.clone()).unwrap_or_default();
+    Ok(report)
+}
+
+fn opts_id(planner: &Arc<Mutex<Planner>>) -> String {
+    planner
+        .lock()
+        .map(|p| p.opts.id.clone())
+        .unwrap_or_default()
 }

@@ -58,6 +58,10 @@ pub struct UpMetrics {
     pub latency_p50_us: f64,
     /// State publish to command arrival at the simulator, 99th percentile, us.
     pub latency_p99_us: f64,
+    /// State publish to command arrival at the simulator, maximum, us.
+    pub latency_max_us: f64,
+    /// Simulated ticks per second of wall time (the simulator's run, startup excluded).
+    pub ticks_per_sec: f64,
 }
 
 /// One predictor to start: its spec and id.
@@ -268,6 +272,22 @@ pub async fn run(
             },
             s = summaries.recv_async() => if let Ok(s) = s {
                 if let Ok(sm) = decode::<SimSummary>(&s.payload().to_bytes()) {
+                    // The planner's last statuses may still be on their way.
+                    let last = sm.ticks.saturating_sub(1);
+                    let grace = tokio::time::Instant::now() + Duration::from_secs(1);
+                    while last_status.as_ref().is_none_or(|x| x.header.k < last) {
+                        tokio::select! {
+                            s = statuses.recv_async() => match s.ok().and_then(|s| decode::<PlannerStatus>(&s.payload().to_bytes()).ok()) {
+                                Some(st) => {
+                                    solve_us.push(st.solve_time_us);
+                                    step_us.push(st.step_time_us);
+                                    last_status = Some(st);
+                                }
+                                None => break,
+                            },
+                            _ = tokio::time::sleep_until(grace) => break,
+                        }
+                    }
                     summary = Some(sm);
                     break;
                 }
@@ -323,6 +343,8 @@ pub async fn run(
         dropped_messages: sm.dropped.total() + planner_drops,
         latency_p50_us: sm.latency_p50_us,
         latency_p99_us: sm.latency_p99_us,
+        latency_max_us: sm.latency_max_us,
+        ticks_per_sec: sm.ticks as f64 / sm.wall_secs,
     }))
 }
 

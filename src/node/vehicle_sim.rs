@@ -46,6 +46,8 @@ pub struct SimOptions {
     pub lockstep_timeout: Duration,
     /// How long to wait for a planner before the first step.
     pub startup_timeout: Duration,
+    /// Lockstep: poll for the command this long before parking (0 = never poll).
+    pub spin: Duration,
 }
 
 fn rows(r: &nalgebra::Matrix3<f64>) -> [[f64; 3]; 3] {
@@ -213,6 +215,19 @@ pub async fn run(
             ClockKind::Lockstep => published + opts.lockstep_timeout,
         };
         let mut next_resend = published + opts.resend;
+        // Lockstep: the command usually comes back within a few hundred microseconds; poll for
+        // it briefly before parking the task, which costs a thread wake-up on this path.
+        let mut early: Option<zenoh::sample::Sample> = None;
+        if opts.clock == ClockKind::Lockstep {
+            let spin_until = published + opts.spin;
+            while Instant::now() < spin_until {
+                if let Ok(Some(s)) = commands.try_recv() {
+                    early = Some(s);
+                    break;
+                }
+                std::hint::spin_loop();
+            }
+        }
         loop {
             if opts.clock == ClockKind::Lockstep && planners.is_empty() {
                 break;
@@ -225,7 +240,7 @@ pub async fn run(
             tokio::select! {
                 biased;
                 _ = &mut shutdown => { interrupted = true; break; }
-                sample = commands.recv_async() => {
+                sample = async { match early.take() { Some(s) => Ok(s), None => commands.recv_async().await } } => {
                     let Ok(sample) = sample else { break };
                     let bytes = sample.payload().to_bytes();
                     match decode::<ArmCommand>(&bytes) {
