@@ -243,6 +243,7 @@ pub async fn run(
     let mut step_us: Vec<f64> = Vec::new();
     let mut last_status: Option<PlannerStatus> = None;
     let mut last_truth: Option<SimTruth> = None;
+    let mut missed = 0u64;
     let mut score_line: BTreeMap<String, f64> = BTreeMap::new();
     let mut summary: Option<SimSummary> = None;
     let mut redraw = tokio::time::interval(Duration::from_millis(250));
@@ -260,6 +261,9 @@ pub async fn run(
             s = truths.recv_async() => if let Ok(s) = s {
                 if let Ok(t) = decode::<SimTruth>(&s.payload().to_bytes()) {
                     bar.set_position(t.header.k + 1);
+                    if t.missed_tick {
+                        missed += 1;
+                    }
                     last_truth = Some(t);
                 }
             },
@@ -307,7 +311,7 @@ pub async fn run(
                 let (src, fb) = last_status.as_ref().map_or(("-".to_string(), 0), |s| (s.used_source.clone(), s.fallback_ticks));
                 let scores: Vec<String> = score_line.iter().map(|(id, v)| format!("{id} {v:.4}")).collect();
                 bar.set_message(format!(
-                    "err {pos:.3} mm {ang:.4} deg | solve p99 {p99:.1} us | source {src} | fallbacks {fb} | rmse@1 {}",
+                    "err {pos:.3} mm {ang:.4} deg | solve p99 {p99:.1} us | source {src} | missed {missed} | fallbacks {fb} | 1-step forecast RMSE {}",
                     if scores.is_empty() { "-".into() } else { scores.join(", ") }
                 ));
             }
