@@ -56,7 +56,7 @@ struct Bus {
     robot: String,
     /// Declared before any component starts, so that no early message is missed.
     subs:
-        [zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>; 3],
+        [zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>; 4],
 }
 
 impl Bus {
@@ -86,6 +86,7 @@ impl Bus {
                 sub(keys.planner_status()).await.unwrap(),
                 sub(keys.sim_truth()).await.unwrap(),
                 sub(keys.sim_summary()).await.unwrap(),
+                sub(keys.forecast_score_all()).await.unwrap(),
             ]
         });
         Self {
@@ -111,6 +112,7 @@ impl Bus {
 
 /// Collects planner statuses and sim truths until the sim's summary (or the timeout).
 struct Run {
+    scores: Vec<protocol::ForecastScore>,
     statuses: Vec<PlannerStatus>,
     truths: Vec<SimTruth>,
     summary: Option<SimSummary>,
@@ -118,8 +120,8 @@ struct Run {
 
 fn collect(bus: &Bus, timeout: Duration, mut on_status: impl FnMut(&PlannerStatus)) -> Run {
     bus.rt.block_on(async {
-        let [st, tr, sm] = &bus.subs;
-        let mut run = Run { statuses: Vec::new(), truths: Vec::new(), summary: None };
+        let [st, tr, sm, sc] = &bus.subs;
+        let mut run = Run { scores: Vec::new(), statuses: Vec::new(), truths: Vec::new(), summary: None };
         let deadline = tokio::time::Instant::now() + timeout;
         loop {
             tokio::select! {
@@ -129,6 +131,7 @@ fn collect(bus: &Bus, timeout: Duration, mut on_status: impl FnMut(&PlannerStatu
                     run.statuses.push(s);
                 },
                 s = tr.recv_async() => if let Ok(s) = s { run.truths.push(decode(&s.payload().to_bytes()).unwrap()); },
+                s = sc.recv_async() => if let Ok(s) = s { run.scores.push(decode(&s.payload().to_bytes()).unwrap()); },
                 s = sm.recv_async() => if let Ok(s) = s {
                     let summary: SimSummary = decode(&s.payload().to_bytes()).unwrap();
                     // The planner's last statuses may still be on their way from another process.
@@ -302,6 +305,41 @@ fn a_swap_mid_run_takes_effect_on_the_next_tick_with_no_tick_missed() {
     assert!(run.statuses[first_new..]
         .iter()
         .all(|s| s.used_source == "backup-last" && s.selected_source == "backup-last"));
+    // Shadow scores of both live streams, whichever is selected, one row per horizon step over
+    // a full window. One step ahead, AR(2) forecasts this sea better than the last value (the
+    // paper's point); further out the two come close, and the score shows it.
+    let last_score = |id: &str| {
+        run.scores
+            .iter()
+            .rev()
+            .find(|s| s.predictor_id == id)
+            .cloned()
+            .unwrap_or_else(|| panic!("no score for {id}"))
+    };
+    let (ar, lv) = (last_score("ar2"), last_score("backup-last"));
+    assert_eq!(ar.rmse.len(), 3, "one row per horizon step");
+    assert!(
+        ar.samples.iter().all(|n| *n == 200),
+        "a full window: {:?}",
+        ar.samples
+    );
+    let sum = |r: &[f64; 6]| r.iter().sum::<f64>();
+    for h in 0..3 {
+        println!(
+            "horizon step {}: RMSE summed over axes, AR(2) {:.4}, last {:.4}",
+            h + 1,
+            sum(&ar.rmse[h]),
+            sum(&lv.rmse[h])
+        );
+    }
+    assert!(
+        sum(&ar.rmse[0]) < sum(&lv.rmse[0]),
+        "one step ahead AR(2) beats last"
+    );
+    assert!(
+        sum(&ar.rmse[0]) < sum(&ar.rmse[2]),
+        "errors grow with the horizon"
+    );
     // An unknown predictor is refused with a clear error.
     let err = bus.rt.block_on(auvms::node::up::switch(
         &bus.session,
@@ -688,4 +726,63 @@ fn the_planner_swaps_to_a_python_predictor() {
         .all(|s| s.used_source == "python-lin" && !s.fallback));
     assert!(run.statuses[..first].iter().all(|s| s.used_source == "ar2"));
     assert_eq!(summary.dropped.total(), 0);
+}
+
+#[test]
+fn a_forecast_shorter_than_the_horizon_is_dropped_and_counted() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let bus = Bus::new("short");
+    let keys = bus.keys();
+    // A predictor of our own that answers every sample with a one-row forecast (N = 3).
+    let publisher = std::sync::Arc::new(
+        bus.rt
+            .block_on(auvms::node::control_publisher(
+                &bus.session,
+                keys.forecast("short"),
+            ))
+            .unwrap(),
+    );
+    let src = auvms::node::Source::new("short").unwrap();
+    let p = publisher.clone();
+    let _answer = bus.rt.block_on(async {
+        bus.session
+            .declare_subscriber(keys.disturbance())
+            .callback(move |sample| {
+                use zenoh::Wait;
+                let Ok(d) = decode::<protocol::Disturbance>(&sample.payload().to_bytes()) else {
+                    return;
+                };
+                let f = protocol::Forecast {
+                    header: src.header(d.header.k, d.header.stamp_ns),
+                    model: "short".into(),
+                    start_step: d.header.k,
+                    dt_secs: 0.05,
+                    steps: vec![[0.0; 6]],
+                };
+                let _ = p.put(protocol::encode(&f)).wait();
+            })
+            .await
+            .unwrap()
+    });
+    let _token = bus.rt.block_on(async {
+        bus.session
+            .liveliness()
+            .declare_token(keys.alive("predictor", "short"))
+            .await
+            .unwrap()
+    });
+    let _planner = bus.component(&["planner", "--predictor", "short", "--clock", "lockstep"]);
+    let _sim = bus.component(&["vehicle-sim", "--clock", "lockstep", "--duration", "10"]);
+    let run = collect(&bus, Duration::from_secs(60), |_| {});
+    let summary = run.summary.expect("finished");
+    assert_eq!(summary.missed_ticks, 0);
+    assert_eq!(run.statuses.len(), 200);
+    assert!(
+        run.statuses
+            .iter()
+            .all(|s| s.fallback && s.used_source == "fallback-last"),
+        "every step on the fallback"
+    );
+    let last = run.statuses.last().unwrap();
+    assert!(last.dropped.short_forecast >= 199, "{:?}", last.dropped);
 }
