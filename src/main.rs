@@ -55,6 +55,31 @@ enum Command {
     Switch(SwitchArgs),
     /// Print the JSON Schema of every message type (for clients in other languages).
     Schema,
+    /// Record every sample on the robot's keys into an MCAP file (Foxglove and the Python
+    /// mcap library read it).
+    Record(RecordArgs),
+}
+
+#[derive(Args, Debug)]
+struct RecordArgs {
+    #[command(flatten)]
+    scenario: ScenarioArgs,
+    #[command(flatten)]
+    net: node::CommonArgs,
+    /// Output file [default: recordings/<robot>-<UTC time>.mcap].
+    #[arg(long, value_name = "FILE.mcap")]
+    out: Option<PathBuf>,
+    /// Key expression to record [default: auvms/<robot>/**].
+    #[arg(long, value_name = "SELECTOR")]
+    keys: Option<String>,
+    /// Messages the writer may fall behind by before a message is dropped (and counted).
+    #[arg(long, default_value_t = 65_536)]
+    queue: usize,
+    /// Component id.
+    #[arg(long, default_value = "recorder")]
+    id: String,
+    #[arg(long, hide = true)]
+    parent_pid: Option<u32>,
 }
 
 #[derive(Args, Debug)]
@@ -89,6 +114,12 @@ struct UpArgs {
     /// Do not draw the live summary.
     #[arg(long)]
     quiet: bool,
+    /// Record the session into this MCAP file [default: recordings/<robot>-<UTC time>.mcap].
+    #[arg(long, value_name = "FILE.mcap")]
+    record: Option<PathBuf>,
+    /// Do not record the session.
+    #[arg(long, conflicts_with = "record")]
+    no_record: bool,
 }
 
 #[derive(Args, Debug)]
@@ -672,6 +703,11 @@ fn cmd_up(a: UpArgs) -> anyhow::Result<()> {
         child_connect,
         steps: scn.steps() as u64,
         live: !a.quiet,
+        record: (!a.no_record).then(|| {
+            a.record
+                .clone()
+                .unwrap_or_else(|| node::record::default_path(&a.robot))
+        }),
     };
     let listening = a.connect.is_empty();
     block_on(async move {
@@ -755,6 +791,59 @@ fn cmd_switch(a: SwitchArgs) -> anyhow::Result<()> {
     })
 }
 
+fn cmd_record(a: RecordArgs) -> anyhow::Result<()> {
+    if let Some(pid) = a.parent_pid {
+        node::die_with_parent(pid);
+    }
+    let (scn, _) = scenario(&a.scenario)?;
+    let keys = a.net.keys()?;
+    let out = a
+        .out
+        .clone()
+        .unwrap_or_else(|| node::record::default_path(&a.net.robot));
+    let mut metadata = std::collections::BTreeMap::new();
+    metadata.insert(
+        "auvms_version".to_string(),
+        env!("CARGO_PKG_VERSION").to_string(),
+    );
+    metadata.insert(
+        "git_commit".to_string(),
+        env!("AUVMS_GIT_COMMIT").to_string(),
+    );
+    metadata.insert("robot".to_string(), a.net.robot.clone());
+    metadata.insert(
+        "configuration".to_string(),
+        toml::to_string(&scn).unwrap_or_default(),
+    );
+    metadata.insert(
+        "scenario_flags".to_string(),
+        a.scenario.to_flags().join(" "),
+    );
+    let opts = node::record::RecordOptions {
+        out: out.clone(),
+        keys: a.keys.clone().unwrap_or_else(|| keys.all()),
+        queue: a.queue,
+        metadata,
+        id: a.id.clone(),
+    };
+    let cfg = a.net.zenoh_config()?;
+    block_on(async move {
+        let session = node::open_session(cfg, !a.net.listen.is_empty()).await?;
+        let r = node::record::run(opts, &session, &keys, node::shutdown_signal()).await?;
+        let _ = session.close().await;
+        eprintln!(
+            "recorded {} messages ({} raw, {} bytes, {} channels) into {}; {} dropped",
+            r.stats.messages,
+            r.stats.raw_messages,
+            r.stats.bytes,
+            r.stats.channels,
+            out.display(),
+            r.dropped
+        );
+        Ok(())
+    })
+}
+
 fn cmd_schema() -> anyhow::Result<()> {
     let all: serde_json::Map<String, serde_json::Value> = protocol::schemas()
         .into_iter()
@@ -792,6 +881,7 @@ fn main() -> ExitCode {
         Command::Ps(a) => cmd_ps(a),
         Command::Switch(a) => cmd_switch(a),
         Command::Schema => cmd_schema(),
+        Command::Record(a) => cmd_record(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -202,6 +202,7 @@ fn lockstep_up_equals_sweep_bit_for_bit() {
                 &format!("eq{spec}"),
                 "--json",
                 json.to_str().unwrap(),
+                "--no-record",
             ])
             .current_dir(common::workspace_root())
             .output()
@@ -537,6 +538,8 @@ fn up_leaves_no_orphans_when_stopped_or_killed() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     for signal in [libc::SIGINT, libc::SIGKILL] {
         let listen = format!("tcp/127.0.0.1:{}", free_port());
+        let dir = tempfile::tempdir().unwrap();
+        let rec = dir.path().join("orphans.mcap");
         let mut up = spawn(&[
             "up",
             "--quiet",
@@ -546,18 +549,24 @@ fn up_leaves_no_orphans_when_stopped_or_killed() {
             &listen,
             "--robot",
             "orphans",
+            "--record",
+            rec.to_str().unwrap(),
         ]);
         let pid = up.0.id();
         let deadline = Instant::now() + Duration::from_secs(20);
         let mut kids = Vec::new();
         while Instant::now() < deadline {
             kids = children_of(pid);
-            if kids.len() >= 3 {
+            if kids.len() >= 4 {
                 break;
             }
             std::thread::sleep(Duration::from_millis(50));
         }
-        assert_eq!(kids.len(), 3, "predictor, planner and vehicle-sim started");
+        assert_eq!(
+            kids.len(),
+            4,
+            "recorder, predictor, planner and vehicle-sim started"
+        );
         std::thread::sleep(Duration::from_millis(500));
         // SAFETY: kill(2) on our own child.
         unsafe {

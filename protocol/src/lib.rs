@@ -114,3 +114,79 @@ pub fn schemas() -> Vec<(&'static str, serde_json::Value)> {
         one::<SwitchReply>(),
     ]
 }
+
+/// The message type carried on a key of this protocol (`auvms/<robot>/...`), if any.
+pub fn type_of_key(key: &str) -> Option<&'static str> {
+    let mut parts = key.splitn(3, '/');
+    if parts.next() != Some("auvms") {
+        return None;
+    }
+    parts.next()?;
+    let rest = parts.next()?;
+    Some(match rest {
+        "vehicle/state" => VehicleState::NAME,
+        "disturbance" => Disturbance::NAME,
+        "arm/command" => ArmCommand::NAME,
+        "target" => Target::NAME,
+        "planner/status" => PlannerStatus::NAME,
+        "planner/forecast-source" => ForecastSource::NAME,
+        "sim/truth" => SimTruth::NAME,
+        "sim/summary" => SimSummary::NAME,
+        r if r.starts_with("forecast/") && !r[9..].contains('/') => Forecast::NAME,
+        r if r.starts_with("forecast-score/") && !r[15..].contains('/') => ForecastScore::NAME,
+        _ => return None,
+    })
+}
+
+/// Decodes and checks a payload as the named message type; returns its header.
+pub fn check_payload(type_name: &str, bytes: &[u8]) -> Result<Header, DecodeError> {
+    fn h<M: Message>(bytes: &[u8]) -> Result<Header, DecodeError> {
+        decode::<M>(bytes).map(|m| m.header().clone())
+    }
+    match type_name {
+        VehicleState::NAME => h::<VehicleState>(bytes),
+        Disturbance::NAME => h::<Disturbance>(bytes),
+        Forecast::NAME => h::<Forecast>(bytes),
+        ArmCommand::NAME => h::<ArmCommand>(bytes),
+        Target::NAME => h::<Target>(bytes),
+        PlannerStatus::NAME => h::<PlannerStatus>(bytes),
+        ForecastSource::NAME => h::<ForecastSource>(bytes),
+        ForecastScore::NAME => h::<ForecastScore>(bytes),
+        SimTruth::NAME => h::<SimTruth>(bytes),
+        SimSummary::NAME => h::<SimSummary>(bytes),
+        SwitchRequest::NAME => h::<SwitchRequest>(bytes),
+        SwitchReply::NAME => h::<SwitchReply>(bytes),
+        other => Err(DecodeError::Invalid(format!(
+            "unknown message type {other}"
+        ))),
+    }
+}
+
+/// The JSON Schema of the named message type.
+pub fn schema_of(type_name: &str) -> Option<serde_json::Value> {
+    schemas()
+        .into_iter()
+        .find(|(n, _)| *n == type_name)
+        .map(|(_, s)| s)
+}
+
+#[cfg(test)]
+mod key_type_tests {
+    use super::*;
+
+    #[test]
+    fn every_published_key_has_its_type() {
+        let k = Keys::new("spir").expect("valid");
+        assert_eq!(type_of_key(&k.vehicle_state()), Some("VehicleState"));
+        assert_eq!(type_of_key(&k.forecast("ar2")), Some("Forecast"));
+        assert_eq!(type_of_key(&k.forecast_score("ar2")), Some("ForecastScore"));
+        assert_eq!(type_of_key(&k.sim_summary()), Some("SimSummary"));
+        assert_eq!(type_of_key("auvms/spir/forecast/a/b"), None);
+        assert_eq!(type_of_key("other/spir/target"), None);
+        assert!(schema_of("Forecast").is_some());
+        assert!(matches!(
+            check_payload("ArmCommand", b"x"),
+            Err(DecodeError::Malformed(_))
+        ));
+    }
+}

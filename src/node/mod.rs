@@ -4,6 +4,7 @@
 
 pub mod planner;
 pub mod predictor;
+pub mod record;
 pub mod up;
 pub mod vehicle_sim;
 

@@ -110,6 +110,8 @@ pub struct UpOptions {
     pub steps: u64,
     /// Draw the live summary.
     pub live: bool,
+    /// Record the session into this file (the recorder starts first).
+    pub record: Option<PathBuf>,
 }
 
 /// A child process of `up`.
@@ -194,6 +196,28 @@ pub async fn run(
 
     let clock = opts.clock.as_str().to_string();
     let mut procs = Vec::new();
+    if let Some(out) = &opts.record {
+        let mut args = vec![
+            "record".to_string(),
+            "--out".into(),
+            out.display().to_string(),
+        ];
+        args.extend(opts.scenario_flags.iter().cloned());
+        procs.push(spawn(&opts, "recorder", args).await?);
+        // Everything the run publishes must be recorded: wait for the recorder's token.
+        let deadline = Instant::now() + Duration::from_secs(15);
+        loop {
+            let live = ps(session, keys, Duration::from_millis(200)).await?;
+            if live.iter().any(|(c, _)| c == "recorder") {
+                break;
+            }
+            if Instant::now() > deadline {
+                bail!(
+                    "the recorder did not start within 15 s (pass --no-record to run without it)"
+                );
+            }
+        }
+    }
     let predictor_steps = (opts.horizon + 2).to_string();
     for p in &opts.predictors {
         let mut args = vec![
@@ -318,7 +342,14 @@ pub async fn run(
         }
     }
     bar.finish_and_clear();
-    stop_all(&mut procs, Duration::from_secs(3)).await;
+    // Give the recorder the last messages, then stop everyone; it writes its summary on SIGTERM.
+    if opts.record.is_some() {
+        tokio::time::sleep(Duration::from_millis(300)).await;
+    }
+    stop_all(&mut procs, Duration::from_secs(10)).await;
+    if let Some(out) = &opts.record {
+        eprintln!("recorded the session into {}", out.display());
+    }
     if let Some(f) = failure {
         bail!("{f}");
     }

@@ -1,0 +1,201 @@
+//! The auvms recording core: samples received on auvms key expressions written to MCAP with
+//! their exact payload bytes. No network I/O: it writes to any `Write + Seek`.
+//!
+//! - One channel per key expression, message encoding `json`, with the JSON Schema of its
+//!   message type (schema encoding `jsonschema`), so that Foxglove can plot any field.
+//! - A payload that does not decode as its key's type (or a key outside the protocol) is kept
+//!   too, on a schemaless channel of its own for that key (metadata `auvms.raw = true`), so
+//!   that nothing received is lost and the typed channels stay valid.
+//! - Log time is the receive time; publish time is the header's stamp when the payload decodes.
+//! - zstd-compressed chunks, closed at least once every `chunk_interval_ns` of log time, so a
+//!   process killed with -9 loses at most that much.
+
+use std::collections::{BTreeMap, HashMap};
+use std::io::{Seek, Write};
+
+/// Errors of the recorder.
+#[derive(Debug, thiserror::Error)]
+pub enum RecorderError {
+    /// The MCAP writer failed (I/O or format).
+    #[error("writing MCAP: {0}")]
+    Mcap(#[from] mcap::McapError),
+}
+
+/// Options of a recording.
+#[derive(Debug, Clone)]
+pub struct RecorderOptions {
+    /// Written as the `auvms` metadata record (configuration, version, commit, ...).
+    pub metadata: BTreeMap<String, String>,
+    /// Close the open chunk once this much log time has passed since the last close, ns.
+    pub chunk_interval_ns: u64,
+}
+
+impl Default for RecorderOptions {
+    fn default() -> Self {
+        Self {
+            metadata: BTreeMap::new(),
+            chunk_interval_ns: 1_000_000_000,
+        }
+    }
+}
+
+/// What was recorded.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct RecordStats {
+    /// Messages written.
+    pub messages: u64,
+    /// Of those, on schemaless (raw) channels.
+    pub raw_messages: u64,
+    /// Payload bytes written.
+    pub bytes: u64,
+    /// Channels created.
+    pub channels: u64,
+    /// Chunks closed before the end.
+    pub chunks_closed: u64,
+}
+
+/// A recording in progress.
+pub struct Recorder<W: Write + Seek> {
+    writer: mcap::Writer<W>,
+    schemas: HashMap<&'static str, u16>,
+    typed: HashMap<String, (u16, &'static str)>,
+    raw: HashMap<String, u16>,
+    sequence: u32,
+    chunk_started_ns: Option<u64>,
+    chunk_interval_ns: u64,
+    stats: RecordStats,
+}
+
+impl<W: Write + Seek> std::fmt::Debug for Recorder<W> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Recorder")
+            .field("stats", &self.stats)
+            .finish_non_exhaustive()
+    }
+}
+
+impl<W: Write + Seek> Recorder<W> {
+    /// Starts a recording on `w`.
+    pub fn new(w: W, opts: RecorderOptions) -> Result<Self, RecorderError> {
+        let mut writer = mcap::WriteOptions::new()
+            .profile("auvms")
+            .library(format!("auvms {}", env!("CARGO_PKG_VERSION")))
+            .compression(Some(mcap::Compression::Zstd))
+            // Chunks are closed by time (below), not only by size.
+            .chunk_size(Some(4 * 1024 * 1024))
+            .create(w)?;
+        writer.write_metadata(&mcap::records::Metadata {
+            name: "auvms".into(),
+            metadata: opts.metadata,
+        })?;
+        Ok(Self {
+            writer,
+            schemas: HashMap::new(),
+            typed: HashMap::new(),
+            raw: HashMap::new(),
+            sequence: 0,
+            chunk_started_ns: None,
+            chunk_interval_ns: opts.chunk_interval_ns.max(1),
+            stats: RecordStats::default(),
+        })
+    }
+
+    fn typed_channel(&mut self, key: &str, type_name: &'static str) -> Result<u16, RecorderError> {
+        if let Some((id, _)) = self.typed.get(key) {
+            return Ok(*id);
+        }
+        let schema_id = match self.schemas.get(type_name) {
+            Some(id) => *id,
+            None => {
+                let schema = protocol::schema_of(type_name).unwrap_or(serde_json::Value::Null);
+                let bytes = serde_json::to_vec(&schema).unwrap_or_default();
+                let id = self.writer.add_schema(type_name, "jsonschema", &bytes)?;
+                self.schemas.insert(type_name, id);
+                id
+            }
+        };
+        let mut meta = BTreeMap::new();
+        meta.insert("auvms.type".to_string(), type_name.to_string());
+        let id = self.writer.add_channel(schema_id, key, "json", &meta)?;
+        self.typed.insert(key.to_string(), (id, type_name));
+        self.stats.channels += 1;
+        Ok(id)
+    }
+
+    fn raw_channel(&mut self, key: &str) -> Result<u16, RecorderError> {
+        if let Some(id) = self.raw.get(key) {
+            return Ok(*id);
+        }
+        let mut meta = BTreeMap::new();
+        meta.insert("auvms.raw".to_string(), "true".to_string());
+        let id = self.writer.add_channel(0, key, "", &meta)?;
+        self.raw.insert(key.to_string(), id);
+        self.stats.channels += 1;
+        Ok(id)
+    }
+
+    /// Records one sample received on `key` at `log_time_ns`.
+    pub fn record(
+        &mut self,
+        key: &str,
+        payload: &[u8],
+        log_time_ns: u64,
+    ) -> Result<(), RecorderError> {
+        let typed = protocol::type_of_key(key).and_then(|t| {
+            protocol::check_payload(t, payload)
+                .ok()
+                .map(|h| (t, h.stamp_ns))
+        });
+        let (channel_id, publish_time) = match typed {
+            Some((type_name, stamp)) => (self.typed_channel(key, type_name)?, stamp),
+            None => {
+                self.stats.raw_messages += 1;
+                (self.raw_channel(key)?, log_time_ns)
+            }
+        };
+        let header = mcap::records::MessageHeader {
+            channel_id,
+            sequence: self.sequence,
+            log_time: log_time_ns,
+            publish_time,
+        };
+        self.sequence = self.sequence.wrapping_add(1);
+        self.writer.write_to_known_channel(&header, payload)?;
+        self.stats.messages += 1;
+        self.stats.bytes += payload.len() as u64;
+        let started = *self.chunk_started_ns.get_or_insert(log_time_ns);
+        if log_time_ns.saturating_sub(started) >= self.chunk_interval_ns {
+            self.close_chunk(log_time_ns)?;
+        }
+        Ok(())
+    }
+
+    /// Closes the open chunk if it has been open for the chunk interval by `now_ns` (call it
+    /// when idle, so that a quiet recording still reaches the disk).
+    pub fn tick(&mut self, now_ns: u64) -> Result<(), RecorderError> {
+        if let Some(started) = self.chunk_started_ns {
+            if now_ns.saturating_sub(started) >= self.chunk_interval_ns {
+                self.close_chunk(now_ns)?;
+            }
+        }
+        Ok(())
+    }
+
+    fn close_chunk(&mut self, _now_ns: u64) -> Result<(), RecorderError> {
+        self.writer.flush()?;
+        self.stats.chunks_closed += 1;
+        self.chunk_started_ns = None;
+        Ok(())
+    }
+
+    /// What has been recorded so far.
+    pub fn stats(&self) -> RecordStats {
+        self.stats
+    }
+
+    /// Writes the summary and index and returns the output.
+    pub fn finish(mut self) -> Result<(RecordStats, W), RecorderError> {
+        self.writer.finish()?;
+        Ok((self.stats, self.writer.into_inner()))
+    }
+}
