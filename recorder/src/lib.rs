@@ -13,6 +13,9 @@
 use std::collections::{BTreeMap, HashMap};
 use std::io::{Seek, Write};
 
+mod read;
+pub use read::{read_recording, ReadError, RecordedMessage, Recording};
+
 /// Errors of the recorder.
 #[derive(Debug, thiserror::Error)]
 pub enum RecorderError {

@@ -99,6 +99,8 @@ struct Planner {
     report: PlannerReport,
     forecast_buf: Vec<f64>,
     source_changed: bool,
+    /// Scores computed at their tick, waiting to be published: (tick, id, score).
+    scores_due: Vec<(u64, String, predictor::Score)>,
 }
 
 enum Choice {
@@ -267,6 +269,16 @@ impl Planner {
     fn plan_and_publish(&mut self, out: &Outputs) {
         if let Some((cmd, status)) = self.try_plan(&out.src) {
             publish(&out.cmd, &cmd);
+            let k = cmd.header.k;
+            if k > 0 && k % self.opts.score_every.max(1) == 0 {
+                // Scores describe a defined tick: computed here, published by the async loop.
+                let ids: Vec<String> = self.scorer.ids().map(str::to_string).collect();
+                for id in ids {
+                    if let Some(score) = self.scorer.score(&id) {
+                        self.scores_due.push((k, id, score));
+                    }
+                }
+            }
             if self.source_changed {
                 self.source_changed = false;
                 publish(
@@ -406,6 +418,7 @@ pub async fn run(
         report: PlannerReport::default(),
         forecast_buf: vec![0.0; opts.horizon * 6],
         source_changed: true,
+        scores_due: Vec::new(),
         opts,
     }));
     macro_rules! callback_sub {
@@ -454,7 +467,6 @@ pub async fn run(
     let mut token: Option<zenoh::liveliness::LivelinessToken> = None;
     let startup_deadline = Instant::now() + startup_timeout;
     let token_key = keys.alive("planner", &opts_id(&planner));
-    let mut last_scored = 0u64;
     let mut tick = tokio::time::interval(Duration::from_millis(5));
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     loop {
@@ -508,22 +520,14 @@ pub async fn run(
             }
             _ = tick.tick() => {}
         }
-        let mut scores = Vec::new();
-        let ready = {
+        let (scores, ready) = {
             let Ok(mut p) = planner.lock() else { break };
             // The realtime deadline of a pending state.
             p.plan_and_publish(&out);
-            let k = p.report.steps;
-            if k >= last_scored + p.opts.score_every {
-                last_scored = k;
-                let ids: Vec<String> = p.scorer.ids().map(str::to_string).collect();
-                for id in ids {
-                    if let Some(score) = p.scorer.score(&id) {
-                        scores.push((id, score));
-                    }
-                }
-            }
-            p.alive.contains(&p.selected)
+            (
+                std::mem::take(&mut p.scores_due),
+                p.alive.contains(&p.selected),
+            )
         };
         if token.is_none() && (ready || Instant::now() >= startup_deadline) {
             if !ready {
@@ -537,7 +541,7 @@ pub async fn run(
                     .map_err(|e| anyhow::anyhow!("liveliness token: {e}"))?,
             );
         }
-        for (id, score) in scores {
+        for (k, id, score) in scores {
             if !score_pubs.contains_key(&id) {
                 score_pubs.insert(
                     id.clone(),
@@ -548,7 +552,7 @@ pub async fn run(
                 put(
                     publisher,
                     &ForecastScore {
-                        header: out.src.header(last_scored, epoch_ns()),
+                        header: out.src.header(k, epoch_ns()),
                         predictor_id: id.clone(),
                         samples: score.samples,
                         rmse: score.rmse,
