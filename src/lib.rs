@@ -15,5 +15,6 @@ pub mod node;
 pub mod paper;
 pub mod plot;
 pub mod predict;
+pub mod report;
 pub mod stats;
 pub mod sweep;

@@ -58,6 +58,19 @@ enum Command {
     /// Record every sample on the robot's keys into an MCAP file (Foxglove and the Python
     /// mcap library read it).
     Record(RecordArgs),
+    /// The figures of a session from its recording alone: Table 2 metrics, solve times,
+    /// missed ticks, fallbacks, and every predictor's forecast RMSE per horizon step. Reads a
+    /// recording cut off by a crash up to its last complete chunk.
+    Report(ReportArgs),
+}
+
+#[derive(Args, Debug)]
+struct ReportArgs {
+    /// The recording (.mcap).
+    file: PathBuf,
+    /// Write the report as JSON (the field names of `sweep --json`, and the runtime's).
+    #[arg(long, value_name = "OUT")]
+    json: Option<PathBuf>,
 }
 
 #[derive(Args, Debug)]
@@ -844,6 +857,60 @@ fn cmd_record(a: RecordArgs) -> anyhow::Result<()> {
     })
 }
 
+fn cmd_report(a: ReportArgs) -> anyhow::Result<()> {
+    let name = a.file.display().to_string();
+    let bytes = std::fs::read(&a.file).with_context(|| format!("cannot read {name}"))?;
+    let rec = recorder::read_recording(&name, &bytes)?;
+    let r = auvms::report::report(&name, &rec)?;
+    println!(
+        "auvms report: {name} ({} messages{})\n",
+        rec.messages.len(),
+        if rec.complete {
+            ""
+        } else {
+            "; cut off: read to its last complete chunk"
+        }
+    );
+    println!("| N | predictor | pos mean mm | pos std mm | ang mean deg | ang std deg | steps | solve p50/p99 us | missed | fallbacks | limit violations |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|");
+    println!(
+        "| {} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {} | {:.1} / {:.1} | {} | {} | {} |",
+        r.horizon,
+        r.predictor,
+        r.pos_mean_mm,
+        r.pos_std_mm,
+        r.ang_mean_deg,
+        r.ang_std_deg,
+        r.steps,
+        r.solve_p50_us,
+        r.solve_p99_us,
+        r.missed_ticks,
+        r.fallback_ticks,
+        r.limit_violations
+    );
+    println!("\nforecast RMSE per horizon step (mean over the six axes):\n");
+    println!(
+        "| predictor | {} |",
+        (1..=r.horizon)
+            .map(|h| format!("step {h}"))
+            .collect::<Vec<_>>()
+            .join(" | ")
+    );
+    println!("|---|{}", "---|".repeat(r.horizon));
+    for (id, rows) in &r.forecast_rmse {
+        let cells: Vec<String> = rows
+            .iter()
+            .map(|row| format!("{:.5}", row.iter().sum::<f64>() / 6.0))
+            .collect();
+        println!("| {id} | {} |", cells.join(" | "));
+    }
+    if let Some(path) = &a.json {
+        std::fs::write(path, serde_json::to_string_pretty(&r)? + "\n")
+            .with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    Ok(())
+}
+
 fn cmd_schema() -> anyhow::Result<()> {
     let all: serde_json::Map<String, serde_json::Value> = protocol::schemas()
         .into_iter()
@@ -882,6 +949,7 @@ fn main() -> ExitCode {
         Command::Switch(a) => cmd_switch(a),
         Command::Schema => cmd_schema(),
         Command::Record(a) => cmd_record(a),
+        Command::Report(a) => cmd_report(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -333,3 +333,38 @@ fn help_explains_every_command() {
     let o = auvms(&["--help"]);
     assert!(stdout(&o).contains("sweep"));
 }
+
+#[test]
+fn report_rejects_missing_foreign_and_corrupt_files_clearly() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let d = dir.path();
+    assert_fails(
+        &["report", "/nonexistent/session.mcap"],
+        &["cannot read /nonexistent/session.mcap"],
+    );
+    let text = write(d, "notes.mcap", "not an mcap file\n");
+    assert_fails(&["report", &text], &["notes.mcap: not an MCAP file"]);
+    let mut w = mcap::Writer::new(std::io::Cursor::new(Vec::new())).expect("writer");
+    let ch = w
+        .add_channel(0, "/camera/image", "raw", &Default::default())
+        .expect("channel");
+    let header = mcap::records::MessageHeader {
+        channel_id: ch,
+        sequence: 0,
+        log_time: 1,
+        publish_time: 1,
+    };
+    w.write_to_known_channel(&header, b"x").expect("write");
+    w.finish().expect("finish");
+    let foreign = d.join("other-tool.mcap");
+    fs::write(&foreign, w.into_inner().into_inner()).expect("write");
+    let foreign_s = foreign.to_str().expect("utf8");
+    assert_fails(
+        &["report", foreign_s],
+        &["other-tool.mcap: an MCAP file, but not an auvms recording"],
+    );
+    let mut bytes = fs::read(&foreign).expect("read");
+    bytes[8] = 0x33;
+    fs::write(&foreign, &bytes).expect("write");
+    assert_fails(&["report", foreign_s], &["corrupt at byte 8"]);
+}

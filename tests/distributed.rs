@@ -800,3 +800,60 @@ fn a_forecast_shorter_than_the_horizon_is_dropped_and_counted() {
     let last = run.statuses.last().unwrap();
     assert!(last.dropped.short_forecast >= 199, "{:?}", last.dropped);
 }
+
+#[test]
+fn a_recorder_killed_with_9_leaves_a_file_that_report_reads() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("killed.mcap");
+    let bus = Bus::new("killed");
+    let mut recorder = Some(bus.component(&["record", "--out", file.to_str().unwrap()]));
+    let deadline = Instant::now() + Duration::from_secs(20);
+    loop {
+        let live = bus
+            .rt
+            .block_on(auvms::node::up::ps(
+                &bus.session,
+                &bus.keys(),
+                Duration::from_millis(200),
+            ))
+            .unwrap();
+        if live.iter().any(|(c, _)| c == "recorder") {
+            break;
+        }
+        assert!(Instant::now() < deadline, "the recorder never came up");
+    }
+    let _predictor = bus.component(&["predictor", "--model", "ar2", "--clock", "realtime"]);
+    let _planner = bus.component(&["planner", "--predictor", "ar2", "--clock", "realtime"]);
+    let _sim = bus.component(&["vehicle-sim", "--clock", "realtime", "--duration", "4"]);
+    let run = collect(&bus, Duration::from_secs(60), |s| {
+        if s.header.k == 50 {
+            if let Some(mut r) = recorder.take() {
+                // kill -9 after 2.5 s of the run: chunks are closed every second.
+                r.0.kill().unwrap();
+                r.0.wait().unwrap();
+            }
+        }
+    });
+    assert!(run.summary.is_some(), "the run itself went on");
+    let out = common::auvms(&["report", file.to_str().unwrap()]);
+    let text = common::stdout(&out);
+    assert!(out.status.success(), "{}", common::stderr(&out));
+    assert!(
+        text.contains("cut off: read to its last complete chunk"),
+        "{text}"
+    );
+    let bytes = std::fs::read(&file).unwrap();
+    let rec = recorder::read_recording("killed.mcap", &bytes).unwrap();
+    assert!(!rec.complete);
+    let truths = rec
+        .messages
+        .iter()
+        .filter(|m| m.topic.ends_with("/sim/truth"))
+        .count();
+    // Killed at tick 50 (2.5 s at 20 Hz); at most the last second (20 ticks) is lost.
+    assert!(
+        (25..=51).contains(&truths),
+        "{truths} sim/truth messages survived"
+    );
+}

@@ -49,6 +49,7 @@ print(json.dumps(counts))
 fn an_up_session_is_recorded_and_read_by_independent_readers() {
     let dir = tempfile::tempdir().unwrap();
     let rec = dir.path().join("session.mcap");
+    let up_json = dir.path().join("up.json");
     let port = std::net::TcpListener::bind("127.0.0.1:0")
         .unwrap()
         .local_addr()
@@ -67,6 +68,8 @@ fn an_up_session_is_recorded_and_read_by_independent_readers() {
         &format!("tcp/127.0.0.1:{port}"),
         "--record",
         rec.to_str().unwrap(),
+        "--json",
+        up_json.to_str().unwrap(),
     ]);
     assert!(out.status.success(), "{}", common::stderr(&out));
     // The Rust reader.
@@ -95,6 +98,42 @@ fn an_up_session_is_recorded_and_read_by_independent_readers() {
     }
     assert_eq!(per_topic.get("auvms/rec/sim/summary"), Some(&1));
     assert!(summary.channels.len() >= 10);
+    // `report` from the recording alone gives the run's own figures, bit for bit.
+    let report_json = dir.path().join("report.json");
+    let out = common::auvms(&[
+        "report",
+        rec.to_str().unwrap(),
+        "--json",
+        report_json.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", common::stderr(&out));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&report_json).unwrap()).unwrap();
+    let up: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&up_json).unwrap()).unwrap();
+    for field in ["pos_mean_mm", "pos_std_mm", "ang_mean_deg", "ang_std_deg"] {
+        assert_eq!(
+            report[field].as_f64().unwrap().to_bits(),
+            up[field].as_f64().unwrap().to_bits(),
+            "{field}"
+        );
+    }
+    for field in [
+        "horizon",
+        "predictor",
+        "steps",
+        "missed_ticks",
+        "fallback_ticks",
+        "limit_violations",
+    ] {
+        assert_eq!(report[field], up[field], "{field}");
+    }
+    assert_eq!(report["complete"], true);
+    let ar2 = report["forecast_rmse"]["ar2"]
+        .as_array()
+        .expect("ar2 scored");
+    assert_eq!(ar2.len(), 3, "one row per horizon step");
+    assert!(common::stdout(&out).contains("| 3 | ar2 |"));
     // The Python reader, with schema validation of every message.
     if !python_has("mcap, jsonschema") {
         return;

@@ -222,6 +222,8 @@ impl DropCounts {
 pub struct PlannerStatus {
     /// Header; `k` is the step planned.
     pub header: Header,
+    /// The MPC horizon N.
+    pub horizon: u64,
     /// The predictor id whose forecast the planner selected.
     pub selected_source: String,
     /// The forecast source actually used at this step: the selected id, or `fallback-last`.

@@ -228,6 +228,7 @@ impl Planner {
         self.report.dropped = drops.total();
         let status = PlannerStatus {
             header: src.header(k, stamp),
+            horizon: n as u64,
             selected_source: self.selected.clone(),
             used_source: used,
             fallback,
