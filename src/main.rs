@@ -735,17 +735,18 @@ fn cmd_up(a: UpArgs) -> anyhow::Result<()> {
         println!(
             "auvms up: {} clock, N={}, {} steps in {:.2} s\n",
             a.clock.as_str(),
-            m.horizon,
-            m.steps,
+            m.metrics.horizon,
+            m.metrics.steps,
             started.elapsed().as_secs_f64()
         );
         println!("| predictor | pos mean mm | pos std mm | ang mean deg | ang std deg | solve p50/p99 us | latency p50/p99/max us | ticks/s | missed | fallbacks | safe stops | dropped | limit violations |");
         println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|");
         println!(
             "| {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.1} / {:.1} | {:.0} / {:.0} / {:.0} | {:.0} | {} | {} | {} | {} | {} |",
-            m.predictor, m.pos_mean_mm, m.pos_std_mm, m.ang_mean_deg, m.ang_std_deg, m.solve_p50_us, m.solve_p99_us,
+            m.metrics.predictor, m.metrics.pos_mean_mm, m.metrics.pos_std_mm, m.metrics.ang_mean_deg,
+            m.metrics.ang_std_deg, m.metrics.solve_p50_us, m.metrics.solve_p99_us,
             m.latency_p50_us, m.latency_p99_us, m.latency_max_us, m.ticks_per_sec, m.missed_ticks, m.fallback_ticks,
-            m.safe_stops, m.dropped_messages, m.limit_violations
+            m.safe_stops, m.dropped_messages, m.metrics.limit_violations
         );
         if let Some(path) = &a.json {
             std::fs::write(path, serde_json::to_string_pretty(&m)? + "\n")
@@ -875,28 +876,28 @@ fn cmd_report(a: ReportArgs) -> anyhow::Result<()> {
     println!("|---|---|---|---|---|---|---|---|---|---|---|");
     println!(
         "| {} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {} | {:.1} / {:.1} | {} | {} | {} |",
-        r.horizon,
-        r.predictor,
-        r.pos_mean_mm,
-        r.pos_std_mm,
-        r.ang_mean_deg,
-        r.ang_std_deg,
-        r.steps,
-        r.solve_p50_us,
-        r.solve_p99_us,
+        r.metrics.horizon,
+        r.metrics.predictor,
+        r.metrics.pos_mean_mm,
+        r.metrics.pos_std_mm,
+        r.metrics.ang_mean_deg,
+        r.metrics.ang_std_deg,
+        r.metrics.steps,
+        r.metrics.solve_p50_us,
+        r.metrics.solve_p99_us,
         r.missed_ticks,
         r.fallback_ticks,
-        r.limit_violations
+        r.metrics.limit_violations
     );
     println!("\nforecast RMSE per horizon step (mean over the six axes):\n");
     println!(
         "| predictor | {} |",
-        (1..=r.horizon)
+        (1..=r.metrics.horizon)
             .map(|h| format!("step {h}"))
             .collect::<Vec<_>>()
             .join(" | ")
     );
-    println!("|---|{}", "---|".repeat(r.horizon));
+    println!("|---|{}", "---|".repeat(r.metrics.horizon));
     for (id, rows) in &r.forecast_rmse {
         let cells: Vec<String> = rows
             .iter()

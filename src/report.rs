@@ -10,36 +10,17 @@ use protocol::{decode, Disturbance, Forecast, PlannerStatus, SimSummary, SimTrut
 use recorder::Recording;
 use serde::Serialize;
 
+use crate::closed_loop::RunMetrics;
 use crate::config::Scenario;
 use crate::stats::{mean_std, percentile};
 
 /// A report, with the field names of `sweep --json` and the runtime's.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Report {
-    /// MPC horizon N.
-    pub horizon: usize,
-    /// The predictor the planner started on.
-    pub predictor: String,
-    /// Mean end-effector position error, mm.
-    pub pos_mean_mm: f64,
-    /// Population std of the position error, mm.
-    pub pos_std_mm: f64,
-    /// Mean angle error, deg.
-    pub ang_mean_deg: f64,
-    /// Population std of the angle error, deg.
-    pub ang_std_deg: f64,
-    /// Steps the metrics cover.
-    pub steps: usize,
-    /// Median QP solve time, us.
-    pub solve_p50_us: f64,
-    /// 99th percentile QP solve time, us.
-    pub solve_p99_us: f64,
-    /// Median controller step time, us.
-    pub step_p50_us: f64,
-    /// 99th percentile controller step time, us.
-    pub step_p99_us: f64,
-    /// Commands beyond a limit (from the simulator's summary; 0 without one).
-    pub limit_violations: u64,
+    /// The fields of `sweep --json` (`limit_violations` from the simulator's summary; 0
+    /// without one).
+    #[serde(flatten)]
+    pub metrics: RunMetrics,
     /// Ticks whose command was missing.
     pub missed_ticks: u64,
     /// Steps planned on the fallback forecast.
@@ -140,21 +121,23 @@ pub fn report(name: &str, rec: &Recording) -> anyhow::Result<Report> {
         .filter_map(|id| scorer.score(&id).map(|s| (id, s.rmse)))
         .collect();
     Ok(Report {
-        horizon,
-        predictor: statuses
-            .first()
-            .map(|s| s.selected_source.clone())
-            .unwrap_or_default(),
-        pos_mean_mm,
-        pos_std_mm,
-        ang_mean_deg,
-        ang_std_deg,
-        steps: counted.len(),
-        solve_p50_us: percentile(&mut solve, 50.0),
-        solve_p99_us: percentile(&mut solve, 99.0),
-        step_p50_us: percentile(&mut step, 50.0),
-        step_p99_us: percentile(&mut step, 99.0),
-        limit_violations: summary.as_ref().map_or(0, |s| s.limit_violations),
+        metrics: RunMetrics {
+            horizon,
+            predictor: statuses
+                .first()
+                .map(|s| s.selected_source.clone())
+                .unwrap_or_default(),
+            pos_mean_mm,
+            pos_std_mm,
+            ang_mean_deg,
+            ang_std_deg,
+            steps: counted.len(),
+            solve_p50_us: percentile(&mut solve, 50.0),
+            solve_p99_us: percentile(&mut solve, 99.0),
+            step_p50_us: percentile(&mut step, 50.0),
+            step_p99_us: percentile(&mut step, 99.0),
+            limit_violations: summary.as_ref().map_or(0, |s| s.limit_violations as usize),
+        },
         missed_ticks: summary.as_ref().map_or_else(
             || truths.iter().filter(|t| t.missed_tick).count() as u64,
             |s| s.missed_ticks,

@@ -5,8 +5,13 @@
 
 use std::process::Command;
 
-/// Permissive licences compatible with distributing auvms under MIT OR Apache-2.0.
-const ALLOWED: [&str; 12] = [
+/// Licences compatible with distributing auvms under MIT OR Apache-2.0: permissive ones, and
+/// MPL-2.0, a file-level copyleft whose unmodified files may be part of a larger work under
+/// other terms (MPL-2.0 section 3.3). It comes in through zenoh (zenoh-util -> shellexpand ->
+/// dirs -> dirs-sys -> option-ext); a change to an MPL-2.0 crate's own files would have to be
+/// published under MPL-2.0.
+const ALLOWED: [&str; 13] = [
+    "MPL-2.0",
     "MIT",
     "Apache-2.0",
     "BSD-2-Clause",
@@ -116,7 +121,7 @@ fn the_expression_checker_can_fail() {
 fn every_dependency_licence_is_allowed() {
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
     let out = Command::new(cargo)
-        .args(["metadata", "--format-version", "1", "--locked", "--offline"])
+        .args(["metadata", "--format-version", "1", "--locked"])
         .current_dir(env!("CARGO_MANIFEST_DIR"))
         .output()
         .expect("cargo metadata runs");

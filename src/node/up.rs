@@ -16,36 +16,16 @@ use protocol::{
 use serde::Serialize;
 use tokio::process::{Child, Command};
 
+use crate::closed_loop::RunMetrics;
 use crate::node::{epoch_ns, ClockKind, Source};
 use crate::stats::percentile;
 
 /// The result of `up`, with the fields of `sweep --json` and the runtime's own.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct UpMetrics {
-    /// MPC horizon N.
-    pub horizon: usize,
-    /// The predictor the planner started on.
-    pub predictor: String,
-    /// Mean end-effector position error, mm.
-    pub pos_mean_mm: f64,
-    /// Population std of the position error, mm.
-    pub pos_std_mm: f64,
-    /// Mean angle error, deg.
-    pub ang_mean_deg: f64,
-    /// Population std of the angle error, deg.
-    pub ang_std_deg: f64,
-    /// Steps the metrics cover.
-    pub steps: u64,
-    /// Median QP solve time, us.
-    pub solve_p50_us: f64,
-    /// 99th percentile QP solve time, us.
-    pub solve_p99_us: f64,
-    /// Median controller step time in the planner, us.
-    pub step_p50_us: f64,
-    /// 99th percentile controller step time in the planner, us.
-    pub step_p99_us: f64,
-    /// Commands beyond a speed or joint limit by more than 1e-9.
-    pub limit_violations: u64,
+    /// The fields of `sweep --json`.
+    #[serde(flatten)]
+    pub metrics: RunMetrics,
     /// Ticks whose command was missing.
     pub missed_ticks: u64,
     /// Steps planned on the fallback forecast.
@@ -360,18 +340,20 @@ pub async fn run(
         (s.fallback_ticks, s.safe_stops, s.dropped.total())
     });
     Ok(Some(UpMetrics {
-        horizon: opts.horizon,
-        predictor: opts.predictors[0].id.clone(),
-        pos_mean_mm: sm.pos_mean_mm,
-        pos_std_mm: sm.pos_std_mm,
-        ang_mean_deg: sm.ang_mean_deg,
-        ang_std_deg: sm.ang_std_deg,
-        steps: sm.steps,
-        solve_p50_us: percentile(&mut solve_us, 50.0),
-        solve_p99_us: percentile(&mut solve_us, 99.0),
-        step_p50_us: percentile(&mut step_us, 50.0),
-        step_p99_us: percentile(&mut step_us, 99.0),
-        limit_violations: sm.limit_violations,
+        metrics: RunMetrics {
+            horizon: opts.horizon,
+            predictor: opts.predictors[0].id.clone(),
+            pos_mean_mm: sm.pos_mean_mm,
+            pos_std_mm: sm.pos_std_mm,
+            ang_mean_deg: sm.ang_mean_deg,
+            ang_std_deg: sm.ang_std_deg,
+            steps: sm.steps as usize,
+            solve_p50_us: percentile(&mut solve_us, 50.0),
+            solve_p99_us: percentile(&mut solve_us, 99.0),
+            step_p50_us: percentile(&mut step_us, 50.0),
+            step_p99_us: percentile(&mut step_us, 99.0),
+            limit_violations: sm.limit_violations as usize,
+        },
         missed_ticks: sm.missed_ticks,
         fallback_ticks,
         safe_stops,
