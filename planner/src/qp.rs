@@ -40,24 +40,18 @@ impl DenseQp {
 
     /// Appends the constraint `sum_k c_k x_{idx_k} >= b` from its nonzero entries.
     pub fn push_sparse_row(&mut self, entries: &[(usize, f64)], b: f64) {
-        for &(j, v) in entries {
-            if v != 0.0 {
-                self.col_idx.push(j);
-                self.val.push(v);
-            }
-        }
-        self.row_ptr.push(self.col_idx.len());
-        self.b.push(b);
-        self.m += 1;
+        self.push_row(entries.iter().copied(), b);
     }
 
     /// Appends the constraint `c' x >= b` from a dense row of length `n`.
     pub fn push_dense_row(&mut self, c: &[f64], b: f64) {
-        for (j, &v) in c.iter().enumerate() {
-            if v != 0.0 {
-                self.col_idx.push(j);
-                self.val.push(v);
-            }
+        self.push_row(c.iter().copied().enumerate(), b);
+    }
+
+    fn push_row(&mut self, entries: impl Iterator<Item = (usize, f64)>, b: f64) {
+        for (j, v) in entries.filter(|(_, v)| *v != 0.0) {
+            self.col_idx.push(j);
+            self.val.push(v);
         }
         self.row_ptr.push(self.col_idx.len());
         self.b.push(b);
