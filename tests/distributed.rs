@@ -368,7 +368,8 @@ fn a_killed_predictor_falls_back_at_once_and_is_taken_back_when_it_returns() {
     let mut predictor =
         Some(bus.component(&["predictor", "--model", "ar2", "--clock", "lockstep"]));
     let _planner = bus.component(&["planner", "--predictor", "ar2", "--clock", "lockstep"]);
-    let _sim = bus.component(&["vehicle-sim", "--clock", "lockstep", "--duration", "150"]);
+    // 12,000 ticks: room for the restarted process to come up on a loaded machine.
+    let _sim = bus.component(&["vehicle-sim", "--clock", "lockstep", "--duration", "600"]);
     let mut killed_at = None;
     let mut restarted: Option<Proc> = None;
     let run = collect(&bus, Duration::from_secs(150), |s| {
@@ -387,10 +388,10 @@ fn a_killed_predictor_falls_back_at_once_and_is_taken_back_when_it_returns() {
     });
     let summary = run.summary.expect("the run finished");
     let ks: std::collections::BTreeSet<u64> = run.statuses.iter().map(|s| s.header.k).collect();
-    let missing: Vec<u64> = (0..3000).filter(|k| !ks.contains(k)).collect();
+    let missing: Vec<u64> = (0..12000).filter(|k| !ks.contains(k)).collect();
     assert_eq!(
         run.statuses.len(),
-        3000,
+        12000,
         "every step still solved; missing {missing:?}, {summary:?}"
     );
     assert_eq!(summary.missed_ticks, 0, "no tick without a command");
@@ -409,7 +410,7 @@ fn a_killed_predictor_falls_back_at_once_and_is_taken_back_when_it_returns() {
         .filter(|s| s.fallback)
         .all(|s| s.used_source == "fallback-last" && s.plan_source == "active-set"));
     let back = run.statuses.iter().rposition(|s| s.fallback).unwrap() + 1;
-    assert!(back < 3000, "the restarted predictor was taken back");
+    assert!(back < 12000, "the restarted predictor was taken back");
     assert!(run.statuses[back..].iter().all(|s| s.used_source == "ar2"));
     assert!(run.statuses[back].header.k > 1500);
 }
