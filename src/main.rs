@@ -243,8 +243,10 @@ struct ScenarioArgs {
     /// (configs/reference.toml).
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
-    /// Motion file (CSV with header t,u,v,w,p,q,r in s, m/s, rad/s, body frame; any rate) to
-    /// use as the sea. Default: the built-in seeded synthetic sea.
+    /// The sea: a motion file (CSV with header t,u,v,w,p,q,r in s, m/s, rad/s, body frame;
+    /// any rate; through the scenario's pipeline) or an auvms recording (.mcap: its recorded
+    /// disturbance stream, exactly as recorded, from its first step). Default: the built-in
+    /// seeded synthetic sea.
     #[arg(long, value_name = "FILE")]
     motion: Option<PathBuf>,
     /// Seed of the built-in synthetic sea [default: disturbance.seed of the scenario, 1].

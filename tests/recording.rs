@@ -82,10 +82,11 @@ fn an_up_session_is_recorded_and_read_by_independent_readers() {
         let m = m.unwrap();
         *per_topic.entry(m.channel.topic.clone()).or_default() += 1;
     }
+    // The simulator sends the last step's sample after the run: 201 samples for 200 steps.
+    assert_eq!(per_topic.get("auvms/rec/disturbance"), Some(&201));
+    assert!(per_topic.get("auvms/rec/forecast/ar2") >= Some(&200));
     for topic in [
         "vehicle/state",
-        "disturbance",
-        "forecast/ar2",
         "arm/command",
         "planner/status",
         "sim/truth",
@@ -151,4 +152,158 @@ fn an_up_session_is_recorded_and_read_by_independent_readers() {
     assert_eq!(counts["ArmCommand"], 200);
     assert_eq!(counts["VehicleState"], 200);
     assert_eq!(counts["SimSummary"], 1);
+}
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+/// A lockstep `up` of `secs` on robot `robot`, recorded into `rec`; extra flags appended.
+fn up_recorded(robot: &str, rec: &std::path::Path, secs: &str, extra: &[&str]) {
+    let listen = format!("tcp/127.0.0.1:{}", free_port());
+    let mut args = vec![
+        "up",
+        "--clock",
+        "lockstep",
+        "--quiet",
+        "--duration",
+        secs,
+        "--robot",
+        robot,
+        "--listen",
+        &listen,
+        "--record",
+        rec.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    let out = common::auvms(&args);
+    assert!(out.status.success(), "{}", common::stderr(&out));
+}
+
+/// The recorded arm commands, by step: the joint rates' exact bytes as published.
+fn commands(rec: &std::path::Path) -> Vec<(u64, Vec<u8>)> {
+    let bytes = std::fs::read(rec).unwrap();
+    let mut v = Vec::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        if m.channel.topic.ends_with("/arm/command") {
+            let c: protocol::ArmCommand = protocol::decode(&m.data).unwrap();
+            let json: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+            let qdot = serde_json::to_vec(&json["qdot_rad_s"]).unwrap();
+            assert_eq!(
+                c.qdot_rad_s.map(f64::to_bits),
+                serde_json::from_slice::<[f64; 6]>(&qdot)
+                    .unwrap()
+                    .map(f64::to_bits)
+            );
+            v.push((c.header.k, qdot));
+        }
+    }
+    v.sort();
+    v.dedup_by_key(|(k, _)| *k);
+    v
+}
+
+#[test]
+fn a_lockstep_recording_replayed_as_the_sea_gives_the_same_commands() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = dir.path().join("a.mcap");
+    let b = dir.path().join("b.mcap");
+    let c = dir.path().join("c.mcap");
+    up_recorded("replay-a", &a, "10", &[]);
+    // The same configuration, the recorded sea instead of the built-in one.
+    up_recorded("replay-b", &b, "10", &["--motion", a.to_str().unwrap()]);
+    let (ca, cb) = (commands(&a), commands(&b));
+    assert_eq!(ca.len(), 200);
+    assert_eq!(
+        ca.iter().map(|(k, _)| *k).collect::<Vec<_>>(),
+        (0..200).collect::<Vec<_>>()
+    );
+    for ((ka, qa), (kb, qb)) in ca.iter().zip(&cb) {
+        assert_eq!(ka, kb);
+        assert_eq!(
+            String::from_utf8_lossy(qa),
+            String::from_utf8_lossy(qb),
+            "step {ka}: the replayed command differs"
+        );
+    }
+    assert_eq!(ca.len(), cb.len());
+    // A substituted predictor on the recorded sea: other commands, and the figures of the
+    // in-process sweep on the same recorded sea, bit for bit.
+    let up_json = dir.path().join("c.json");
+    up_recorded(
+        "replay-c",
+        &c,
+        "10",
+        &[
+            "--motion",
+            a.to_str().unwrap(),
+            "--predictor",
+            "last",
+            "--json",
+            up_json.to_str().unwrap(),
+        ],
+    );
+    let cc = commands(&c);
+    assert_eq!(cc.len(), 200);
+    assert!(cc.iter().zip(&ca).filter(|(x, y)| x.1 != y.1).count() > 150);
+    let sweep_json = dir.path().join("sweep.json");
+    let out = common::auvms(&[
+        "sweep",
+        "--motion",
+        a.to_str().unwrap(),
+        "--duration",
+        "10",
+        "--horizons",
+        "3",
+        "--predictors",
+        "last",
+        "--json",
+        sweep_json.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", common::stderr(&out));
+    let sweep: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&sweep_json).unwrap()).unwrap();
+    let up: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&up_json).unwrap()).unwrap();
+    for field in ["pos_mean_mm", "pos_std_mm", "ang_mean_deg", "ang_std_deg"] {
+        assert_eq!(
+            sweep[0][field].as_f64().unwrap().to_bits(),
+            up[field].as_f64().unwrap().to_bits(),
+            "{field}"
+        );
+    }
+}
+
+#[test]
+fn a_recorded_sea_with_station_keeping_or_another_period_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = dir.path().join("a.mcap");
+    up_recorded("replay-d", &a, "2", &[]);
+    let out = common::auvms(&[
+        "sweep",
+        "--motion",
+        a.to_str().unwrap(),
+        "--duration",
+        "2",
+        "--station-keeping",
+        "10",
+    ]);
+    assert!(!out.status.success());
+    assert!(
+        common::stderr(&out).contains("station_keeping_tau_secs = 0"),
+        "{}",
+        common::stderr(&out)
+    );
+    let out = common::auvms(&["sweep", "--motion", a.to_str().unwrap(), "--duration", "5"]);
+    assert!(!out.status.success());
+    assert!(
+        common::stderr(&out).contains("covers only 2.000 s"),
+        "{}",
+        common::stderr(&out)
+    );
 }

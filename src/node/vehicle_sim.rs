@@ -308,6 +308,18 @@ pub async fn run(
         let report = sim.step(&qdot, &Vector6::from(opts.disturbance[k]));
         prev_nu = Some(report.nu_total.into());
     }
+    // The sample of the last step too, so that a recording holds the whole disturbance of the
+    // run (`--motion FILE.mcap` replays it); predictors may forecast from it, nobody plans on it.
+    if let (Some(nu), false) = (prev_nu, interrupted) {
+        let ku = steps as u64;
+        let d = protocol::Disturbance {
+            header: src.header(ku, stamps.at(ku)),
+            sample_step: Some(ku - 1),
+            sample_t_secs: Some((steps as f64 - 1.0) * dt),
+            nu: Some(nu),
+        };
+        put(&pub_dist, &d).await;
+    }
     let (pos_mean_mm, pos_std_mm, ang_mean_deg, ang_std_deg, counted) = metrics.finish();
     let mut lat = latencies_us.clone();
     let summary = SimSummary {
