@@ -62,6 +62,40 @@ enum Command {
     /// missed ticks, fallbacks, and every predictor's forecast RMSE per horizon step. Reads a
     /// recording cut off by a crash up to its last complete chunk.
     Report(ReportArgs),
+    /// The predictor leaderboard of a recorded sea: every predictor and the MPC run offline
+    /// (in-process, deterministic) over a recording's disturbance stream, ranked by mean
+    /// position error at each horizon.
+    Evaluate(EvaluateArgs),
+}
+
+#[derive(Args, Debug)]
+struct EvaluateArgs {
+    /// The recording (.mcap) whose sea to use.
+    file: PathBuf,
+    /// Predictors to run, comma-separated: none, last, arP.
+    #[arg(long, value_delimiter = ',', default_value = "none,last,ar2,ar3,ar4")]
+    predictors: Vec<PredictorSpec>,
+    /// MPC horizons N, comma-separated.
+    #[arg(long, value_delimiter = ',', default_value = "1,3,5")]
+    horizons: Vec<usize>,
+    /// Scenario file (TOML) [default: the configuration recorded in the file].
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Where the runs start, s from the recording's first step [default: 0].
+    #[arg(long, value_name = "SECS")]
+    start: Option<f64>,
+    /// Length of the runs, s [default: the whole recording from --start].
+    #[arg(long, value_name = "SECS")]
+    duration: Option<f64>,
+    /// AR window n in samples [default: the configuration's].
+    #[arg(long, value_name = "N")]
+    window: Option<usize>,
+    /// Runs in parallel [default: all cores].
+    #[arg(long, value_name = "N")]
+    jobs: Option<usize>,
+    /// Write the ranked rows as a JSON array (the fields of `sweep --json`, rank, vs_none).
+    #[arg(long, value_name = "OUT")]
+    json: Option<PathBuf>,
 }
 
 #[derive(Args, Debug)]
@@ -914,6 +948,87 @@ fn cmd_report(a: ReportArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+fn cmd_evaluate(a: EvaluateArgs) -> anyhow::Result<()> {
+    let name = a.file.display().to_string();
+    let bytes = std::fs::read(&a.file).with_context(|| format!("cannot read {name}"))?;
+    let rec = recorder::read_recording(&name, &bytes)?;
+    let mut scn = match (&a.config, rec.metadata.get("configuration")) {
+        (Some(p), _) => read_config(Some(p))?,
+        (None, Some(text)) => {
+            Scenario::from_toml_str(text, &format!("{name} (its configuration metadata)"))?
+        }
+        (None, None) => Scenario::reference(),
+    };
+    // The recorded velocity already holds the recorded run's station keeping.
+    scn.disturbance.station_keeping_tau_secs = 0.0;
+    let series = disturbance::recorded_motion(&name, &rec, &scn)?;
+    scn.timing.start_secs = a.start.unwrap_or(0.0);
+    scn.timing.duration_secs = match a.duration {
+        Some(d) => d,
+        None => {
+            // Whole steps from the start to the end of the recording.
+            let dt = scn.timing.dt_secs;
+            let k0 = (scn.timing.start_secs / dt).round() as usize;
+            series.samples.len().saturating_sub(k0) as f64 * dt
+        }
+    };
+    if let Some(w) = a.window {
+        scn.predictor.window = w;
+    }
+    scn.validate("command line")
+        .map_err(|e| anyhow::anyhow!("{e} (check --start, --duration and --window)"))?;
+    if a.horizons.is_empty() || a.predictors.is_empty() {
+        bail!("--horizons and --predictors need at least one value each");
+    }
+    for &n in &a.horizons {
+        scn.mpc_config(n)
+            .validate()
+            .map_err(|e| anyhow::anyhow!("--horizons {n}: {e}"))?;
+    }
+    for p in &a.predictors {
+        p.check_window(scn.predictor.window)
+            .map_err(|e| anyhow::anyhow!("--predictors {p}: {e} (raise --window)"))?;
+    }
+    let window = series.window(scn.timing.start_secs, scn.timing.duration_secs)?;
+    let specs: Vec<RunSpec> = a
+        .horizons
+        .iter()
+        .flat_map(|&horizon| {
+            a.predictors
+                .iter()
+                .map(move |&predictor| RunSpec { predictor, horizon })
+        })
+        .collect();
+    let jobs = a.jobs.unwrap_or_else(|| {
+        std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1)
+    });
+    if jobs == 0 {
+        bail!("--jobs must be >= 1");
+    }
+    let pb = progress_bar((specs.len() * scn.steps()) as u64, "evaluate");
+    let results = sweep::run_grid(&scn, window, &specs, jobs, false, &|n| pb.inc(n))?;
+    pb.finish_and_clear();
+    let metrics: Vec<_> = results.iter().map(|r| r.metrics.clone()).collect();
+    let ranked = sweep::rank(&metrics);
+    println!(
+        "auvms evaluate: {} ({:.1} s from {:.1} s, metrics from {:.1} s), {} runs\n",
+        series.source,
+        scn.timing.duration_secs,
+        scn.timing.start_secs,
+        scn.timing.metrics_from_secs,
+        specs.len()
+    );
+    print!("{}", sweep::leaderboard_table(&ranked));
+    if let Some(path) = &a.json {
+        std::fs::write(path, serde_json::to_string_pretty(&ranked)? + "\n")
+            .with_context(|| format!("cannot write {}", path.display()))?;
+        println!("wrote {}", path.display());
+    }
+    Ok(())
+}
+
 fn cmd_schema() -> anyhow::Result<()> {
     let all: serde_json::Map<String, serde_json::Value> = protocol::schemas()
         .into_iter()
@@ -953,6 +1068,7 @@ fn main() -> ExitCode {
         Command::Schema => cmd_schema(),
         Command::Record(a) => cmd_record(a),
         Command::Report(a) => cmd_report(a),
+        Command::Evaluate(a) => cmd_evaluate(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

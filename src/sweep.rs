@@ -131,3 +131,74 @@ pub fn write_series(path: &Path, rows: &[SeriesRow]) -> anyhow::Result<()> {
         .with_context(|| format!("cannot write {}", path.display()))?;
     Ok(())
 }
+
+/// A leaderboard row: a run's metrics, its rank at its horizon (1 = the smallest mean
+/// position error) and its mean position error relative to no prediction at that horizon.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Ranked {
+    /// Rank among the runs at the same horizon, from 1.
+    pub rank: usize,
+    /// The run's figures (the fields of `sweep --json`).
+    #[serde(flatten)]
+    pub metrics: RunMetrics,
+    /// `pos_mean_mm / pos_mean_mm(none)` at the same horizon, when `none` was run.
+    pub vs_none: Option<f64>,
+}
+
+/// Ranks runs by mean position error within each horizon (ties: the smaller angle error,
+/// then the name); horizons in increasing order.
+pub fn rank(metrics: &[RunMetrics]) -> Vec<Ranked> {
+    let mut horizons: Vec<usize> = metrics.iter().map(|m| m.horizon).collect();
+    horizons.sort_unstable();
+    horizons.dedup();
+    let mut out = Vec::with_capacity(metrics.len());
+    for n in horizons {
+        let mut at: Vec<&RunMetrics> = metrics.iter().filter(|m| m.horizon == n).collect();
+        at.sort_by(|a, b| {
+            a.pos_mean_mm
+                .total_cmp(&b.pos_mean_mm)
+                .then(a.ang_mean_deg.total_cmp(&b.ang_mean_deg))
+                .then(a.predictor.cmp(&b.predictor))
+        });
+        let none = at
+            .iter()
+            .find(|m| m.predictor == "none")
+            .map(|m| m.pos_mean_mm);
+        for (i, m) in at.into_iter().enumerate() {
+            out.push(Ranked {
+                rank: i + 1,
+                metrics: m.clone(),
+                vs_none: none.map(|z| m.pos_mean_mm / z),
+            });
+        }
+    }
+    out
+}
+
+/// The leaderboard as a Markdown table.
+pub fn leaderboard_table(rows: &[Ranked]) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "| N | rank | predictor | pos mean mm | pos std mm | ang mean deg | ang std deg | % of none | step p99 us |"
+    );
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|");
+    for r in rows {
+        let m = &r.metrics;
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {} | {:.1} |",
+            m.horizon,
+            r.rank,
+            m.predictor,
+            m.pos_mean_mm,
+            m.pos_std_mm,
+            m.ang_mean_deg,
+            m.ang_std_deg,
+            r.vs_none
+                .map_or_else(|| "-".to_string(), |x| format!("{:.1}", 100.0 * x)),
+            m.step_p99_us,
+        );
+    }
+    s
+}

@@ -214,7 +214,8 @@ fn a_lockstep_recording_replayed_as_the_sea_gives_the_same_commands() {
     let a = dir.path().join("a.mcap");
     let b = dir.path().join("b.mcap");
     let c = dir.path().join("c.mcap");
-    up_recorded("replay-a", &a, "10", &[]);
+    let a_json = dir.path().join("a.json");
+    up_recorded("replay-a", &a, "10", &["--json", a_json.to_str().unwrap()]);
     // The same configuration, the recorded sea instead of the built-in one.
     up_recorded("replay-b", &b, "10", &["--motion", a.to_str().unwrap()]);
     let (ca, cb) = (commands(&a), commands(&b));
@@ -303,6 +304,71 @@ fn a_recorded_sea_with_station_keeping_or_another_period_is_refused() {
     assert!(!out.status.success());
     assert!(
         common::stderr(&out).contains("covers only 2.000 s"),
+        "{}",
+        common::stderr(&out)
+    );
+}
+
+#[test]
+fn evaluate_ranks_predictors_on_a_recorded_sea() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = dir.path().join("a.mcap");
+    let a_json = dir.path().join("a.json");
+    up_recorded("evaluate", &a, "10", &["--json", a_json.to_str().unwrap()]);
+    let json = dir.path().join("board.json");
+    let out = common::auvms(&[
+        "evaluate",
+        a.to_str().unwrap(),
+        "--predictors",
+        "none,last,ar2",
+        "--horizons",
+        "1,3",
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", common::stderr(&out));
+    assert!(
+        common::stdout(&out).contains("| 3 | 1 | ar2 |"),
+        "{}",
+        common::stdout(&out)
+    );
+    let rows: Vec<serde_json::Value> =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(rows.len(), 6);
+    for n in [1, 3] {
+        let at: Vec<&serde_json::Value> = rows.iter().filter(|r| r["horizon"] == n).collect();
+        assert_eq!(
+            at.iter()
+                .map(|r| r["rank"].as_u64().unwrap())
+                .collect::<Vec<_>>(),
+            [1, 2, 3]
+        );
+        assert!(at
+            .windows(2)
+            .all(|w| w[0]["pos_mean_mm"].as_f64() <= w[1]["pos_mean_mm"].as_f64()));
+        assert_eq!(at[2]["predictor"], "none", "no prediction is last at N={n}");
+    }
+    // The recorded run itself (ar2, N = 3) is reproduced offline, bit for bit.
+    let up: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&a_json).unwrap()).unwrap();
+    let ar2 = rows
+        .iter()
+        .find(|r| r["horizon"] == 3 && r["predictor"] == "ar2")
+        .unwrap();
+    for field in ["pos_mean_mm", "pos_std_mm", "ang_mean_deg", "ang_std_deg"] {
+        assert_eq!(
+            ar2[field].as_f64().unwrap().to_bits(),
+            up[field].as_f64().unwrap().to_bits(),
+            "{field}"
+        );
+    }
+    // A file that is not a recording: a clear error, no panic.
+    let bad = dir.path().join("bad.mcap");
+    std::fs::write(&bad, "t,u,v,w,p,q,r\n").unwrap();
+    let out = common::auvms(&["evaluate", bad.to_str().unwrap()]);
+    assert!(!out.status.success());
+    assert!(
+        common::stderr(&out).contains("not an MCAP file"),
         "{}",
         common::stderr(&out)
     );
