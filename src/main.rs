@@ -875,6 +875,7 @@ fn cmd_record(a: RecordArgs) -> anyhow::Result<()> {
         queue: a.queue,
         metadata,
         id: a.id.clone(),
+        frames: Some(scn.system()?),
     };
     let cfg = a.net.zenoh_config()?;
     block_on(async move {

@@ -98,6 +98,41 @@ fn an_up_session_is_recorded_and_read_by_independent_readers() {
         );
     }
     assert_eq!(per_topic.get("auvms/rec/sim/summary"), Some(&1));
+    // Frames for Foxglove's 3D panel, derived from each state: body and end effector in {I}.
+    // The end effector's agrees with the simulator's own truth (noise is off).
+    assert_eq!(per_topic.get("auvms/rec/frames"), Some(&400));
+    let mut ee_truth = std::collections::BTreeMap::new();
+    let mut ee_frames = std::collections::BTreeMap::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+        if m.channel.topic == "auvms/rec/sim/truth" {
+            ee_truth.insert(m.publish_time, v["ee_position_m"].clone());
+        } else if m.channel.topic == "auvms/rec/frames" {
+            assert_eq!(
+                m.channel.schema.as_ref().unwrap().name,
+                "foxglove.FrameTransform"
+            );
+            assert_eq!(v["parent_frame_id"], "world");
+            let q = &v["rotation"];
+            let norm: f64 = ["x", "y", "z", "w"]
+                .iter()
+                .map(|c| q[c].as_f64().unwrap().powi(2))
+                .sum();
+            assert!((norm - 1.0).abs() < 1e-12, "unit quaternion: {norm}");
+            if v["child_frame_id"] == "end_effector" {
+                ee_frames.insert(m.publish_time, v["translation"].clone());
+            }
+        }
+    }
+    assert_eq!(ee_frames.len(), 200);
+    for (t, p) in &ee_frames {
+        let truth = &ee_truth[t];
+        for (i, c) in ["x", "y", "z"].iter().enumerate() {
+            let d = p[c].as_f64().unwrap() - truth[i].as_f64().unwrap();
+            assert!(d.abs() < 1e-9, "at {t}: {c} differs by {d} m");
+        }
+    }
     assert!(summary.channels.len() >= 10);
     // `report` from the recording alone gives the run's own figures, bit for bit.
     let report_json = dir.path().join("report.json");

@@ -13,7 +13,10 @@
 use std::collections::{BTreeMap, HashMap};
 use std::io::{Seek, Write};
 
+mod play;
 mod read;
+pub use play::{plan, PlayItem, PlayWindow, Remap};
+pub use protocol::foxglove::{FrameTransform, FRAME_TRANSFORM as FRAMES_SCHEMA};
 pub use read::{read_recording, ReadError, RecordedMessage, Recording};
 
 /// Errors of the recorder.
@@ -55,6 +58,8 @@ pub struct RecordStats {
     pub channels: u64,
     /// Chunks closed before the end.
     pub chunks_closed: u64,
+    /// Of the messages, derived frame transforms.
+    pub frames: u64,
 }
 
 /// A recording in progress.
@@ -63,6 +68,9 @@ pub struct Recorder<W: Write + Seek> {
     schemas: HashMap<&'static str, u16>,
     typed: HashMap<String, (u16, &'static str)>,
     raw: HashMap<String, u16>,
+    frames: HashMap<String, u16>,
+    frames_schema: Option<u16>,
+    scratch: Vec<u8>,
     sequence: u32,
     chunk_started_ns: Option<u64>,
     chunk_interval_ns: u64,
@@ -96,6 +104,9 @@ impl<W: Write + Seek> Recorder<W> {
             schemas: HashMap::new(),
             typed: HashMap::new(),
             raw: HashMap::new(),
+            frames: HashMap::new(),
+            frames_schema: None,
+            scratch: Vec::with_capacity(512),
             sequence: 0,
             chunk_started_ns: None,
             chunk_interval_ns: opts.chunk_interval_ns.max(1),
@@ -169,6 +180,60 @@ impl<W: Write + Seek> Recorder<W> {
         let started = *self.chunk_started_ns.get_or_insert(log_time_ns);
         if log_time_ns.saturating_sub(started) >= self.chunk_interval_ns {
             self.close_chunk(log_time_ns)?;
+        }
+        Ok(())
+    }
+
+    fn frames_channel(&mut self, topic: &str) -> Result<u16, RecorderError> {
+        if let Some(id) = self.frames.get(topic) {
+            return Ok(*id);
+        }
+        let schema_id = match self.frames_schema {
+            Some(id) => id,
+            None => {
+                let bytes = serde_json::to_vec(&protocol::foxglove::frame_transform_schema())
+                    .unwrap_or_default();
+                let id = self
+                    .writer
+                    .add_schema(FRAMES_SCHEMA, "jsonschema", &bytes)?;
+                self.frames_schema = Some(id);
+                id
+            }
+        };
+        let mut meta = BTreeMap::new();
+        meta.insert("auvms.derived".to_string(), "true".to_string());
+        let id = self.writer.add_channel(schema_id, topic, "json", &meta)?;
+        self.frames.insert(topic.to_string(), id);
+        self.stats.channels += 1;
+        Ok(id)
+    }
+
+    /// Records frame transforms (`foxglove.FrameTransform`, one message each) on `topic`, a
+    /// channel of derived data that no Zenoh key carries.
+    pub fn record_frames(
+        &mut self,
+        topic: &str,
+        frames: &[FrameTransform],
+        publish_time_ns: u64,
+        log_time_ns: u64,
+    ) -> Result<(), RecorderError> {
+        let channel_id = self.frames_channel(topic)?;
+        for f in frames {
+            self.scratch.clear();
+            if serde_json::to_writer(&mut self.scratch, f).is_err() {
+                continue; // plain numbers and strings: cannot fail
+            }
+            let header = mcap::records::MessageHeader {
+                channel_id,
+                sequence: self.sequence,
+                log_time: log_time_ns,
+                publish_time: publish_time_ns,
+            };
+            self.sequence = self.sequence.wrapping_add(1);
+            self.writer.write_to_known_channel(&header, &self.scratch)?;
+            self.stats.messages += 1;
+            self.stats.frames += 1;
+            self.stats.bytes += self.scratch.len() as u64;
         }
         Ok(())
     }

@@ -13,8 +13,8 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use anyhow::Context;
-use protocol::Keys;
-use recorder::{RecordStats, Recorder, RecorderOptions};
+use protocol::{foxglove, Keys, VehicleState};
+use recorder::{FrameTransform, RecordStats, Recorder, RecorderOptions};
 
 use crate::node::epoch_ns;
 
@@ -31,6 +31,47 @@ pub struct RecordOptions {
     pub metadata: BTreeMap<String, String>,
     /// Component id (liveliness token `alive/recorder/<id>`).
     pub id: String,
+    /// The vehicle-manipulator whose frames to derive from each `vehicle/state`
+    /// (`foxglove.FrameTransform` of the body and the end effector); `None`: no frames.
+    pub frames: Option<kinematics::Auvms>,
+}
+
+/// The frames of one vehicle state: the body and the end effector in the inertial frame.
+pub fn frames_of(system: &kinematics::Auvms, s: &VehicleState) -> [FrameTransform; 2] {
+    let r = &s.vehicle_rotation;
+    let rotation = nalgebra::Matrix3::new(
+        r[0][0], r[0][1], r[0][2], r[1][0], r[1][1], r[1][2], r[2][0], r[2][1], r[2][2],
+    );
+    let body = kinematics::Transform {
+        rotation,
+        translation: nalgebra::Vector3::from(s.vehicle_position_m),
+    };
+    let ee = system.ee_transform(&body, &s.q_rad);
+    let frame = |child: &str, t: &kinematics::Transform| {
+        let q = nalgebra::UnitQuaternion::from_rotation_matrix(
+            &nalgebra::Rotation3::from_matrix_unchecked(t.rotation),
+        );
+        FrameTransform {
+            timestamp: foxglove::Time::from_ns(s.header.stamp_ns),
+            parent_frame_id: foxglove::FRAME_WORLD.to_string(),
+            child_frame_id: child.to_string(),
+            translation: foxglove::Vector3 {
+                x: t.translation.x,
+                y: t.translation.y,
+                z: t.translation.z,
+            },
+            rotation: foxglove::Quaternion {
+                x: q.i,
+                y: q.j,
+                z: q.k,
+                w: q.w,
+            },
+        }
+    };
+    [
+        frame(foxglove::FRAME_BODY, &body),
+        frame(foxglove::FRAME_EE, &ee),
+    ]
 }
 
 /// What a recording did.
@@ -73,12 +114,28 @@ pub async fn run(
     let dropped = Arc::new(AtomicU64::new(0));
     let stop = Arc::new(AtomicBool::new(false));
     let stop_writer = stop.clone();
+    let system = opts.frames.clone();
+    let write = move |rec: &mut Recorder<_>, key: &str, payload: &[u8], log_ns: u64| {
+        rec.record(key, payload, log_ns)?;
+        if let (Some(system), Some(prefix)) = (&system, key.strip_suffix("/vehicle/state")) {
+            if let Ok(state) = protocol::decode::<VehicleState>(payload) {
+                let frames = frames_of(system, &state);
+                rec.record_frames(
+                    &format!("{prefix}/frames"),
+                    &frames,
+                    state.header.stamp_ns,
+                    log_ns,
+                )?;
+            }
+        }
+        anyhow::Ok(())
+    };
     let writer = std::thread::Builder::new()
         .name("mcap-writer".into())
         .spawn(move || -> anyhow::Result<RecordStats> {
             loop {
                 match rx.recv_timeout(Duration::from_millis(100)) {
-                    Ok((key, payload, log_ns)) => rec.record(&key, &payload, log_ns)?,
+                    Ok((key, payload, log_ns)) => write(&mut rec, &key, &payload, log_ns)?,
                     Err(RecvTimeoutError::Timeout) => {
                         if stop_writer.load(Ordering::Acquire) {
                             break;
@@ -90,7 +147,7 @@ pub async fn run(
             }
             // Whatever was queued before the stop is written too.
             while let Ok((key, payload, log_ns)) = rx.try_recv() {
-                rec.record(&key, &payload, log_ns)?;
+                write(&mut rec, &key, &payload, log_ns)?;
             }
             let (stats, mut w) = rec.finish()?;
             std::io::Write::flush(&mut w)?;

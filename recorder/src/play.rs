@@ -1,0 +1,110 @@
+//! Playback plans: which recorded messages to send again, on which key, and when. Pure: the
+//! caller selects keys (a key-expression match it owns) and does the sending and sleeping.
+
+use crate::{Recording, FRAMES_SCHEMA};
+
+/// One message to send again.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct PlayItem {
+    /// Send time from the start of playback at speed 1, ns (publish time minus the first
+    /// selected message's).
+    pub offset_ns: u64,
+    /// The key to send on (the recorded topic, remapped).
+    pub key: String,
+    /// The message's index in [`Recording::messages`].
+    pub index: usize,
+}
+
+/// A key prefix rewrite, `FROM=TO`: a topic equal to `from` or starting with `from/` gets `to`
+/// in place of `from`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Remap {
+    /// The prefix to replace (whole key-expression chunks).
+    pub from: String,
+    /// What replaces it.
+    pub to: String,
+}
+
+impl std::str::FromStr for Remap {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        let (from, to) = s
+            .split_once('=')
+            .ok_or_else(|| format!("'{s}' is not FROM=TO (e.g. auvms/spir=auvms/replay)"))?;
+        let (from, to) = (from.trim_end_matches('/'), to.trim_end_matches('/'));
+        if from.is_empty() || to.is_empty() {
+            return Err(format!("'{s}': FROM and TO must not be empty"));
+        }
+        Ok(Self {
+            from: from.to_string(),
+            to: to.to_string(),
+        })
+    }
+}
+
+impl Remap {
+    /// The topic rewritten, if this rule applies.
+    pub fn apply(&self, topic: &str) -> Option<String> {
+        let rest = topic.strip_prefix(self.from.as_str())?;
+        (rest.is_empty() || rest.starts_with('/')).then(|| format!("{}{rest}", self.to))
+    }
+}
+
+/// Which part of a recording to play.
+#[derive(Debug, Clone, Default)]
+pub struct PlayWindow {
+    /// Skip messages published less than this long after the first message, s.
+    pub start_secs: Option<f64>,
+    /// Stop before messages published this long after the first message, s.
+    pub end_secs: Option<f64>,
+}
+
+/// The playback plan of `rec`: every message whose topic `select` accepts (the recorder's
+/// derived `foxglove.FrameTransform` channel excepted: it is not a key anyone publishes),
+/// inside `window` (publish time relative to the recording's first message), ordered by
+/// publish time (file order for equal times), with the first matching rule of `remap`
+/// applied to its key.
+pub fn plan(
+    rec: &Recording,
+    window: &PlayWindow,
+    select: impl Fn(&str) -> bool,
+    remap: &[Remap],
+) -> Vec<PlayItem> {
+    let Some(t0) = rec.messages.iter().map(|m| m.publish_time_ns).min() else {
+        return Vec::new();
+    };
+    let secs_ns = |s: f64| (s.max(0.0) * 1e9).round() as u64;
+    let lo = t0.saturating_add(window.start_secs.map_or(0, secs_ns));
+    let hi = window
+        .end_secs
+        .map_or(u64::MAX, |e| t0.saturating_add(secs_ns(e)));
+    let mut items: Vec<(u64, usize)> = rec
+        .messages
+        .iter()
+        .enumerate()
+        .filter(|(_, m)| {
+            m.schema.as_deref() != Some(FRAMES_SCHEMA)
+                && m.publish_time_ns >= lo
+                && m.publish_time_ns < hi
+                && select(&m.topic)
+        })
+        .map(|(i, m)| (m.publish_time_ns, i))
+        .collect();
+    items.sort_unstable();
+    let first = items.first().map_or(lo, |x| x.0);
+    items
+        .into_iter()
+        .map(|(t, index)| {
+            let topic = &rec.messages[index].topic;
+            let key = remap
+                .iter()
+                .find_map(|r| r.apply(topic))
+                .unwrap_or_else(|| topic.clone());
+            PlayItem {
+                offset_ns: t - first,
+                key,
+                index,
+            }
+        })
+        .collect()
+}
