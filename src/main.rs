@@ -62,10 +62,45 @@ enum Command {
     /// missed ticks, fallbacks, and every predictor's forecast RMSE per horizon step. Reads a
     /// recording cut off by a crash up to its last complete chunk.
     Report(ReportArgs),
+    /// Send a recording's messages again on their keys (open loop), on their recorded timing
+    /// or scaled: for a viewer, another tool, or a predictor under test that only listens.
+    /// Connects to a running system (tcp/127.0.0.1:7447) unless told otherwise.
+    Play(PlayArgs),
     /// The predictor leaderboard of a recorded sea: every predictor and the MPC run offline
     /// (in-process, deterministic) over a recording's disturbance stream, ranked by mean
     /// position error at each horizon.
     Evaluate(EvaluateArgs),
+}
+
+#[derive(Args, Debug)]
+struct PlayArgs {
+    /// The recording (.mcap).
+    file: PathBuf,
+    #[command(flatten)]
+    net: node::CommonArgs,
+    /// Speed factor on the recorded timing (2 = twice as fast).
+    #[arg(long, default_value_t = 1.0, value_name = "X")]
+    speed: f64,
+    /// Start again at the end, until stopped (Ctrl-C).
+    #[arg(long = "loop")]
+    looped: bool,
+    /// Skip the first SECS of the recording (by publish time).
+    #[arg(long, value_name = "SECS")]
+    start: Option<f64>,
+    /// Stop SECS after the recording's start (by publish time).
+    #[arg(long, value_name = "SECS")]
+    end: Option<f64>,
+    /// Only the topics that intersect this key expression, e.g. 'auvms/*/disturbance'
+    /// [default: every recorded key].
+    #[arg(long, value_name = "SELECTOR")]
+    keys: Option<String>,
+    /// Send topics under FROM under TO instead, e.g. auvms/spir=auvms/replay (repeat the
+    /// flag for several; the first that applies wins).
+    #[arg(long, value_name = "FROM=TO")]
+    remap: Vec<recorder::Remap>,
+    /// Seconds to wait for a subscriber to any played key before the first message.
+    #[arg(long, default_value_t = 2.0, value_name = "SECS")]
+    wait: f64,
 }
 
 #[derive(Args, Debug)]
@@ -949,6 +984,68 @@ fn cmd_report(a: ReportArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+fn cmd_play(a: PlayArgs) -> anyhow::Result<()> {
+    let name = a.file.display().to_string();
+    let bytes = std::fs::read(&a.file).with_context(|| format!("cannot read {name}"))?;
+    let rec = recorder::read_recording(&name, &bytes)?;
+    let opts = node::play::PlayOptions {
+        speed: a.speed,
+        looped: a.looped,
+        window: recorder::PlayWindow {
+            start_secs: a.start,
+            end_secs: a.end,
+        },
+        keys: a.keys.clone(),
+        remap: a.remap.clone(),
+        wait_for_subscriber: std::time::Duration::from_secs_f64(a.wait.max(0.0)),
+    };
+    let items = node::play::plan(&rec, &opts)?;
+    if items.is_empty() {
+        bail!(
+            "{name}: nothing to play ({} messages; none in the --start/--end window that --keys selects)",
+            rec.messages.len()
+        );
+    }
+    let span_secs = items.last().map_or(0.0, |i| i.offset_ns as f64 * 1e-9);
+    eprintln!(
+        "auvms play: {name}: {} messages over {:.1} s at {}x{}",
+        items.len(),
+        span_secs,
+        a.speed,
+        if a.looped { ", looping" } else { "" }
+    );
+    let pb = ProgressBar::new(items.len() as u64);
+    if let Ok(style) = ProgressStyle::with_template(
+        "play [{bar:40.cyan/blue}] {pos}/{len} messages ({elapsed_precise}, eta {eta})",
+    ) {
+        pb.set_style(style.progress_chars("=> "));
+    }
+    let cfg = a.net.zenoh_config()?;
+    block_on(async move {
+        let session = node::open_session(cfg, !a.net.listen.is_empty()).await?;
+        let r = node::play::run(
+            &rec,
+            &items,
+            &opts,
+            &session,
+            node::shutdown_signal(),
+            |n| pb.set_position(n),
+        )
+        .await;
+        pb.finish_and_clear();
+        let _ = session.close().await;
+        let r = r?;
+        eprintln!(
+            "played {} messages in {} pass{}{}",
+            r.published,
+            r.passes,
+            if r.passes == 1 { "" } else { "es" },
+            if r.interrupted { " (stopped)" } else { "" }
+        );
+        Ok(())
+    })
+}
+
 fn cmd_evaluate(a: EvaluateArgs) -> anyhow::Result<()> {
     let name = a.file.display().to_string();
     let bytes = std::fs::read(&a.file).with_context(|| format!("cannot read {name}"))?;
@@ -1070,6 +1167,7 @@ fn main() -> ExitCode {
         Command::Record(a) => cmd_record(a),
         Command::Report(a) => cmd_report(a),
         Command::Evaluate(a) => cmd_evaluate(a),
+        Command::Play(a) => cmd_play(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -408,3 +408,126 @@ fn evaluate_ranks_predictors_on_a_recorded_sea() {
         common::stderr(&out)
     );
 }
+
+/// Plays `file` with `flags` into a listening session in this process, subscribed to
+/// `listen_to`; returns every (key, payload) received, in arrival order.
+fn play_into(file: &std::path::Path, listen_to: &str, flags: &[&str]) -> Vec<(String, Vec<u8>)> {
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .enable_all()
+        .build()
+        .unwrap();
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let mut cfg = zenoh::Config::default();
+    cfg.insert_json5("scouting/multicast/enabled", "false")
+        .unwrap();
+    cfg.insert_json5("listen/endpoints", &format!("[\"{endpoint}\"]"))
+        .unwrap();
+    let session = rt.block_on(async { zenoh::open(cfg).await }).unwrap();
+    let sub = rt
+        .block_on(async {
+            session
+                .declare_subscriber(listen_to)
+                .with(zenoh::handlers::FifoChannel::new(100_000))
+                .await
+        })
+        .unwrap();
+    let mut args = vec!["play", file.to_str().unwrap(), "--connect", &endpoint];
+    args.extend_from_slice(flags);
+    let child = std::process::Command::new(env!("CARGO_BIN_EXE_auvms"))
+        .args(&args)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let out = common::wait_output(child, std::time::Duration::from_secs(60));
+    assert!(out.status.success(), "{}", common::stderr(&out));
+    // Whatever is still on its way: collect until 500 ms pass without a message.
+    let mut got = Vec::new();
+    let mut quiet_since = std::time::Instant::now();
+    while quiet_since.elapsed() < std::time::Duration::from_millis(500) {
+        match sub.try_recv() {
+            Ok(Some(s)) => {
+                got.push((
+                    s.key_expr().as_str().to_string(),
+                    s.payload().to_bytes().into_owned(),
+                ));
+                quiet_since = std::time::Instant::now();
+            }
+            _ => std::thread::sleep(std::time::Duration::from_millis(10)),
+        }
+    }
+    rt.block_on(async { session.close().await }).unwrap();
+    got
+}
+
+#[test]
+fn play_sends_the_recorded_messages_again_selected_windowed_and_remapped() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = dir.path().join("a.mcap");
+    up_recorded("play-src", &a, "2", &[]);
+    let bytes = std::fs::read(&a).unwrap();
+    let recorded: Vec<(u64, Vec<u8>)> = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(Result::unwrap)
+        .filter(|m| m.channel.topic == "auvms/play-src/arm/command")
+        .map(|m| (m.publish_time, m.data.into_owned()))
+        .collect();
+    assert_eq!(recorded.len(), 40);
+    // Every command, in order, byte for byte, on the remapped key.
+    let got = play_into(
+        &a,
+        "auvms/replayed/**",
+        &[
+            "--speed",
+            "10",
+            "--keys",
+            "auvms/*/arm/command",
+            "--remap",
+            "auvms/play-src=auvms/replayed",
+        ],
+    );
+    assert_eq!(
+        got.len(),
+        40,
+        "{:?}",
+        got.iter().map(|g| &g.0).collect::<Vec<_>>()
+    );
+    for ((key, data), (_, want)) in got.iter().zip(&recorded) {
+        assert_eq!(key, "auvms/replayed/arm/command");
+        assert_eq!(data, want);
+    }
+    // A window by publish time: steps 20..30 (1.0 s to 1.5 s of a 20 Hz run).
+    let got = play_into(
+        &a,
+        "auvms/play-src/arm/command",
+        &["--speed", "10", "--start", "1", "--end", "1.5"],
+    );
+    let ks: Vec<u64> = got
+        .iter()
+        .map(|(_, d)| {
+            protocol::decode::<protocol::ArmCommand>(d)
+                .unwrap()
+                .header
+                .k
+        })
+        .collect();
+    assert_eq!(ks, (20..30).collect::<Vec<_>>());
+    // Bad flags: clear errors, no panic.
+    for (flags, want) in [
+        (vec!["--speed", "0"], "--speed 0: must be > 0"),
+        (vec!["--remap", "nonsense"], "is not FROM=TO"),
+        (vec!["--keys", "auvms/nothing/here"], "nothing to play"),
+        (vec!["--start", "2", "--end", "1"], "must be after --start"),
+    ] {
+        let mut args = vec!["play", a.to_str().unwrap()];
+        args.extend_from_slice(&flags);
+        let out = common::auvms(&args);
+        assert!(!out.status.success(), "{flags:?}");
+        assert!(
+            common::stderr(&out).contains(want),
+            "{flags:?}: {}",
+            common::stderr(&out)
+        );
+    }
+}

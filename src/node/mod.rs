@@ -3,6 +3,7 @@
 //! it with their own session.
 
 pub mod planner;
+pub mod play;
 pub mod predictor;
 pub mod record;
 pub mod up;

@@ -47,3 +47,22 @@ pub fn stderr(o: &Output) -> String {
 pub fn stdout(o: &Output) -> String {
     String::from_utf8_lossy(&o.stdout).into_owned()
 }
+
+/// Waits for `child` for at most `timeout` (then kills it and fails), returning its output.
+pub fn wait_output(mut child: std::process::Child, timeout: std::time::Duration) -> Output {
+    let until = std::time::Instant::now() + timeout;
+    loop {
+        match child.try_wait() {
+            Ok(Some(_)) => break,
+            Ok(None) if std::time::Instant::now() < until => {
+                std::thread::sleep(std::time::Duration::from_millis(20));
+            }
+            _ => {
+                let _ = child.kill();
+                let out = child.wait_with_output().expect("output");
+                panic!("timed out after {timeout:?}: {}", stderr(&out));
+            }
+        }
+    }
+    child.wait_with_output().expect("output")
+}
