@@ -140,6 +140,10 @@ struct ReportArgs {
     /// Write the report as JSON (the field names of `sweep --json`, and the runtime's).
     #[arg(long, value_name = "OUT")]
     json: Option<PathBuf>,
+    /// Write PNG plots into this directory: errors, body and end-effector motion, forecasts
+    /// against the recorded motion, planner timing.
+    #[arg(long, value_name = "DIR")]
+    plots: Option<PathBuf>,
 }
 
 #[derive(Args, Debug)]
@@ -934,7 +938,8 @@ fn cmd_report(a: ReportArgs) -> anyhow::Result<()> {
     let name = a.file.display().to_string();
     let bytes = std::fs::read(&a.file).with_context(|| format!("cannot read {name}"))?;
     let rec = recorder::read_recording(&name, &bytes)?;
-    let r = auvms::report::report(&name, &rec)?;
+    let session = auvms::report::Session::from_recording(&name, &rec)?;
+    let r = session.report(rec.complete);
     println!(
         "auvms report: {name} ({} messages{})\n",
         rec.messages.len(),
@@ -980,6 +985,11 @@ fn cmd_report(a: ReportArgs) -> anyhow::Result<()> {
     if let Some(path) = &a.json {
         std::fs::write(path, serde_json::to_string_pretty(&r)? + "\n")
             .with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    if let Some(dir) = &a.plots {
+        for p in plot::plot_session(&session, dir)? {
+            println!("wrote {}", p.display());
+        }
     }
     Ok(())
 }

@@ -322,3 +322,210 @@ pub fn plot_dir(csv_dir: &Path, out: &Path) -> anyhow::Result<Vec<PathBuf>> {
     }
     Ok(written)
 }
+
+/// One panel of a figure: title, y label, lines.
+type Panel<'a> = (String, String, Vec<Line<'a>>);
+
+/// Draws `panels` stacked vertically into the PNG `path`.
+fn figure(path: &Path, size: (u32, u32), panels: &[Panel<'_>]) -> anyhow::Result<()> {
+    let root = BitMapBackend::new(path, size).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let areas = root.split_evenly((panels.len(), 1));
+    for (area, (title, y_label, lines)) in areas.iter().zip(panels) {
+        draw_panel(area, title, y_label, lines)?;
+    }
+    root.present()
+        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    Ok(())
+}
+
+/// Writes the plots of a recorded session into `out`: errors.png (distance and angle error
+/// over the run), motion.png (the body's and the end effector's displacement from their
+/// start, mm, per axis of {I}: the arm holding still while the body moves), forecasts.png
+/// (one-step forecasts of heave rate w and pitch rate q by every recorded predictor against
+/// the recorded motion, 5 s) and timing.png (solve and step time per step). Returns the files.
+pub fn plot_session(session: &crate::report::Session, out: &Path) -> anyhow::Result<Vec<PathBuf>> {
+    ensure_font()?;
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    let dt = session.scenario.timing.dt_secs;
+    let t_of = |k: u64| k as f64 * dt;
+    let mut written = Vec::new();
+
+    // Errors over the run, from the metrics window on.
+    let from = session.scenario.timing.metrics_from_secs;
+    let counted: Vec<_> = session
+        .truths
+        .iter()
+        .filter(|t| t_of(t.header.k) >= from)
+        .collect();
+    let t: Vec<f64> = counted.iter().map(|x| t_of(x.header.k)).collect();
+    let pos: Vec<f64> = counted.iter().map(|x| x.pos_error_mm).collect();
+    let ang: Vec<f64> = counted.iter().map(|x| x.ang_error_deg).collect();
+    let run = session.statuses.first().map_or_else(
+        || "end effector".to_string(),
+        |s| format!("{}, N = {}", s.selected_source, s.horizon),
+    );
+    let path = out.join("errors.png");
+    figure(
+        &path,
+        (1200, 800),
+        &[
+            (
+                "Distance of the end effector from its target".into(),
+                "distance (mm)".into(),
+                vec![(run.clone(), &t, &pos, COLORS[1])],
+            ),
+            (
+                "Angle error of the end effector".into(),
+                "angle error (deg)".into(),
+                vec![(run.clone(), &t, &ang, COLORS[1])],
+            ),
+        ],
+    )?;
+    written.push(path);
+
+    // Body and end effector displacement from their start.
+    if let (Some(s0), Some(e0)) = (session.states.first(), session.truths.first()) {
+        let tb: Vec<f64> = session.states.iter().map(|s| t_of(s.header.k)).collect();
+        let te: Vec<f64> = session.truths.iter().map(|s| t_of(s.header.k)).collect();
+        let axes: Vec<(Vec<f64>, Vec<f64>)> = (0..3)
+            .map(|i| {
+                (
+                    session
+                        .states
+                        .iter()
+                        .map(|s| 1e3 * (s.vehicle_position_m[i] - s0.vehicle_position_m[i]))
+                        .collect(),
+                    session
+                        .truths
+                        .iter()
+                        .map(|s| 1e3 * (s.ee_position_m[i] - e0.ee_position_m[i]))
+                        .collect(),
+                )
+            })
+            .collect();
+        let panels: Vec<Panel<'_>> = ["x", "y", "z"]
+            .iter()
+            .zip(&axes)
+            .map(|(name, (body, ee))| {
+                (
+                    format!("Displacement from the start along {name} of the inertial frame"),
+                    format!("{name} (mm)"),
+                    vec![
+                        (
+                            "vehicle body".into(),
+                            tb.as_slice(),
+                            body.as_slice(),
+                            COLORS[0],
+                        ),
+                        (
+                            "end effector".into(),
+                            te.as_slice(),
+                            ee.as_slice(),
+                            COLORS[1],
+                        ),
+                    ],
+                )
+            })
+            .collect();
+        let path = out.join("motion.png");
+        figure(&path, (1200, 1000), &panels)?;
+        written.push(path);
+    }
+
+    // One-step forecasts against the recorded motion, 5 s.
+    let actual: Vec<(f64, [f64; 6])> = session
+        .samples
+        .iter()
+        .filter_map(|s| Some((t_of(s.sample_step?), s.nu?)))
+        .collect();
+    if let (Some(first), Some(last)) = (actual.first(), actual.last()) {
+        let span = last.0 - first.0;
+        let t0 = first.0 + (0.2 * span).min(10.0);
+        let t1 = (t0 + 5.0).min(last.0);
+        let mut ids: Vec<&str> = session
+            .forecasts
+            .iter()
+            .map(|(id, _)| id.as_str())
+            .collect();
+        ids.sort_unstable();
+        ids.dedup();
+        let mut per_id: Vec<(String, Vec<f64>, [Vec<f64>; 2])> = Vec::new();
+        for id in ids {
+            let mut rows: Vec<(u64, [f64; 6])> = session
+                .forecasts
+                .iter()
+                .filter(|(i, f)| i == id && !f.steps.is_empty())
+                .map(|(_, f)| (f.start_step, f.steps[0]))
+                .filter(|(k, _)| (t0..=t1).contains(&t_of(*k)))
+                .collect();
+            rows.sort_by_key(|r| r.0);
+            rows.dedup_by_key(|r| r.0);
+            per_id.push((
+                id.to_string(),
+                rows.iter().map(|r| t_of(r.0)).collect(),
+                [
+                    rows.iter().map(|r| r.1[2]).collect(),
+                    rows.iter().map(|r| r.1[4]).collect(),
+                ],
+            ));
+        }
+        let win: Vec<&(f64, [f64; 6])> =
+            actual.iter().filter(|a| (t0..=t1).contains(&a.0)).collect();
+        let ta: Vec<f64> = win.iter().map(|a| a.0).collect();
+        let truth = [
+            win.iter().map(|a| a.1[2]).collect::<Vec<_>>(),
+            win.iter().map(|a| a.1[4]).collect::<Vec<_>>(),
+        ];
+        let panels: Vec<Panel<'_>> = [("heave rate w", "w (m/s)"), ("pitch rate q", "q (rad/s)")]
+            .iter()
+            .enumerate()
+            .map(|(axis, (name, label))| {
+                let mut lines: Vec<Line<'_>> = vec![(
+                    "recorded motion".into(),
+                    ta.as_slice(),
+                    truth[axis].as_slice(),
+                    BLACK,
+                )];
+                for (i, (id, t, v)) in per_id.iter().enumerate() {
+                    lines.push((
+                        format!("{id} forecast"),
+                        t.as_slice(),
+                        v[axis].as_slice(),
+                        COLORS[(i + 1) % COLORS.len()],
+                    ));
+                }
+                (
+                    format!("One-step forecasts vs the recorded motion: {name}"),
+                    label.to_string(),
+                    lines,
+                )
+            })
+            .collect();
+        let path = out.join("forecasts.png");
+        figure(&path, (1200, 800), &panels)?;
+        written.push(path);
+    }
+
+    // Solve and step time per step.
+    if !session.statuses.is_empty() {
+        let t: Vec<f64> = session.statuses.iter().map(|s| t_of(s.header.k)).collect();
+        let solve: Vec<f64> = session.statuses.iter().map(|s| s.solve_time_us).collect();
+        let step: Vec<f64> = session.statuses.iter().map(|s| s.step_time_us).collect();
+        let path = out.join("timing.png");
+        figure(
+            &path,
+            (1200, 600),
+            &[(
+                "Planner time per step".into(),
+                "time (us)".into(),
+                vec![
+                    ("QP solve".into(), &t, &solve, COLORS[0]),
+                    ("whole step".into(), &t, &step, COLORS[1]),
+                ],
+            )],
+        )?;
+        written.push(path);
+    }
+    Ok(written)
+}

@@ -136,13 +136,23 @@ fn an_up_session_is_recorded_and_read_by_independent_readers() {
     assert!(summary.channels.len() >= 10);
     // `report` from the recording alone gives the run's own figures, bit for bit.
     let report_json = dir.path().join("report.json");
+    let plots = dir.path().join("plots");
     let out = common::auvms(&[
         "report",
         rec.to_str().unwrap(),
         "--json",
         report_json.to_str().unwrap(),
+        "--plots",
+        plots.to_str().unwrap(),
     ]);
     assert!(out.status.success(), "{}", common::stderr(&out));
+    for png in ["errors", "motion", "forecasts", "timing"] {
+        let bytes = std::fs::read(plots.join(format!("{png}.png"))).expect(png);
+        assert!(
+            bytes.starts_with(b"\x89PNG\r\n\x1a\n") && bytes.len() > 10_000,
+            "{png}"
+        );
+    }
     let report: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&report_json).unwrap()).unwrap();
     let up: serde_json::Value =
