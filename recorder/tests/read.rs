@@ -117,3 +117,24 @@ fn bad_files_are_clear_errors() {
         Err(ReadError::Corrupt { offset: 8, .. })
     ));
 }
+
+#[test]
+fn a_chunk_declaring_a_huge_uncompressed_size_is_refused_before_allocating() {
+    let mut bytes = recording(20);
+    // Walk the top-level records to the first chunk (opcode 0x06).
+    let mut pos = 8;
+    while bytes[pos] != 0x06 {
+        let len = u64::from_le_bytes(bytes[pos + 1..pos + 9].try_into().unwrap());
+        pos += 9 + len as usize;
+    }
+    // Its uncompressed size: after the opcode, length, start and end times.
+    let at = pos + 9 + 16;
+    bytes[at..at + 8].copy_from_slice(&(1u64 << 40).to_le_bytes());
+    match read_recording("huge.mcap", &bytes) {
+        Err(ReadError::Corrupt { file, message, .. }) => {
+            assert_eq!(file, "huge.mcap");
+            assert!(message.contains("1099511627776 bytes uncompressed"), "{message}");
+        }
+        other => panic!("{other:?}"),
+    }
+}
