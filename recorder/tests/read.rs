@@ -133,7 +133,10 @@ fn a_chunk_declaring_a_huge_uncompressed_size_is_refused_before_allocating() {
     match read_recording("huge.mcap", &bytes) {
         Err(ReadError::Corrupt { file, message, .. }) => {
             assert_eq!(file, "huge.mcap");
-            assert!(message.contains("1099511627776 bytes uncompressed"), "{message}");
+            assert!(
+                message.contains("1099511627776 bytes uncompressed"),
+                "{message}"
+            );
         }
         other => panic!("{other:?}"),
     }

@@ -110,7 +110,9 @@ pub async fn run(
             ..RecorderOptions::default()
         },
     )?;
-    let (tx, rx) = sync_channel::<(String, Vec<u8>, u64)>(opts.queue.max(1));
+    // The callback hands over the key (shared while it repeats) and the payload as received
+    // (reference-counted, not copied); the writer thread does the rest.
+    let (tx, rx) = sync_channel::<(Arc<str>, zenoh::bytes::ZBytes, u64)>(opts.queue.max(1));
     let dropped = Arc::new(AtomicU64::new(0));
     let stop = Arc::new(AtomicBool::new(false));
     let stop_writer = stop.clone();
@@ -135,7 +137,9 @@ pub async fn run(
         .spawn(move || -> anyhow::Result<RecordStats> {
             loop {
                 match rx.recv_timeout(Duration::from_millis(100)) {
-                    Ok((key, payload, log_ns)) => write(&mut rec, &key, &payload, log_ns)?,
+                    Ok((key, payload, log_ns)) => {
+                        write(&mut rec, &key, &payload.to_bytes(), log_ns)?
+                    }
                     Err(RecvTimeoutError::Timeout) => {
                         if stop_writer.load(Ordering::Acquire) {
                             break;
@@ -147,7 +151,7 @@ pub async fn run(
             }
             // Whatever was queued before the stop is written too.
             while let Ok((key, payload, log_ns)) = rx.try_recv() {
-                write(&mut rec, &key, &payload, log_ns)?;
+                write(&mut rec, &key, &payload.to_bytes(), log_ns)?;
             }
             let (stats, mut w) = rec.finish()?;
             std::io::Write::flush(&mut w)?;
@@ -155,14 +159,15 @@ pub async fn run(
         })
         .context("cannot start the writer thread")?;
     let d = dropped.clone();
+    let mut last_key: Arc<str> = Arc::from("");
     let subscriber = session
         .declare_subscriber(opts.keys.clone())
-        .callback(move |sample| {
-            let item = (
-                sample.key_expr().as_str().to_string(),
-                sample.payload().to_bytes().into_owned(),
-                epoch_ns(),
-            );
+        .callback_mut(move |sample| {
+            let key = sample.key_expr().as_str();
+            if *last_key != *key {
+                last_key = Arc::from(key);
+            }
+            let item = (last_key.clone(), sample.payload().clone(), epoch_ns());
             if tx.try_send(item).is_err() {
                 d.fetch_add(1, Ordering::Relaxed);
             }
