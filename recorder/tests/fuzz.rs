@@ -147,7 +147,7 @@ fn a_hundred_thousand_random_and_mutated_inputs_never_panic() {
     for s in &seeds {
         assert!(read_recording("seed.mcap", s).unwrap().complete);
     }
-    let mut rng = Rng(0x5eed_0f_a0_b5_u64);
+    let mut rng = Rng(0x005e_ed0f_a0b5_u64);
     let (mut ok, mut err) = (0u32, 0u32);
     const INPUTS: u32 = 100_000;
     for i in 0..INPUTS {
