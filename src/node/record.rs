@@ -159,15 +159,24 @@ pub async fn run(
         })
         .context("cannot start the writer thread")?;
     let d = dropped.clone();
-    let mut last_key: Arc<str> = Arc::from("");
+    // Keys seen so far, shared: a key is allocated once, not once per message.
+    let mut known: std::collections::HashMap<String, Arc<str>> = std::collections::HashMap::new();
     let subscriber = session
         .declare_subscriber(opts.keys.clone())
         .callback_mut(move |sample| {
             let key = sample.key_expr().as_str();
-            if *last_key != *key {
-                last_key = Arc::from(key);
-            }
-            let item = (last_key.clone(), sample.payload().clone(), epoch_ns());
+            let shared = match known.get(key) {
+                Some(k) => k.clone(),
+                None => {
+                    let k: Arc<str> = Arc::from(key);
+                    // Bounded: a flood of distinct keys is recorded, not cached.
+                    if known.len() < 4096 {
+                        known.insert(key.to_string(), k.clone());
+                    }
+                    k
+                }
+            };
+            let item = (shared, sample.payload().clone(), epoch_ns());
             if tx.try_send(item).is_err() {
                 d.fetch_add(1, Ordering::Relaxed);
             }
