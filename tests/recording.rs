@@ -523,6 +523,21 @@ fn play_sends_the_recorded_messages_again_selected_windowed_and_remapped() {
         })
         .collect();
     assert_eq!(ks, (20..30).collect::<Vec<_>>());
+    // --loop: the window again and again until SIGINT, then a clean exit.
+    let got = play_looped(&a, "auvms/play-src/arm/command", 30);
+    let ks: Vec<u64> = got
+        .iter()
+        .map(|d| {
+            protocol::decode::<protocol::ArmCommand>(d)
+                .unwrap()
+                .header
+                .k
+        })
+        .collect();
+    assert!(ks.len() >= 30);
+    for (i, k) in ks.iter().enumerate() {
+        assert_eq!(*k, (i % 5) as u64, "pass {} of the 5-message window", i / 5);
+    }
     // Bad flags: clear errors, no panic.
     for (flags, want) in [
         (vec!["--speed", "0"], "--speed 0: must be > 0"),
@@ -540,4 +555,69 @@ fn play_sends_the_recorded_messages_again_selected_windowed_and_remapped() {
             common::stderr(&out)
         );
     }
+}
+
+/// Plays steps 0..5 of `file` in a loop into this process until at least `want` messages on
+/// `key` have arrived, then stops the player with SIGINT; returns the payloads in order.
+fn play_looped(file: &std::path::Path, key: &str, want: usize) -> Vec<Vec<u8>> {
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .enable_all()
+        .build()
+        .unwrap();
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let mut cfg = zenoh::Config::default();
+    cfg.insert_json5("scouting/multicast/enabled", "false")
+        .unwrap();
+    cfg.insert_json5("listen/endpoints", &format!("[\"{endpoint}\"]"))
+        .unwrap();
+    let session = rt.block_on(async { zenoh::open(cfg).await }).unwrap();
+    let sub = rt
+        .block_on(async {
+            session
+                .declare_subscriber(key)
+                .with(zenoh::handlers::FifoChannel::new(100_000))
+                .await
+        })
+        .unwrap();
+    let child = std::process::Command::new(env!("CARGO_BIN_EXE_auvms"))
+        .args([
+            "play",
+            file.to_str().unwrap(),
+            "--connect",
+            &endpoint,
+            "--keys",
+            key,
+            "--end",
+            "0.25",
+            "--speed",
+            "5",
+            "--loop",
+        ])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut got = Vec::new();
+    let until = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    while got.len() < want && std::time::Instant::now() < until {
+        match sub.try_recv() {
+            Ok(Some(s)) => got.push(s.payload().to_bytes().into_owned()),
+            _ => std::thread::sleep(std::time::Duration::from_millis(5)),
+        }
+    }
+    let pid = child.id().to_string();
+    std::process::Command::new("kill")
+        .args(["-INT", &pid])
+        .status()
+        .unwrap();
+    let out = common::wait_output(child, std::time::Duration::from_secs(30));
+    assert!(out.status.success(), "{}", common::stderr(&out));
+    assert!(
+        common::stderr(&out).contains("(stopped)"),
+        "{}",
+        common::stderr(&out)
+    );
+    rt.block_on(async { session.close().await }).unwrap();
+    got
 }

@@ -132,14 +132,17 @@ fn delayed_pipe(mut from: TcpStream, mut to: TcpStream, delay: Duration, stop: A
     });
 }
 
-/// A TCP relay in namespace `ns`: 127.0.0.1:`port` -> `target`, `delay` each way.
-fn relay(ns: String, port: u16, target: SocketAddr, delay: Duration, stop: Arc<AtomicBool>) {
+/// A TCP relay in namespace `ns` on a free port of its 127.0.0.1 -> `target`, `delay` each
+/// way; returns the port.
+fn relay(ns: String, target: SocketAddr, delay: Duration, stop: Arc<AtomicBool>) -> u16 {
     let (ready_tx, ready_rx) = mpsc::channel();
     std::thread::spawn(move || {
         enter(&ns);
-        let listener = TcpListener::bind(("127.0.0.1", port)).expect("relay bind");
+        let listener = TcpListener::bind(("127.0.0.1", 0)).expect("relay bind");
         listener.set_nonblocking(true).unwrap();
-        ready_tx.send(()).unwrap();
+        ready_tx
+            .send(listener.local_addr().unwrap().port())
+            .unwrap();
         while !stop.load(Ordering::Relaxed) {
             match listener.accept() {
                 Ok((down, _)) => {
@@ -163,7 +166,7 @@ fn relay(ns: String, port: u16, target: SocketAddr, delay: Duration, stop: Arc<A
     });
     ready_rx
         .recv_timeout(Duration::from_secs(5))
-        .expect("relay up");
+        .expect("relay up")
 }
 
 struct Proc(Child);
@@ -212,7 +215,6 @@ fn topside_run(
     let report = dir.path().join("report.json");
     let robot = format!("top{tag}");
     let stop = Arc::new(AtomicBool::new(false));
-    let relay_port = 17000 + (std::process::id() % 1000) as u16;
     let mut planner = in_ns(
         &hosts.onboard,
         &[
@@ -227,9 +229,8 @@ fn topside_run(
             report.to_str().unwrap(),
         ],
     );
-    relay(
+    let relay_port = relay(
         hosts.topside.clone(),
-        relay_port,
         "10.201.0.1:7447".parse().unwrap(),
         delay,
         stop.clone(),
