@@ -13,6 +13,9 @@ use vehicle_sim::{read_motion_csv, MotionSeries};
 
 use crate::config::Scenario;
 
+/// The most steps a recorded sea may hold (a bound on what a corrupt step number allocates).
+pub const MAX_REPLAY_STEPS: usize = 10_000_000;
+
 /// The first bytes of every MCAP file.
 const MCAP_MAGIC: &[u8] = b"\x89MCAP0\r\n";
 
@@ -102,8 +105,11 @@ pub fn recorded_motion(
             continue;
         };
         let k = usize::try_from(k).unwrap_or(usize::MAX);
-        if k >= 10_000_000 {
-            bail!("{name}: disturbance sample for step {k}: not a recording of a run from step 0");
+        if k >= MAX_REPLAY_STEPS {
+            bail!(
+                "{name}: a disturbance sample for step {k}: a replay holds at most \
+                 {MAX_REPLAY_STEPS} steps (over 5 days at 20 Hz)"
+            );
         }
         if by_step.len() <= k {
             by_step.resize(k + 1, None);

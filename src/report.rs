@@ -117,14 +117,7 @@ impl Session {
             summary,
         })
     }
-}
 
-/// Computes the report of `rec`; `name` is used in errors.
-pub fn report(name: &str, rec: &Recording) -> anyhow::Result<Report> {
-    Ok(Session::from_recording(name, rec)?.report(rec.complete))
-}
-
-impl Session {
     /// The session's figures; `complete` is the recording's.
     pub fn report(&self, complete: bool) -> Report {
         let scn = &self.scenario;
@@ -194,4 +187,9 @@ impl Session {
             complete,
         }
     }
+}
+
+/// Computes the report of `rec`; `name` is used in errors.
+pub fn report(name: &str, rec: &Recording) -> anyhow::Result<Report> {
+    Ok(Session::from_recording(name, rec)?.report(rec.complete))
 }

@@ -108,3 +108,72 @@ pub fn plan(
         })
         .collect()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::RecordedMessage;
+
+    fn msg(topic: &str, schema: Option<&str>, publish_time_ns: u64) -> RecordedMessage {
+        RecordedMessage {
+            topic: topic.into(),
+            schema: schema.map(str::to_string),
+            log_time_ns: publish_time_ns + 7,
+            publish_time_ns,
+            data: topic.as_bytes().to_vec(),
+        }
+    }
+
+    fn recording() -> Recording {
+        Recording {
+            messages: vec![
+                msg("auvms/spir/b", Some("B"), 2_000_000_000),
+                msg("auvms/spir/a", Some("A"), 1_000_000_000),
+                msg("auvms/spir/frames", Some(FRAMES_SCHEMA), 1_000_000_000),
+                msg("auvms/spirit/a", None, 1_500_000_000),
+                msg("auvms/spir/a", Some("A"), 3_000_000_000),
+            ],
+            metadata: Default::default(),
+            complete: true,
+        }
+    }
+
+    #[test]
+    fn remap_replaces_whole_chunks_only() {
+        let r: Remap = "auvms/spir/=auvms/replay".parse().unwrap();
+        assert_eq!(r.apply("auvms/spir/a").as_deref(), Some("auvms/replay/a"));
+        assert_eq!(r.apply("auvms/spir").as_deref(), Some("auvms/replay"));
+        assert_eq!(r.apply("auvms/spirit/a"), None);
+        assert!("auvms".parse::<Remap>().is_err());
+        assert!("=x".parse::<Remap>().is_err());
+    }
+
+    #[test]
+    fn a_plan_is_in_publish_order_without_frames_windowed_and_remapped() {
+        let rec = recording();
+        let remap = ["auvms/spir=auvms/r".parse().unwrap()];
+        let all = plan(&rec, &PlayWindow::default(), |_| true, &remap);
+        let keys: Vec<&str> = all.iter().map(|i| i.key.as_str()).collect();
+        assert_eq!(
+            keys,
+            ["auvms/r/a", "auvms/spirit/a", "auvms/r/b", "auvms/r/a"]
+        );
+        let offsets: Vec<u64> = all.iter().map(|i| i.offset_ns).collect();
+        assert_eq!(offsets, [0, 500_000_000, 1_000_000_000, 2_000_000_000]);
+        // From 0.5 s to 2 s after the first message (1.5 s to 3.0 s, the end excluded);
+        // offsets count from the first message played.
+        let window = PlayWindow {
+            start_secs: Some(0.5),
+            end_secs: Some(2.0),
+        };
+        let part = plan(&rec, &window, |_| true, &[]);
+        assert_eq!(part.iter().map(|i| i.index).collect::<Vec<_>>(), [3, 0]);
+        assert_eq!(part[0].offset_ns, 0);
+        assert_eq!(part[1].offset_ns, 500_000_000);
+        let only_a = plan(&rec, &PlayWindow::default(), |t| t.ends_with("/a"), &[]);
+        assert_eq!(
+            only_a.iter().map(|i| i.index).collect::<Vec<_>>(),
+            [1, 3, 4]
+        );
+    }
+}
