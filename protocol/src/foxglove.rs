@@ -3,6 +3,8 @@
 //! a recording opened in Foxglove shows the vehicle body and the end effector in the inertial
 //! frame. They are a file format only: no Zenoh key carries them.
 
+use std::borrow::Cow;
+
 use serde::{Deserialize, Serialize};
 
 /// The schema name Foxglove recognises.
@@ -65,9 +67,9 @@ pub struct FrameTransform {
     /// When.
     pub timestamp: Time,
     /// The parent frame.
-    pub parent_frame_id: String,
+    pub parent_frame_id: Cow<'static, str>,
     /// The child frame.
-    pub child_frame_id: String,
+    pub child_frame_id: Cow<'static, str>,
     /// The child frame's origin in the parent frame, m.
     pub translation: Vector3,
     /// The child frame's orientation in the parent frame.

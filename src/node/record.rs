@@ -47,14 +47,14 @@ pub fn frames_of(system: &kinematics::Auvms, s: &VehicleState) -> [FrameTransfor
         translation: nalgebra::Vector3::from(s.vehicle_position_m),
     };
     let ee = system.ee_transform(&body, &s.q_rad);
-    let frame = |child: &str, t: &kinematics::Transform| {
+    let frame = |child: &'static str, t: &kinematics::Transform| {
         let q = nalgebra::UnitQuaternion::from_rotation_matrix(
             &nalgebra::Rotation3::from_matrix_unchecked(t.rotation),
         );
         FrameTransform {
             timestamp: foxglove::Time::from_ns(s.header.stamp_ns),
-            parent_frame_id: foxglove::FRAME_WORLD.to_string(),
-            child_frame_id: child.to_string(),
+            parent_frame_id: foxglove::FRAME_WORLD.into(),
+            child_frame_id: child.into(),
             translation: foxglove::Vector3 {
                 x: t.translation.x,
                 y: t.translation.y,
@@ -117,17 +117,26 @@ pub async fn run(
     let stop = Arc::new(AtomicBool::new(false));
     let stop_writer = stop.clone();
     let system = opts.frames.clone();
-    let write = move |rec: &mut Recorder<_>, key: &str, payload: &[u8], log_ns: u64| {
+    // The frames topic of each state key, made once (for a bounded number of keys).
+    let mut frames_topics: std::collections::HashMap<Arc<str>, String> =
+        std::collections::HashMap::new();
+    let mut write = move |rec: &mut Recorder<_>, key: &Arc<str>, payload: &[u8], log_ns: u64| {
         rec.record(key, payload, log_ns)?;
         if let (Some(system), Some(prefix)) = (&system, key.strip_suffix("/vehicle/state")) {
             if let Ok(state) = protocol::decode::<VehicleState>(payload) {
                 let frames = frames_of(system, &state);
-                rec.record_frames(
-                    &format!("{prefix}/frames"),
-                    &frames,
-                    state.header.stamp_ns,
-                    log_ns,
-                )?;
+                if frames_topics.len() < 64 && !frames_topics.contains_key(key) {
+                    frames_topics.insert(key.clone(), format!("{prefix}/frames"));
+                }
+                let uncached;
+                let topic = match frames_topics.get(key) {
+                    Some(t) => t.as_str(),
+                    None => {
+                        uncached = format!("{prefix}/frames");
+                        uncached.as_str()
+                    }
+                };
+                rec.record_frames(topic, &frames, state.header.stamp_ns, log_ns)?;
             }
         }
         anyhow::Ok(())
