@@ -621,3 +621,129 @@ fn play_looped(file: &std::path::Path, key: &str, want: usize) -> Vec<Vec<u8>> {
     rt.block_on(async { session.close().await }).unwrap();
     got
 }
+
+#[test]
+fn a_recorded_sea_played_into_a_new_predictor_gives_the_in_process_forecasts() {
+    use predictor::PredictorSpec;
+    let dir = tempfile::tempdir().unwrap();
+    let a = dir.path().join("a.mcap");
+    up_recorded("feed-src", &a, "2", &[]);
+    // The recorded samples, in step order.
+    let bytes = std::fs::read(&a).unwrap();
+    let mut samples: Vec<protocol::Disturbance> = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(Result::unwrap)
+        .filter(|m| m.channel.topic == "auvms/feed-src/disturbance")
+        .map(|m| protocol::decode(&m.data).unwrap())
+        .collect();
+    samples.sort_by_key(|d| d.header.k);
+    samples.dedup_by_key(|d| d.header.k);
+    assert_eq!(samples.len(), 41);
+
+    // A listening session here; a new AR(3) predictor on robot "feed" joins it, and the
+    // recording's disturbance stream is played to it under that robot's keys.
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .enable_all()
+        .build()
+        .unwrap();
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let mut cfg = zenoh::Config::default();
+    cfg.insert_json5("scouting/multicast/enabled", "false")
+        .unwrap();
+    cfg.insert_json5("listen/endpoints", &format!("[\"{endpoint}\"]"))
+        .unwrap();
+    let session = rt.block_on(async { zenoh::open(cfg).await }).unwrap();
+    let keys = protocol::Keys::new("feed").unwrap();
+    let sub = rt
+        .block_on(async {
+            session
+                .declare_subscriber(keys.forecast("ar3"))
+                .with(zenoh::handlers::FifoChannel::new(10_000))
+                .await
+        })
+        .unwrap();
+    let mut predictor = std::process::Command::new(env!("CARGO_BIN_EXE_auvms"))
+        .args([
+            "predictor",
+            "--model",
+            "ar3",
+            "--robot",
+            "feed",
+            "--clock",
+            "lockstep",
+            "--connect",
+            &endpoint,
+        ])
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let until = std::time::Instant::now() + std::time::Duration::from_secs(30);
+    let up = rt.block_on(async {
+        while std::time::Instant::now() < until {
+            let replies = session
+                .liveliness()
+                .get(keys.alive("predictor", "ar3"))
+                .await
+                .unwrap();
+            if replies.recv_async().await.is_ok() {
+                return true;
+            }
+            tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+        }
+        false
+    });
+    assert!(up, "the predictor came up");
+    let out = common::auvms(&[
+        "play",
+        a.to_str().unwrap(),
+        "--connect",
+        &endpoint,
+        "--keys",
+        "auvms/feed-src/disturbance",
+        "--remap",
+        "auvms/feed-src=auvms/feed",
+        "--speed",
+        "5",
+    ]);
+    assert!(out.status.success(), "{}", common::stderr(&out));
+    let mut got: std::collections::BTreeMap<u64, protocol::Forecast> = Default::default();
+    let mut quiet_since = std::time::Instant::now();
+    while quiet_since.elapsed() < std::time::Duration::from_millis(500) {
+        match sub.try_recv() {
+            Ok(Some(s)) => {
+                let f: protocol::Forecast = protocol::decode(&s.payload().to_bytes()).unwrap();
+                got.insert(f.start_step, f);
+                quiet_since = std::time::Instant::now();
+            }
+            _ => std::thread::sleep(std::time::Duration::from_millis(10)),
+        }
+    }
+    let _ = predictor.kill();
+    let _ = predictor.wait();
+    rt.block_on(async { session.close().await }).unwrap();
+
+    // The same predictor in this process over the same samples: the same forecasts, bit for
+    // bit, for every step (window 12 and N + 2 = 5 steps: the reference scenario's).
+    let mut p = PredictorSpec::Ar(3).build(6, 12).unwrap();
+    let mut buf = vec![0.0; 5 * 6];
+    assert_eq!(
+        got.len(),
+        samples.len(),
+        "a forecast for every played sample"
+    );
+    for d in &samples {
+        if let (Some(nu), Some(t)) = (d.nu, d.sample_t_secs) {
+            p.observe(t, &nu).unwrap();
+        }
+        p.forecast(5, &mut buf).unwrap();
+        let f = &got[&d.header.k];
+        let flat: Vec<u64> = f.steps.iter().flatten().map(|x| x.to_bits()).collect();
+        assert_eq!(
+            flat,
+            buf.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+            "step {}",
+            d.header.k
+        );
+    }
+}
