@@ -421,7 +421,13 @@ fn evaluate_ranks_predictors_on_a_recorded_sea() {
 
 /// Plays `file` with `flags` into a listening session in this process, subscribed to
 /// `listen_to`; returns every (key, payload) received, in arrival order.
-fn play_into(file: &std::path::Path, listen_to: &str, flags: &[&str]) -> Vec<(String, Vec<u8>)> {
+/// Waits for `want` messages (at most 30 s), then 300 ms more for any beyond them.
+fn play_into(
+    file: &std::path::Path,
+    listen_to: &str,
+    want: usize,
+    flags: &[&str],
+) -> Vec<(String, Vec<u8>)> {
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(1)
         .enable_all()
@@ -452,21 +458,13 @@ fn play_into(file: &std::path::Path, listen_to: &str, flags: &[&str]) -> Vec<(St
         .unwrap();
     let out = common::wait_output(child, std::time::Duration::from_secs(60));
     assert!(out.status.success(), "{}", common::stderr(&out));
-    // Whatever is still on its way: collect until 500 ms pass without a message.
     let mut got = Vec::new();
-    let mut quiet_since = std::time::Instant::now();
-    while quiet_since.elapsed() < std::time::Duration::from_millis(500) {
-        match sub.try_recv() {
-            Ok(Some(s)) => {
-                got.push((
-                    s.key_expr().as_str().to_string(),
-                    s.payload().to_bytes().into_owned(),
-                ));
-                quiet_since = std::time::Instant::now();
-            }
-            _ => std::thread::sleep(std::time::Duration::from_millis(10)),
-        }
-    }
+    collect(&sub, want, |s| {
+        got.push((
+            s.key_expr().as_str().to_string(),
+            s.payload().to_bytes().into_owned(),
+        ))
+    });
     rt.block_on(async { session.close().await }).unwrap();
     got
 }
@@ -488,6 +486,7 @@ fn play_sends_the_recorded_messages_again_selected_windowed_and_remapped() {
     let got = play_into(
         &a,
         "auvms/replayed/**",
+        40,
         &[
             "--speed",
             "10",
@@ -511,6 +510,7 @@ fn play_sends_the_recorded_messages_again_selected_windowed_and_remapped() {
     let got = play_into(
         &a,
         "auvms/play-src/arm/command",
+        10,
         &["--speed", "10", "--start", "1", "--end", "1.5"],
     );
     let ks: Vec<u64> = got
@@ -708,17 +708,10 @@ fn a_recorded_sea_played_into_a_new_predictor_gives_the_in_process_forecasts() {
     ]);
     assert!(out.status.success(), "{}", common::stderr(&out));
     let mut got: std::collections::BTreeMap<u64, protocol::Forecast> = Default::default();
-    let mut quiet_since = std::time::Instant::now();
-    while quiet_since.elapsed() < std::time::Duration::from_millis(500) {
-        match sub.try_recv() {
-            Ok(Some(s)) => {
-                let f: protocol::Forecast = protocol::decode(&s.payload().to_bytes()).unwrap();
-                got.insert(f.start_step, f);
-                quiet_since = std::time::Instant::now();
-            }
-            _ => std::thread::sleep(std::time::Duration::from_millis(10)),
-        }
-    }
+    collect(&sub, samples.len(), |s| {
+        let f: protocol::Forecast = protocol::decode(&s.payload().to_bytes()).unwrap();
+        got.insert(f.start_step, f);
+    });
     let _ = predictor.kill();
     let _ = predictor.wait();
     rt.block_on(async { session.close().await }).unwrap();
@@ -745,5 +738,36 @@ fn a_recorded_sea_played_into_a_new_predictor_gives_the_in_process_forecasts() {
             "step {}",
             d.header.k
         );
+    }
+}
+
+/// Hands `sub`'s samples to `take` until `want` have come (at most 30 s), then for 300 ms more
+/// (so that a test sees any beyond the expected).
+fn collect(
+    sub: &zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
+    want: usize,
+    mut take: impl FnMut(zenoh::sample::Sample),
+) {
+    let start = std::time::Instant::now();
+    let mut n = 0;
+    let mut enough_at: Option<std::time::Instant> = None;
+    loop {
+        if let Some(t) = enough_at {
+            if t.elapsed() > std::time::Duration::from_millis(300) {
+                break;
+            }
+        } else if start.elapsed() > std::time::Duration::from_secs(30) {
+            break;
+        }
+        match sub.try_recv() {
+            Ok(Some(s)) => {
+                take(s);
+                n += 1;
+                if n >= want && enough_at.is_none() {
+                    enough_at = Some(std::time::Instant::now());
+                }
+            }
+            _ => std::thread::sleep(std::time::Duration::from_millis(5)),
+        }
     }
 }
