@@ -13,9 +13,6 @@ use vehicle_sim::{read_motion_csv, MotionSeries};
 
 use crate::config::Scenario;
 
-/// The most steps a recorded sea may hold (a bound on what a corrupt step number allocates).
-pub const MAX_REPLAY_STEPS: usize = 10_000_000;
-
 /// The first bytes of every MCAP file.
 const MCAP_MAGIC: &[u8] = b"\x89MCAP0\r\n";
 
@@ -92,8 +89,9 @@ pub fn recorded_motion(
             );
         }
     }
-    let mut by_step: Vec<Option<[f64; 6]>> = Vec::new();
-    let mut seen = 0usize;
+    // (step, sample, topic), in file order; memory in proportion to the messages, whatever
+    // step numbers a file holds.
+    let mut found: Vec<(u64, [f64; 6], &str)> = Vec::new();
     for m in &rec.messages {
         if m.schema.as_deref() != Some("Disturbance") || !m.topic.ends_with("/disturbance") {
             continue;
@@ -101,50 +99,33 @@ pub fn recorded_motion(
         let Ok(d) = decode::<Disturbance>(&m.data) else {
             continue;
         };
-        let (Some(k), Some(nu)) = (d.sample_step, d.nu) else {
-            continue;
-        };
-        let k = usize::try_from(k).unwrap_or(usize::MAX);
-        if k >= MAX_REPLAY_STEPS {
-            bail!(
-                "{name}: a disturbance sample for step {k}: a replay holds at most \
-                 {MAX_REPLAY_STEPS} steps (over 5 days at 20 Hz)"
-            );
-        }
-        if by_step.len() <= k {
-            by_step.resize(k + 1, None);
-        }
-        match by_step[k] {
-            None => {
-                by_step[k] = Some(nu);
-                seen += 1;
-            }
-            // A resent sample is the same sample again.
-            Some(prev) if prev == nu => {}
-            Some(_) => bail!(
-                "{name}: two different disturbance samples for step {k} on {}: a recording of \
-                 more than one run cannot be replayed as one sea",
-                m.topic
-            ),
+        if let (Some(k), Some(nu)) = (d.sample_step, d.nu) {
+            found.push((k, nu, &m.topic));
         }
     }
-    if seen == 0 {
+    if found.is_empty() {
         bail!("{name}: no disturbance samples (auvms/<robot>/disturbance): nothing to replay");
     }
-    let mut samples = Vec::with_capacity(by_step.len());
-    for (k, s) in by_step.iter().enumerate() {
-        match s {
-            Some(nu) => samples.push(*nu),
-            None => {
-                let gap_end = by_step[k..]
-                    .iter()
-                    .position(Option::is_some)
-                    .map_or(k, |n| k + n - 1);
+    found.sort_by_key(|(k, _, _)| *k); // stable: file order within a step
+    let mut samples: Vec<[f64; 6]> = Vec::with_capacity(found.len());
+    for (k, nu, topic) in found {
+        let next = samples.len() as u64;
+        if k + 1 == next {
+            // A resent sample is the same sample again.
+            if samples[samples.len() - 1] != nu {
                 bail!(
-                    "{name}: the disturbance samples of steps {k}..={gap_end} are missing (the \
-                     recorder dropped them?): the recorded sea has a gap"
+                    "{name}: two different disturbance samples for step {k} on {topic}: a \
+                     recording of more than one run cannot be replayed as one sea"
                 );
             }
+        } else if k == next {
+            samples.push(nu);
+        } else {
+            bail!(
+                "{name}: the disturbance samples of steps {next}..={} are missing (the recorder \
+                 dropped them?): the recorded sea has a gap",
+                k - 1
+            );
         }
     }
     Ok(MotionSeries {
@@ -152,4 +133,81 @@ pub fn recorded_motion(
         dt_secs: dt,
         samples,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+    use protocol::{encode, Header, SCHEMA_VERSION};
+    use recorder::RecordedMessage;
+
+    /// A recording of the samples `(step, u)`, in this order.
+    fn rec(samples: &[(u64, f64)]) -> Recording {
+        let messages = samples
+            .iter()
+            .enumerate()
+            .map(|(seq, &(k, u))| {
+                let d = Disturbance {
+                    header: Header {
+                        schema: SCHEMA_VERSION,
+                        k: k + 1,
+                        stamp_ns: k,
+                        source: "sim".into(),
+                        incarnation: 1,
+                        seq: seq as u64,
+                    },
+                    sample_step: Some(k),
+                    sample_t_secs: Some(k as f64 * 0.05),
+                    nu: Some([u, 0.0, 0.0, 0.0, 0.0, 0.0]),
+                };
+                RecordedMessage {
+                    topic: "auvms/spir/disturbance".into(),
+                    schema: Some("Disturbance".into()),
+                    log_time_ns: k,
+                    publish_time_ns: k,
+                    data: encode(&d),
+                }
+            })
+            .collect();
+        Recording {
+            messages,
+            metadata: Default::default(),
+            complete: true,
+        }
+    }
+
+    #[test]
+    fn samples_come_back_by_step_with_resends_merged() {
+        let scn = Scenario::reference();
+        let s = recorded_motion(
+            "r.mcap",
+            &rec(&[(1, 0.2), (0, 0.1), (1, 0.2), (2, 0.3)]),
+            &scn,
+        )
+        .unwrap();
+        let u: Vec<f64> = s.samples.iter().map(|x| x[0]).collect();
+        assert_eq!(u, [0.1, 0.2, 0.3]);
+        assert_eq!(s.dt_secs, scn.timing.dt_secs);
+    }
+
+    #[test]
+    fn gaps_conflicts_and_empty_recordings_are_errors() {
+        let scn = Scenario::reference();
+        let err = |samples: &[(u64, f64)]| {
+            recorded_motion("r.mcap", &rec(samples), &scn)
+                .unwrap_err()
+                .to_string()
+        };
+        assert!(
+            err(&[(0, 0.1), (3, 0.2)]).contains("steps 1..=2 are missing"),
+            "{}",
+            err(&[(0, 0.1), (3, 0.2)])
+        );
+        assert!(err(&[(1, 0.1)]).contains("steps 0..=0 are missing"));
+        assert!(err(&[(0, 0.1), (0, 0.2)]).contains("two different disturbance samples for step 0"));
+        assert!(err(&[]).contains("nothing to replay"));
+        // A step number from a corrupt file costs nothing: an error, not an allocation.
+        assert!(err(&[(0, 0.1), (u64::MAX / 2, 0.2)]).contains("are missing"));
+    }
 }
