@@ -437,6 +437,47 @@ fn scenario(args: &ScenarioArgs) -> anyhow::Result<(Scenario, u64)> {
     Ok((s, seed))
 }
 
+/// Every horizon with every predictor, each checked against the scenario.
+fn grid(
+    scn: &Scenario,
+    horizons: &[usize],
+    predictors: &[PredictorSpec],
+) -> anyhow::Result<Vec<RunSpec>> {
+    if horizons.is_empty() || predictors.is_empty() {
+        bail!("--horizons and --predictors need at least one value each");
+    }
+    for &n in horizons {
+        scn.mpc_config(n)
+            .validate()
+            .map_err(|e| anyhow::anyhow!("--horizons {n}: {e}"))?;
+    }
+    for p in predictors {
+        p.check_window(scn.predictor.window)
+            .map_err(|e| anyhow::anyhow!("--predictors {p}: {e} (raise --window)"))?;
+    }
+    Ok(horizons
+        .iter()
+        .flat_map(|&horizon| {
+            predictors
+                .iter()
+                .map(move |&predictor| RunSpec { predictor, horizon })
+        })
+        .collect())
+}
+
+/// `--jobs`, or every core.
+fn jobs_or_all_cores(jobs: Option<usize>) -> anyhow::Result<usize> {
+    let jobs = jobs.unwrap_or_else(|| {
+        std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1)
+    });
+    if jobs == 0 {
+        bail!("--jobs must be >= 1");
+    }
+    Ok(jobs)
+}
+
 fn progress_bar(total: u64, what: &str) -> ProgressBar {
     let pb = ProgressBar::new(total);
     if let Ok(style) = ProgressStyle::with_template(
@@ -450,37 +491,10 @@ fn progress_bar(total: u64, what: &str) -> ProgressBar {
 
 fn cmd_sweep(a: SweepArgs) -> anyhow::Result<()> {
     let (scn, seed) = scenario(&a.scenario)?;
-    if a.horizons.is_empty() || a.predictors.is_empty() {
-        bail!("--horizons and --predictors need at least one value each");
-    }
-    for &n in &a.horizons {
-        scn.mpc_config(n)
-            .validate()
-            .map_err(|e| anyhow::anyhow!("--horizons {n}: {e}"))?;
-    }
-    for p in &a.predictors {
-        p.check_window(scn.predictor.window)
-            .map_err(|e| anyhow::anyhow!("--predictors {p}: {e} (raise --window)"))?;
-    }
+    let specs = grid(&scn, &a.horizons, &a.predictors)?;
     let series = disturbance::load(&scn, a.scenario.motion.as_deref(), seed)?;
     let window = series.window(scn.timing.start_secs, scn.timing.duration_secs)?;
-    let specs: Vec<RunSpec> = a
-        .horizons
-        .iter()
-        .flat_map(|&horizon| {
-            a.predictors
-                .iter()
-                .map(move |&predictor| RunSpec { predictor, horizon })
-        })
-        .collect();
-    let jobs = a.jobs.unwrap_or_else(|| {
-        std::thread::available_parallelism()
-            .map(|n| n.get())
-            .unwrap_or(1)
-    });
-    if jobs == 0 {
-        bail!("--jobs must be >= 1");
-    }
+    let jobs = jobs_or_all_cores(a.jobs)?;
     tracing::info!(
         source = %series.source,
         runs = specs.len(),
@@ -1085,36 +1099,9 @@ fn cmd_evaluate(a: EvaluateArgs) -> anyhow::Result<()> {
     }
     scn.validate("command line")
         .map_err(|e| anyhow::anyhow!("{e} (check --start, --duration and --window)"))?;
-    if a.horizons.is_empty() || a.predictors.is_empty() {
-        bail!("--horizons and --predictors need at least one value each");
-    }
-    for &n in &a.horizons {
-        scn.mpc_config(n)
-            .validate()
-            .map_err(|e| anyhow::anyhow!("--horizons {n}: {e}"))?;
-    }
-    for p in &a.predictors {
-        p.check_window(scn.predictor.window)
-            .map_err(|e| anyhow::anyhow!("--predictors {p}: {e} (raise --window)"))?;
-    }
+    let specs = grid(&scn, &a.horizons, &a.predictors)?;
     let window = series.window(scn.timing.start_secs, scn.timing.duration_secs)?;
-    let specs: Vec<RunSpec> = a
-        .horizons
-        .iter()
-        .flat_map(|&horizon| {
-            a.predictors
-                .iter()
-                .map(move |&predictor| RunSpec { predictor, horizon })
-        })
-        .collect();
-    let jobs = a.jobs.unwrap_or_else(|| {
-        std::thread::available_parallelism()
-            .map(|n| n.get())
-            .unwrap_or(1)
-    });
-    if jobs == 0 {
-        bail!("--jobs must be >= 1");
-    }
+    let jobs = jobs_or_all_cores(a.jobs)?;
     let pb = progress_bar((specs.len() * scn.steps()) as u64, "evaluate");
     let results = sweep::run_grid(&scn, window, &specs, jobs, false, &|n| pb.inc(n))?;
     pb.finish_and_clear();

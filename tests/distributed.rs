@@ -17,14 +17,6 @@ use protocol::{decode, Keys, PlannerStatus, SimSummary, SimTruth};
 /// Serialises the multi-process tests of this file.
 static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .expect("bind")
-        .local_addr()
-        .expect("addr")
-        .port()
-}
-
 /// A child process killed when dropped.
 struct Proc(Child);
 
@@ -61,20 +53,11 @@ struct Bus {
 
 impl Bus {
     fn new(robot: &str) -> Self {
-        let rt = tokio::runtime::Builder::new_multi_thread()
-            .worker_threads(1)
-            .enable_all()
-            .build()
-            .expect("runtime");
-        let endpoint = format!("tcp/127.0.0.1:{}", free_port());
-        let mut cfg = zenoh::Config::default();
-        cfg.insert_json5("scouting/multicast/enabled", "false")
-            .unwrap();
-        cfg.insert_json5("listen/endpoints", &format!("[\"{endpoint}\"]"))
-            .unwrap();
-        let session = rt
-            .block_on(async { zenoh::open(cfg).await })
-            .expect("session");
+        let common::TestSession {
+            rt,
+            session,
+            endpoint,
+        } = common::TestSession::listen();
         let keys = Keys::new(robot).unwrap();
         let subs = rt.block_on(async {
             let sub = |k: String| {
@@ -180,7 +163,7 @@ fn sweep_metrics(spec: &str, horizon: usize, duration: f64) -> auvms::closed_loo
 fn lockstep_up_equals_sweep_bit_for_bit() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
-    let port = free_port().to_string();
+    let port = common::free_port().to_string();
     let listen = format!("tcp/127.0.0.1:{port}");
     for (spec, horizon) in [("ar2", 3), ("last", 1), ("none", 5)] {
         let json = dir.path().join(format!("{spec}.json"));
@@ -543,7 +526,7 @@ fn alive(pid: u32) -> bool {
 fn up_leaves_no_orphans_when_stopped_or_killed() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     for signal in [libc::SIGINT, libc::SIGKILL] {
-        let listen = format!("tcp/127.0.0.1:{}", free_port());
+        let listen = format!("tcp/127.0.0.1:{}", common::free_port());
         let dir = tempfile::tempdir().unwrap();
         let rec = dir.path().join("orphans.mcap");
         let mut up = spawn(&[

@@ -50,11 +50,7 @@ fn an_up_session_is_recorded_and_read_by_independent_readers() {
     let dir = tempfile::tempdir().unwrap();
     let rec = dir.path().join("session.mcap");
     let up_json = dir.path().join("up.json");
-    let port = std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port();
+    let port = common::free_port();
     let out = common::auvms(&[
         "up",
         "--clock",
@@ -199,17 +195,9 @@ fn an_up_session_is_recorded_and_read_by_independent_readers() {
     assert_eq!(counts["SimSummary"], 1);
 }
 
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
 /// A lockstep `up` of `secs` on robot `robot`, recorded into `rec`; extra flags appended.
 fn up_recorded(robot: &str, rec: &std::path::Path, secs: &str, extra: &[&str]) {
-    let listen = format!("tcp/127.0.0.1:{}", free_port());
+    let listen = format!("tcp/127.0.0.1:{}", common::free_port());
     let mut args = vec![
         "up",
         "--clock",
@@ -428,26 +416,9 @@ fn play_into(
     want: usize,
     flags: &[&str],
 ) -> Vec<(String, Vec<u8>)> {
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(1)
-        .enable_all()
-        .build()
-        .unwrap();
-    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
-    let mut cfg = zenoh::Config::default();
-    cfg.insert_json5("scouting/multicast/enabled", "false")
-        .unwrap();
-    cfg.insert_json5("listen/endpoints", &format!("[\"{endpoint}\"]"))
-        .unwrap();
-    let session = rt.block_on(async { zenoh::open(cfg).await }).unwrap();
-    let sub = rt
-        .block_on(async {
-            session
-                .declare_subscriber(listen_to)
-                .with(zenoh::handlers::FifoChannel::new(100_000))
-                .await
-        })
-        .unwrap();
+    let bus = common::TestSession::listen();
+    let endpoint = bus.endpoint.clone();
+    let sub = bus.subscribe(listen_to);
     let mut args = vec!["play", file.to_str().unwrap(), "--connect", &endpoint];
     args.extend_from_slice(flags);
     let child = std::process::Command::new(env!("CARGO_BIN_EXE_auvms"))
@@ -465,7 +436,7 @@ fn play_into(
             s.payload().to_bytes().into_owned(),
         ))
     });
-    rt.block_on(async { session.close().await }).unwrap();
+    bus.close();
     got
 }
 
@@ -560,26 +531,9 @@ fn play_sends_the_recorded_messages_again_selected_windowed_and_remapped() {
 /// Plays steps 0..5 of `file` in a loop into this process until at least `want` messages on
 /// `key` have arrived, then stops the player with SIGINT; returns the payloads in order.
 fn play_looped(file: &std::path::Path, key: &str, want: usize) -> Vec<Vec<u8>> {
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(1)
-        .enable_all()
-        .build()
-        .unwrap();
-    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
-    let mut cfg = zenoh::Config::default();
-    cfg.insert_json5("scouting/multicast/enabled", "false")
-        .unwrap();
-    cfg.insert_json5("listen/endpoints", &format!("[\"{endpoint}\"]"))
-        .unwrap();
-    let session = rt.block_on(async { zenoh::open(cfg).await }).unwrap();
-    let sub = rt
-        .block_on(async {
-            session
-                .declare_subscriber(key)
-                .with(zenoh::handlers::FifoChannel::new(100_000))
-                .await
-        })
-        .unwrap();
+    let bus = common::TestSession::listen();
+    let endpoint = bus.endpoint.clone();
+    let sub = bus.subscribe(key);
     let child = std::process::Command::new(env!("CARGO_BIN_EXE_auvms"))
         .args([
             "play",
@@ -618,7 +572,7 @@ fn play_looped(file: &std::path::Path, key: &str, want: usize) -> Vec<Vec<u8>> {
         "{}",
         common::stderr(&out)
     );
-    rt.block_on(async { session.close().await }).unwrap();
+    bus.close();
     got
 }
 
@@ -642,27 +596,10 @@ fn a_recorded_sea_played_into_a_new_predictor_gives_the_in_process_forecasts() {
 
     // A listening session here; a new AR(3) predictor on robot "feed" joins it, and the
     // recording's disturbance stream is played to it under that robot's keys.
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(1)
-        .enable_all()
-        .build()
-        .unwrap();
-    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
-    let mut cfg = zenoh::Config::default();
-    cfg.insert_json5("scouting/multicast/enabled", "false")
-        .unwrap();
-    cfg.insert_json5("listen/endpoints", &format!("[\"{endpoint}\"]"))
-        .unwrap();
-    let session = rt.block_on(async { zenoh::open(cfg).await }).unwrap();
+    let bus = common::TestSession::listen();
+    let endpoint = bus.endpoint.clone();
     let keys = protocol::Keys::new("feed").unwrap();
-    let sub = rt
-        .block_on(async {
-            session
-                .declare_subscriber(keys.forecast("ar3"))
-                .with(zenoh::handlers::FifoChannel::new(10_000))
-                .await
-        })
-        .unwrap();
+    let sub = bus.subscribe(&keys.forecast("ar3"));
     let mut predictor = std::process::Command::new(env!("CARGO_BIN_EXE_auvms"))
         .args([
             "predictor",
@@ -678,21 +615,10 @@ fn a_recorded_sea_played_into_a_new_predictor_gives_the_in_process_forecasts() {
         .stderr(std::process::Stdio::null())
         .spawn()
         .unwrap();
-    let until = std::time::Instant::now() + std::time::Duration::from_secs(30);
-    let up = rt.block_on(async {
-        while std::time::Instant::now() < until {
-            let replies = session
-                .liveliness()
-                .get(keys.alive("predictor", "ar3"))
-                .await
-                .unwrap();
-            if replies.recv_async().await.is_ok() {
-                return true;
-            }
-            tokio::time::sleep(std::time::Duration::from_millis(50)).await;
-        }
-        false
-    });
+    let up = bus.wait_alive(
+        &keys.alive("predictor", "ar3"),
+        std::time::Duration::from_secs(30),
+    );
     assert!(up, "the predictor came up");
     let out = common::auvms(&[
         "play",
@@ -714,7 +640,7 @@ fn a_recorded_sea_played_into_a_new_predictor_gives_the_in_process_forecasts() {
     });
     let _ = predictor.kill();
     let _ = predictor.wait();
-    rt.block_on(async { session.close().await }).unwrap();
+    bus.close();
 
     // The same predictor in this process over the same samples: the same forecasts, bit for
     // bit, for every step (window 12 and N + 2 = 5 steps: the reference scenario's).

@@ -66,3 +66,86 @@ pub fn wait_output(mut child: std::process::Child, timeout: std::time::Duration)
     }
     child.wait_with_output().expect("output")
 }
+
+/// A free TCP port on loopback.
+pub fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .expect("bind")
+        .local_addr()
+        .expect("address")
+        .port()
+}
+
+/// A Zenoh session of the test itself, listening on a free loopback port (multicast scouting
+/// off), with its runtime; the endpoint is what the processes under test `--connect` to.
+pub struct TestSession {
+    /// The runtime the session runs on.
+    pub rt: tokio::runtime::Runtime,
+    /// The session.
+    pub session: zenoh::Session,
+    /// Its endpoint, `tcp/127.0.0.1:<port>`.
+    pub endpoint: String,
+}
+
+impl TestSession {
+    /// Opens it.
+    pub fn listen() -> Self {
+        let rt = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(1)
+            .enable_all()
+            .build()
+            .expect("runtime");
+        let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+        let mut cfg = zenoh::Config::default();
+        cfg.insert_json5("scouting/multicast/enabled", "false")
+            .expect("config");
+        cfg.insert_json5("listen/endpoints", &format!("[\"{endpoint}\"]"))
+            .expect("config");
+        let session = rt
+            .block_on(async { zenoh::open(cfg).await })
+            .expect("session");
+        Self {
+            rt,
+            session,
+            endpoint,
+        }
+    }
+
+    /// A subscriber with a deep queue.
+    pub fn subscribe(
+        &self,
+        key: &str,
+    ) -> zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>> {
+        self.rt
+            .block_on(async {
+                self.session
+                    .declare_subscriber(key.to_string())
+                    .with(zenoh::handlers::FifoChannel::new(100_000))
+                    .await
+            })
+            .expect("subscriber")
+    }
+
+    /// Closes it.
+    pub fn close(self) {
+        let _ = self.rt.block_on(async { self.session.close().await });
+    }
+}
+
+impl TestSession {
+    /// Whether a liveliness token on `key` appears within `timeout`.
+    pub fn wait_alive(&self, key: &str, timeout: std::time::Duration) -> bool {
+        let until = std::time::Instant::now() + timeout;
+        self.rt.block_on(async {
+            while std::time::Instant::now() < until {
+                if let Ok(replies) = self.session.liveliness().get(key.to_string()).await {
+                    if replies.recv_async().await.is_ok() {
+                        return true;
+                    }
+                }
+                tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+            }
+            false
+        })
+    }
+}
