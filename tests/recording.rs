@@ -96,7 +96,7 @@ fn an_up_session_is_recorded_and_read_by_independent_readers() {
     assert_eq!(per_topic.get("auvms/rec/sim/summary"), Some(&1));
     // Frames for Foxglove's 3D panel, derived from each state: body and end effector in {I}.
     // The end effector's agrees with the simulator's own truth (noise is off).
-    assert_eq!(per_topic.get("auvms/rec/frames"), Some(&400));
+    assert_eq!(per_topic.get("auvms/rec/frames"), Some(&600));
     let mut ee_truth = std::collections::BTreeMap::new();
     let mut ee_frames = std::collections::BTreeMap::new();
     for m in mcap::MessageStream::new(&bytes).unwrap() {
@@ -109,7 +109,12 @@ fn an_up_session_is_recorded_and_read_by_independent_readers() {
                 m.channel.schema.as_ref().unwrap().name,
                 "foxglove.FrameTransform"
             );
-            assert_eq!(v["parent_frame_id"], "world");
+            let parent = if v["child_frame_id"] == "world" {
+                "map"
+            } else {
+                "world"
+            };
+            assert_eq!(v["parent_frame_id"], parent);
             let q = &v["rotation"];
             let norm: f64 = ["x", "y", "z", "w"]
                 .iter()

@@ -10,8 +10,11 @@ use serde::{Deserialize, Serialize};
 /// The schema name Foxglove recognises.
 pub const FRAME_TRANSFORM: &str = "foxglove.FrameTransform";
 
-/// The inertial frame {I} (the parent of every frame written).
+/// The inertial frame {I}, north-east-down (the parent of the body and end-effector frames).
 pub const FRAME_WORLD: &str = "world";
+/// An east-north-up frame for viewers whose up is +z (Foxglove's 3D panel): the parent of
+/// [`FRAME_WORLD`]; choose it as the display frame to see the scene upright.
+pub const FRAME_MAP: &str = "map";
 /// The vehicle body frame {B}.
 pub const FRAME_BODY: &str = "body";
 /// The end-effector frame {E}.
