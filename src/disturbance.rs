@@ -210,4 +210,23 @@ mod tests {
         // A step number from a corrupt file costs nothing: an error, not an allocation.
         assert!(err(&[(0, 0.1), (u64::MAX / 2, 0.2)]).contains("are missing"));
     }
+
+    #[test]
+    fn another_control_period_or_station_keeping_is_refused() {
+        let mut recorded = Scenario::reference();
+        recorded.timing.dt_secs = 0.1;
+        let mut r = rec(&[(0, 0.1)]);
+        r.metadata
+            .insert("configuration".into(), toml::to_string(&recorded).unwrap());
+        let e = recorded_motion("r.mcap", &r, &Scenario::reference())
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("recorded at timing.dt_secs = 0.1 s"), "{e}");
+        let mut keeping = Scenario::reference();
+        keeping.disturbance.station_keeping_tau_secs = 10.0;
+        let e = recorded_motion("r.mcap", &rec(&[(0, 0.1)]), &keeping)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("station_keeping_tau_secs = 0"), "{e}");
+    }
 }
