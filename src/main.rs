@@ -65,6 +65,9 @@ enum Command {
     /// Send a recording's messages again on their keys (open loop), on their recorded timing
     /// or scaled: for a viewer, another tool, or a predictor under test that only listens.
     /// Connects to a running system (tcp/127.0.0.1:7447) unless told otherwise.
+    ///
+    /// Messages go out on their recorded keys (`--robot` is not used); `--remap` moves them,
+    /// e.g. `--remap auvms/spir=auvms/replay`, so that a live system is not disturbed.
     Play(PlayArgs),
     /// The predictor leaderboard of a recorded sea: every predictor and the MPC run offline
     /// (in-process, deterministic) over a recording's disturbance stream, ranked by mean
@@ -936,9 +939,10 @@ fn cmd_record(a: RecordArgs) -> anyhow::Result<()> {
         let r = node::record::run(opts, &session, &keys, node::shutdown_signal()).await?;
         let _ = session.close().await;
         eprintln!(
-            "recorded {} messages ({} raw, {} bytes, {} channels) into {}; {} dropped",
+            "recorded {} messages ({} raw, {} derived frames, {} bytes, {} channels) into {}; {} dropped",
             r.stats.messages,
             r.stats.raw_messages,
+            r.stats.frames,
             r.stats.bytes,
             r.stats.channels,
             out.display(),
