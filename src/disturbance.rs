@@ -32,9 +32,7 @@ pub fn load(scn: &Scenario, motion: Option<&Path>, seed: u64) -> anyhow::Result<
     let pipeline = scn.pipeline();
     match motion {
         Some(path) if is_mcap(path) => {
-            let name = path.display().to_string();
-            let bytes = std::fs::read(path).with_context(|| format!("cannot read {name}"))?;
-            let rec = recorder::read_recording(&name, &bytes)?;
+            let (name, rec) = crate::report::read_recording_file(path)?;
             recorded_motion(&name, &rec, scn)
         }
         Some(path) => {
@@ -77,9 +75,7 @@ pub fn recorded_motion(
              replay it with disturbance.station_keeping_tau_secs = 0 (or without --station-keeping)"
         );
     }
-    if let Some(text) = rec.metadata.get("configuration") {
-        let recorded =
-            Scenario::from_toml_str(text, &format!("{name} (its configuration metadata)"))?;
+    if let Some(recorded) = crate::report::recorded_scenario(name, rec)? {
         if recorded.timing.dt_secs != dt {
             bail!(
                 "{name}: recorded at timing.dt_secs = {} s, but the scenario has {} s: replay it \

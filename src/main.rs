@@ -953,9 +953,7 @@ fn cmd_record(a: RecordArgs) -> anyhow::Result<()> {
 }
 
 fn cmd_report(a: ReportArgs) -> anyhow::Result<()> {
-    let name = a.file.display().to_string();
-    let bytes = std::fs::read(&a.file).with_context(|| format!("cannot read {name}"))?;
-    let rec = recorder::read_recording(&name, &bytes)?;
+    let (name, rec) = auvms::report::read_recording_file(&a.file)?;
     let session = auvms::report::Session::from_recording(&name, &rec)?;
     let r = session.report(rec.complete);
     println!(
@@ -1013,9 +1011,7 @@ fn cmd_report(a: ReportArgs) -> anyhow::Result<()> {
 }
 
 fn cmd_play(a: PlayArgs) -> anyhow::Result<()> {
-    let name = a.file.display().to_string();
-    let bytes = std::fs::read(&a.file).with_context(|| format!("cannot read {name}"))?;
-    let rec = recorder::read_recording(&name, &bytes)?;
+    let (name, rec) = auvms::report::read_recording_file(&a.file)?;
     let opts = node::play::PlayOptions {
         speed: a.speed,
         looped: a.looped,
@@ -1075,15 +1071,10 @@ fn cmd_play(a: PlayArgs) -> anyhow::Result<()> {
 }
 
 fn cmd_evaluate(a: EvaluateArgs) -> anyhow::Result<()> {
-    let name = a.file.display().to_string();
-    let bytes = std::fs::read(&a.file).with_context(|| format!("cannot read {name}"))?;
-    let rec = recorder::read_recording(&name, &bytes)?;
-    let mut scn = match (&a.config, rec.metadata.get("configuration")) {
-        (Some(p), _) => read_config(Some(p))?,
-        (None, Some(text)) => {
-            Scenario::from_toml_str(text, &format!("{name} (its configuration metadata)"))?
-        }
-        (None, None) => Scenario::reference(),
+    let (name, rec) = auvms::report::read_recording_file(&a.file)?;
+    let mut scn = match &a.config {
+        Some(p) => read_config(Some(p))?,
+        None => auvms::report::recorded_scenario(&name, &rec)?.unwrap_or_else(Scenario::reference),
     };
     // The recorded velocity already holds the recorded run's station keeping.
     scn.disturbance.station_keeping_tau_secs = 0.0;

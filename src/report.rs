@@ -5,6 +5,7 @@
 
 use std::collections::BTreeMap;
 
+use anyhow::Context;
 use predictor::ShadowScorer;
 use protocol::{decode, Disturbance, Forecast, PlannerStatus, SimSummary, SimTruth, VehicleState};
 use recorder::Recording;
@@ -37,6 +38,24 @@ fn by_step<T>(mut v: Vec<(u64, T)>) -> Vec<T> {
     v.into_iter().map(|(_, t)| t).collect()
 }
 
+/// Reads the recording at `path` (tolerantly: see [`recorder::read_recording`]); returns the
+/// name errors use for it, and the recording.
+pub fn read_recording_file(path: &std::path::Path) -> anyhow::Result<(String, Recording)> {
+    let name = path.display().to_string();
+    let bytes = std::fs::read(path).with_context(|| format!("cannot read {name}"))?;
+    let rec = recorder::read_recording(&name, &bytes)?;
+    Ok((name, rec))
+}
+
+/// The configuration recorded with `rec` (its `configuration` metadata), if it has one.
+pub fn recorded_scenario(name: &str, rec: &Recording) -> anyhow::Result<Option<Scenario>> {
+    rec.metadata
+        .get("configuration")
+        .map(|text| Scenario::from_toml_str(text, &format!("{name} (its configuration metadata)")))
+        .transpose()
+        .map_err(Into::into)
+}
+
 /// A session's messages by type, in step order (resends removed), as read from its recording.
 #[derive(Debug, Clone)]
 pub struct Session {
@@ -59,12 +78,7 @@ pub struct Session {
 impl Session {
     /// The session of `rec`; `name` is used in errors.
     pub fn from_recording(name: &str, rec: &Recording) -> anyhow::Result<Self> {
-        let scenario = match rec.metadata.get("configuration") {
-            Some(text) => {
-                Scenario::from_toml_str(text, &format!("{name} (its configuration metadata)"))?
-            }
-            None => Scenario::reference(),
-        };
+        let scenario = recorded_scenario(name, rec)?.unwrap_or_else(Scenario::reference);
         let ends = |topic: &str, suffix: &str| topic.ends_with(suffix);
         let mut truths = Vec::new();
         let mut statuses = Vec::new();

@@ -148,7 +148,8 @@ impl<W: Write + Seek> Recorder<W> {
         Ok(id)
     }
 
-    /// Records one sample received on `key` at `log_time_ns`.
+    /// Records one sample received on `key` at `log_time_ns`: on its key's typed channel if
+    /// it decodes as the key's type, else on the key's raw channel.
     pub fn record(
         &mut self,
         key: &str,
@@ -160,13 +161,40 @@ impl<W: Write + Seek> Recorder<W> {
                 .ok()
                 .map(|h| (t, h.stamp_ns))
         });
-        let (channel_id, publish_time) = match typed {
-            Some((type_name, stamp)) => (self.typed_channel(key, type_name)?, stamp),
+        match typed {
+            Some((type_name, stamp_ns)) => {
+                self.record_valid(key, type_name, stamp_ns, payload, log_time_ns)
+            }
             None => {
                 self.stats.raw_messages += 1;
-                (self.raw_channel(key)?, log_time_ns)
+                let channel_id = self.raw_channel(key)?;
+                self.write(channel_id, log_time_ns, payload, log_time_ns)
             }
-        };
+        }
+    }
+
+    /// Records a sample the caller has already decoded as `type_name` (the type of `key`),
+    /// whose header stamp is `stamp_ns`: [`Self::record`] without decoding it again.
+    pub fn record_valid(
+        &mut self,
+        key: &str,
+        type_name: &'static str,
+        stamp_ns: u64,
+        payload: &[u8],
+        log_time_ns: u64,
+    ) -> Result<(), RecorderError> {
+        let channel_id = self.typed_channel(key, type_name)?;
+        self.write(channel_id, stamp_ns, payload, log_time_ns)
+    }
+
+    /// Writes one message and closes the chunk when it has been open for the interval.
+    fn write(
+        &mut self,
+        channel_id: u16,
+        publish_time: u64,
+        payload: &[u8],
+        log_time_ns: u64,
+    ) -> Result<(), RecorderError> {
         let header = mcap::records::MessageHeader {
             channel_id,
             sequence: self.sequence,
@@ -218,24 +246,21 @@ impl<W: Write + Seek> Recorder<W> {
         log_time_ns: u64,
     ) -> Result<(), RecorderError> {
         let channel_id = self.frames_channel(topic)?;
+        let mut buf = std::mem::take(&mut self.scratch);
+        let mut result = Ok(());
         for f in frames {
-            self.scratch.clear();
-            if serde_json::to_writer(&mut self.scratch, f).is_err() {
+            buf.clear();
+            if serde_json::to_writer(&mut buf, f).is_err() {
                 continue; // plain numbers and strings: cannot fail
             }
-            let header = mcap::records::MessageHeader {
-                channel_id,
-                sequence: self.sequence,
-                log_time: log_time_ns,
-                publish_time: publish_time_ns,
-            };
-            self.sequence = self.sequence.wrapping_add(1);
-            self.writer.write_to_known_channel(&header, &self.scratch)?;
-            self.stats.messages += 1;
+            result = self.write(channel_id, publish_time_ns, &buf, log_time_ns);
+            if result.is_err() {
+                break;
+            }
             self.stats.frames += 1;
-            self.stats.bytes += self.scratch.len() as u64;
         }
-        Ok(())
+        self.scratch = buf;
+        result
     }
 
     /// Closes the open chunk if it has been open for the chunk interval by `now_ns` (call it

@@ -13,7 +13,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use anyhow::Context;
-use protocol::{foxglove, Keys, VehicleState};
+use protocol::{foxglove, Keys, Message, VehicleState};
 use recorder::{FrameTransform, RecordStats, Recorder, RecorderOptions};
 
 use crate::node::epoch_ns;
@@ -130,8 +130,8 @@ pub async fn run(
             ..RecorderOptions::default()
         },
     )?;
-    // The callback hands over the key (shared while it repeats) and the payload as received
-    // (reference-counted, not copied); the writer thread does the rest.
+    // The callback hands over the key (shared through a bounded cache) and the payload as
+    // received (reference-counted, not copied); the writer thread does the rest.
     let (tx, rx) = sync_channel::<(Arc<str>, zenoh::bytes::ZBytes, u64)>(opts.queue.max(1));
     let dropped = Arc::new(AtomicU64::new(0));
     let stop = Arc::new(AtomicBool::new(false));
@@ -141,9 +141,24 @@ pub async fn run(
     let mut frames_topics: std::collections::HashMap<Arc<str>, String> =
         std::collections::HashMap::new();
     let mut write = move |rec: &mut Recorder<_>, key: &Arc<str>, payload: &[u8], log_ns: u64| {
-        rec.record(key, payload, log_ns)?;
-        if let (Some(system), Some(prefix)) = (&system, key.strip_suffix("/vehicle/state")) {
-            if let Ok(state) = protocol::decode::<VehicleState>(payload) {
+        let prefix = key.strip_suffix("/vehicle/state");
+        let (Some(system), Some(prefix), Some(VehicleState::NAME)) =
+            (&system, prefix, protocol::type_of_key(key))
+        else {
+            rec.record(key, payload, log_ns)?;
+            return anyhow::Ok(());
+        };
+        // A state: decoded once, for its channel and for its frames.
+        match protocol::decode::<VehicleState>(payload) {
+            Err(_) => rec.record(key, payload, log_ns)?, // its raw channel
+            Ok(state) => {
+                rec.record_valid(
+                    key,
+                    VehicleState::NAME,
+                    state.header.stamp_ns,
+                    payload,
+                    log_ns,
+                )?;
                 let frames = frames_of(system, &state);
                 if frames_topics.len() < 64 && !frames_topics.contains_key(key) {
                     frames_topics.insert(key.clone(), format!("{prefix}/frames"));
