@@ -3,18 +3,16 @@
 //! an AR(p) model refit on a moving window forecasts the vehicle's body velocity, and an MPC
 //! chooses the arm's joint velocities over the horizon.
 //!
-//! This crate is the command-line shell and the glue between the pure libraries
-//! (`kinematics`, `predictor`, `planner`, `vehicle-sim`): configuration, the in-process closed
-//! loop, the Table 2 sweep, the forecast tool, plots and benchmarks.
+//! This package is the command line over the component crates (`planner`, `predictor`,
+//! `vehicle-sim`, `recorder`, each of which owns its Zenoh process): the scenario and where
+//! its sea comes from, reading recordings back, the launcher (`up`, `ps`, `switch`), the lab
+//! (the in-process closed loop, the Table 2 sweep, evaluate, report, plots, benchmarks) and
+//! one file per command under `cli/`.
 
-pub mod bench;
-pub mod closed_loop;
-pub mod config;
-pub mod disturbance;
-pub mod node;
-pub mod paper;
-pub mod plot;
-pub mod predict;
-pub mod report;
-pub mod stats;
-pub mod sweep;
+pub mod cli;
+pub mod lab;
+pub mod launch;
+pub mod recording;
+pub mod scenario;
+pub mod sea_source;
+pub mod table;

@@ -220,7 +220,7 @@ fn sweep_json_has_exactly_the_documented_fields() {
     // One CSV per run with the documented header.
     let series = fs::read_to_string(csv_dir.join("N3-ar2.csv")).expect("series");
     let header = series.lines().next().expect("header");
-    assert_eq!(header, auvms::sweep::SERIES_HEADER);
+    assert_eq!(header, auvms::lab::sweep::SERIES_HEADER);
     assert_eq!(series.lines().count(), 1 + 200);
 
     // And the plots of it.

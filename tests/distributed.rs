@@ -10,8 +10,8 @@ use std::process::{Child, Command, Stdio};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
-use auvms::closed_loop::{self, RunSpec};
-use auvms::config::Scenario;
+use auvms::lab::closed_loop::{self, RunSpec};
+use auvms::scenario::Scenario;
 use protocol::{decode, Keys, PlannerStatus, SimSummary, SimTruth};
 
 /// Serialises the multi-process tests of this file.
@@ -140,10 +140,10 @@ fn collect(bus: &Bus, timeout: Duration, mut on_status: impl FnMut(&PlannerStatu
     })
 }
 
-fn sweep_metrics(spec: &str, horizon: usize, duration: f64) -> auvms::closed_loop::RunMetrics {
+fn sweep_metrics(spec: &str, horizon: usize, duration: f64) -> auvms::lab::closed_loop::RunMetrics {
     let mut scn = Scenario::reference();
     scn.timing.duration_secs = duration;
-    let series = auvms::disturbance::load(&scn, None, scn.disturbance.seed).unwrap();
+    let series = auvms::sea_source::load(&scn, None, scn.disturbance.seed).unwrap();
     let window = series.window(0.0, duration).unwrap();
     closed_loop::run(
         &scn,
@@ -263,7 +263,7 @@ fn a_swap_mid_run_takes_effect_on_the_next_tick_with_no_tick_missed() {
                     .build()
                     .unwrap();
                 let _ = rt.block_on(async {
-                    auvms::node::up::switch(&session, &keys, "backup-last", Duration::from_secs(10))
+                    auvms::launch::switch(&session, &keys, "backup-last", Duration::from_secs(10))
                         .await
                 });
             });
@@ -330,7 +330,7 @@ fn a_swap_mid_run_takes_effect_on_the_next_tick_with_no_tick_missed() {
         );
     }
     // An unknown predictor is refused with a clear error.
-    let err = bus.rt.block_on(auvms::node::up::switch(
+    let err = bus.rt.block_on(auvms::launch::switch(
         &bus.session,
         &bus.keys(),
         "nosuch",
@@ -442,7 +442,7 @@ fn garbage_on_the_command_key_is_counted_and_the_loop_goes_on() {
             .build()
             .unwrap();
         rt.block_on(async move {
-            let flood = auvms::node::control_publisher(&session, keys.arm_command()).await.unwrap();
+            let flood = node_kit::control_publisher(&session, keys.arm_command()).await.unwrap();
             let mut sent = 0u64;
             let mut k = 0u64;
             while !flag.load(std::sync::atomic::Ordering::Relaxed) {
@@ -669,7 +669,7 @@ fn the_planner_swaps_to_a_python_predictor() {
     loop {
         let live = bus
             .rt
-            .block_on(auvms::node::up::ps(
+            .block_on(auvms::launch::ps(
                 &bus.session,
                 &keys,
                 Duration::from_millis(300),
@@ -697,7 +697,7 @@ fn the_planner_swaps_to_a_python_predictor() {
                     .enable_all()
                     .build()
                     .unwrap();
-                let r = rt.block_on(auvms::node::up::switch(
+                let r = rt.block_on(auvms::launch::switch(
                     &session,
                     &keys,
                     "python-lin",
@@ -734,13 +734,13 @@ fn a_forecast_shorter_than_the_horizon_is_dropped_and_counted() {
     // A predictor of our own that answers every sample with a one-row forecast (N = 3).
     let publisher = std::sync::Arc::new(
         bus.rt
-            .block_on(auvms::node::control_publisher(
+            .block_on(node_kit::control_publisher(
                 &bus.session,
                 keys.forecast("short"),
             ))
             .unwrap(),
     );
-    let src = auvms::node::Source::new("short").unwrap();
+    let src = node_kit::Source::new("short").unwrap();
     let p = publisher.clone();
     let _answer = bus.rt.block_on(async {
         bus.session
@@ -796,7 +796,7 @@ fn a_recorder_killed_with_9_leaves_a_file_that_report_reads() {
     loop {
         let live = bus
             .rt
-            .block_on(auvms::node::up::ps(
+            .block_on(auvms::launch::ps(
                 &bus.session,
                 &bus.keys(),
                 Duration::from_millis(200),

@@ -5,16 +5,16 @@
 
 mod common;
 
-use auvms::closed_loop::{self, RunSpec};
-use auvms::config::Scenario;
-use auvms::disturbance;
+use auvms::lab::closed_loop::{self, RunSpec};
+use auvms::scenario::Scenario;
+use auvms::sea_source;
 use planner::{ClarabelSolver, QpSolver};
 use predictor::PredictorSpec;
 
 #[test]
 fn every_sweep_run_respects_the_limits() {
     let scn = Scenario::reference();
-    let series = disturbance::load(&scn, None, 1).expect("sea");
+    let series = sea_source::load(&scn, None, 1).expect("sea");
     let window = series.window(0.0, 60.0).expect("60 s");
     for horizon in [1, 3, 5] {
         for predictor in ["none", "last", "ar2", "ar3", "ar4"] {
@@ -41,7 +41,7 @@ fn every_sweep_run_respects_the_limits() {
 fn a_tight_joint_limit_binds_and_is_held() {
     // REFERENCE_SCENARIO.md: +-0.05 rad around q0 on one joint, so that the limit can bind.
     let base = Scenario::reference();
-    let series = disturbance::load(&base, None, 1).expect("sea");
+    let series = sea_source::load(&base, None, 1).expect("sea");
     let window = series.window(0.0, 60.0).expect("60 s");
     let joint = 0;
     let q0 = base.arm.q0_rad[joint];
@@ -99,9 +99,9 @@ fn the_backends_agree_on_recorded_instances() {
     // Every QP the closed loop builds, solved again by Clarabel: objectives within 1e-6
     // relative and solutions within Clarabel's tolerance.
     let scn = Scenario::reference();
-    let mut sources = vec![disturbance::load(&scn, None, 1).expect("sea")];
+    let mut sources = vec![sea_source::load(&scn, None, 1).expect("sea")];
     if let Some(p) = common::shared_data("morro-bay-small-vehicle.csv") {
-        sources.push(disturbance::load(&scn, Some(&p), 0).expect("file"));
+        sources.push(sea_source::load(&scn, Some(&p), 0).expect("file"));
     }
     let mut checked = 0usize;
     for series in &sources {

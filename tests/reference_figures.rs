@@ -6,9 +6,9 @@
 
 mod common;
 
-use auvms::closed_loop::{self, RunSpec};
-use auvms::config::Scenario;
-use auvms::disturbance;
+use auvms::lab::closed_loop::{self, RunSpec};
+use auvms::scenario::Scenario;
+use auvms::sea_source;
 use predictor::PredictorSpec;
 
 const SPECS: [PredictorSpec; 5] = [
@@ -24,7 +24,7 @@ fn check(file: &str, reference_mm: [f64; 5]) {
         return;
     };
     let scn = Scenario::reference();
-    let series = disturbance::load(&scn, Some(&path), 0).expect("motion file loads");
+    let series = sea_source::load(&scn, Some(&path), 0).expect("motion file loads");
     let window = series
         .window(scn.timing.start_secs, scn.timing.duration_secs)
         .expect("60 s available");
@@ -79,10 +79,10 @@ fn morro_bay_matches_the_reference_figures() {
 #[test]
 fn the_built_in_sea_orders_the_predictors_and_is_deterministic() {
     let scn = Scenario::reference();
-    let series = disturbance::load(&scn, None, scn.disturbance.seed).expect("sea");
-    let again = disturbance::load(&scn, None, scn.disturbance.seed).expect("sea");
+    let series = sea_source::load(&scn, None, scn.disturbance.seed).expect("sea");
+    let again = sea_source::load(&scn, None, scn.disturbance.seed).expect("sea");
     assert_eq!(series, again, "the synthetic sea is deterministic per seed");
-    let other = disturbance::load(&scn, None, scn.disturbance.seed + 1).expect("sea");
+    let other = sea_source::load(&scn, None, scn.disturbance.seed + 1).expect("sea");
     assert_ne!(series.samples, other.samples, "another seed, another sea");
     let window = series.window(0.0, 60.0).expect("60 s");
     let run = |p| {

@@ -32,6 +32,24 @@ pub struct Transform {
 }
 
 impl Transform {
+    /// The transform of a position and a row-major rotation, as plain arrays (the wire's
+    /// and the files' spelling of a pose).
+    pub fn from_arrays(position_m: &[f64; 3], rotation_rows: &[[f64; 3]; 3]) -> Self {
+        Self {
+            rotation: Matrix3::from_fn(|r, c| rotation_rows[r][c]),
+            translation: Vector3::from(*position_m),
+        }
+    }
+
+    /// The position and the row-major rotation as plain arrays ([`Self::from_arrays`] back).
+    pub fn to_arrays(&self) -> ([f64; 3], [[f64; 3]; 3]) {
+        let r = &self.rotation;
+        (
+            self.translation.into(),
+            std::array::from_fn(|i| std::array::from_fn(|j| r[(i, j)])),
+        )
+    }
+
     /// The identity transform.
     pub fn identity() -> Self {
         Self {

@@ -5,17 +5,25 @@
 //! Two backends behind one [`QpSolver`] interface: a dense Goldfarb-Idnani active-set solver
 //! whose every answer is certified by a KKT check (the control-loop backend), and Clarabel,
 //! reused across steps with its data-update API (the reference in tests and the fallback).
-//! No I/O.
+//! The [`Controller`] is the planning half of a control step; the [`ForecastSupervisor`]
+//! decides which forecast a step is planned on. No I/O; the Zenoh process is [`node`], behind
+//! the `node` feature.
 
 pub mod active_set;
 pub mod clarabel_backend;
+pub mod controller;
 pub mod mpc;
+#[cfg(feature = "node")]
+pub mod node;
 pub mod qp;
+pub mod supervisor;
 
 pub use active_set::{ActiveSetSettings, ActiveSetSolver};
 pub use clarabel_backend::{ClarabelSettings, ClarabelSolver};
+pub use controller::Controller;
 pub use mpc::{Backend, Mpc, MpcConfig, PlanCounters, PlanOutcome, PlanSource, JOINTS};
 pub use qp::{DenseQp, KktCertificate, QpOutcome, QpSolver, QpStatus};
+pub use supervisor::{ForecastSupervisor, SupervisorConfig, FALLBACK_SOURCE};
 
 /// Errors of the planner crate.
 #[derive(Debug, thiserror::Error, Clone, PartialEq)]

@@ -160,6 +160,18 @@ pub enum PlanSource {
     SafeStop,
 }
 
+impl PlanSource {
+    /// As spelt in the planner's status (kebab-case).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::ActiveSet => "active-set",
+            Self::Clarabel => "clarabel",
+            Self::ClarabelFallback => "clarabel-fallback",
+            Self::SafeStop => "safe-stop",
+        }
+    }
+}
+
 /// The result of one planning step.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PlanOutcome {

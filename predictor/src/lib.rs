@@ -12,6 +12,8 @@
 
 mod ar;
 mod lstsq;
+#[cfg(feature = "node")]
+pub mod node;
 pub mod score;
 
 pub use ar::ArPredictor;

@@ -19,6 +19,123 @@ pub fn validate_chunk(what: &str, id: &str) -> Result<(), String> {
     Ok(())
 }
 
+/// The key table: every key of one robot, as the part after `auvms/<robot>/`. The one place
+/// that spells a key, parses one, and says which message type it carries.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Topic<'a> {
+    /// `vehicle/state`: measured vehicle and arm state, one per step (simulator -> planner).
+    VehicleState,
+    /// `disturbance`: the newest disturbance sample known at a step (simulator ->
+    /// predictors, planner).
+    Disturbance,
+    /// `forecast/<id>`: the forecast stream of one predictor.
+    Forecast(&'a str),
+    /// `arm/command`: joint-rate commands (planner -> simulator or arm driver).
+    ArmCommand,
+    /// `target`: the end-effector target pose.
+    Target,
+    /// `planner/status`: the planner's status, one per step.
+    PlannerStatus,
+    /// `planner/forecast-source`: the forecast source the planner uses, on change.
+    PlannerForecastSource,
+    /// `planner/switch`: the planner's queryable for switching predictors.
+    PlannerSwitch,
+    /// `forecast-score/<id>`: the shadow score of one forecast stream.
+    ForecastScore(&'a str),
+    /// `sim/truth`: ground truth of the simulation, one per step.
+    SimTruth,
+    /// `sim/summary`: the simulator's summary at the end of a run.
+    SimSummary,
+    /// `frames`: the frames a recording derives from each state (in files only).
+    Frames,
+    /// `alive/<component>/<id>`: the liveliness token of one component.
+    Alive {
+        /// The component (`planner`, `predictor`, ...).
+        component: &'a str,
+        /// Its id.
+        id: &'a str,
+    },
+}
+
+impl<'a> Topic<'a> {
+    /// The key after `auvms/<robot>/`.
+    pub fn path(&self) -> String {
+        match self {
+            Self::VehicleState => "vehicle/state".into(),
+            Self::Disturbance => "disturbance".into(),
+            Self::Forecast(id) => format!("forecast/{id}"),
+            Self::ArmCommand => "arm/command".into(),
+            Self::Target => "target".into(),
+            Self::PlannerStatus => "planner/status".into(),
+            Self::PlannerForecastSource => "planner/forecast-source".into(),
+            Self::PlannerSwitch => "planner/switch".into(),
+            Self::ForecastScore(id) => format!("forecast-score/{id}"),
+            Self::SimTruth => "sim/truth".into(),
+            Self::SimSummary => "sim/summary".into(),
+            Self::Frames => "frames".into(),
+            Self::Alive { component, id } => format!("alive/{component}/{id}"),
+        }
+    }
+
+    /// The topic of a key's part after `auvms/<robot>/`, if it is one of the table.
+    pub fn parse_path(rest: &'a str) -> Option<Self> {
+        let one_chunk = |id: &'a str| (!id.is_empty() && !id.contains('/')).then_some(id);
+        Some(match rest {
+            "vehicle/state" => Self::VehicleState,
+            "disturbance" => Self::Disturbance,
+            "arm/command" => Self::ArmCommand,
+            "target" => Self::Target,
+            "planner/status" => Self::PlannerStatus,
+            "planner/forecast-source" => Self::PlannerForecastSource,
+            "planner/switch" => Self::PlannerSwitch,
+            "sim/truth" => Self::SimTruth,
+            "sim/summary" => Self::SimSummary,
+            "frames" => Self::Frames,
+            r => {
+                if let Some(id) = r.strip_prefix("forecast/") {
+                    Self::Forecast(one_chunk(id)?)
+                } else if let Some(id) = r.strip_prefix("forecast-score/") {
+                    Self::ForecastScore(one_chunk(id)?)
+                } else if let Some(rest) = r.strip_prefix("alive/") {
+                    let (component, id) = rest.split_once('/')?;
+                    Self::Alive {
+                        component: one_chunk(component)?,
+                        id: one_chunk(id)?,
+                    }
+                } else {
+                    return None;
+                }
+            }
+        })
+    }
+
+    /// `(robot, topic)` of a whole key `auvms/<robot>/...`, if it is one of the table.
+    pub fn parse(key: &'a str) -> Option<(&'a str, Self)> {
+        let rest = key.strip_prefix("auvms/")?;
+        let (robot, rest) = rest.split_once('/')?;
+        Some((robot, Self::parse_path(rest)?))
+    }
+
+    /// The message type this topic carries on the wire (none for liveliness tokens, the
+    /// switch queryable, whose request and reply types are named there, and the frames).
+    pub fn type_name(&self) -> Option<&'static str> {
+        use crate::Message as _;
+        Some(match self {
+            Self::VehicleState => crate::VehicleState::NAME,
+            Self::Disturbance => crate::Disturbance::NAME,
+            Self::Forecast(_) => crate::Forecast::NAME,
+            Self::ArmCommand => crate::ArmCommand::NAME,
+            Self::Target => crate::Target::NAME,
+            Self::PlannerStatus => crate::PlannerStatus::NAME,
+            Self::PlannerForecastSource => crate::ForecastSource::NAME,
+            Self::ForecastScore(_) => crate::ForecastScore::NAME,
+            Self::SimTruth => crate::SimTruth::NAME,
+            Self::SimSummary => crate::SimSummary::NAME,
+            Self::PlannerSwitch | Self::Frames | Self::Alive { .. } => return None,
+        })
+    }
+}
+
 /// The key expressions of one robot.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Keys {
@@ -39,86 +156,102 @@ impl Keys {
         &self.prefix
     }
 
+    /// The key of `topic`.
+    pub fn key(&self, topic: Topic<'_>) -> String {
+        format!("{}/{}", self.prefix, topic.path())
+    }
+
+    /// The topic of one of this robot's keys.
+    pub fn topic<'a>(&self, key: &'a str) -> Option<Topic<'a>> {
+        Topic::parse_path(key.strip_prefix(self.prefix.as_str())?.strip_prefix('/')?)
+    }
+
     /// Everything of this robot: `auvms/<robot>/**`.
     pub fn all(&self) -> String {
         format!("{}/**", self.prefix)
     }
 
-    /// Measured vehicle and arm state, one per control step (simulator -> planner).
+    /// [`Topic::VehicleState`].
     pub fn vehicle_state(&self) -> String {
-        format!("{}/vehicle/state", self.prefix)
+        self.key(Topic::VehicleState)
     }
 
-    /// The newest disturbance sample known at a step (simulator -> predictors, planner).
+    /// [`Topic::Disturbance`].
     pub fn disturbance(&self) -> String {
-        format!("{}/disturbance", self.prefix)
+        self.key(Topic::Disturbance)
     }
 
-    /// The forecast stream of one predictor.
+    /// [`Topic::Forecast`].
     pub fn forecast(&self, predictor_id: &str) -> String {
-        format!("{}/forecast/{predictor_id}", self.prefix)
+        self.key(Topic::Forecast(predictor_id))
     }
 
     /// Every forecast stream.
     pub fn forecast_all(&self) -> String {
-        format!("{}/forecast/*", self.prefix)
+        self.key(Topic::Forecast("*"))
     }
 
     /// The predictor id of a forecast key, if it is one.
     pub fn forecast_id<'a>(&self, key: &'a str) -> Option<&'a str> {
-        key.strip_prefix(self.prefix.as_str())?
-            .strip_prefix("/forecast/")
-            .filter(|id| !id.contains('/'))
+        match self.topic(key)? {
+            Topic::Forecast(id) => Some(id),
+            _ => None,
+        }
     }
 
-    /// Joint-rate commands (planner -> simulator or arm driver).
+    /// [`Topic::ArmCommand`].
     pub fn arm_command(&self) -> String {
-        format!("{}/arm/command", self.prefix)
+        self.key(Topic::ArmCommand)
     }
 
-    /// The end-effector target pose.
+    /// [`Topic::Target`].
     pub fn target(&self) -> String {
-        format!("{}/target", self.prefix)
+        self.key(Topic::Target)
     }
 
-    /// The planner's status, one per step.
+    /// [`Topic::PlannerStatus`].
     pub fn planner_status(&self) -> String {
-        format!("{}/planner/status", self.prefix)
+        self.key(Topic::PlannerStatus)
     }
 
-    /// The forecast source the planner uses (published on change).
+    /// [`Topic::PlannerForecastSource`].
     pub fn planner_forecast_source(&self) -> String {
-        format!("{}/planner/forecast-source", self.prefix)
+        self.key(Topic::PlannerForecastSource)
     }
 
-    /// The planner's queryable for switching predictors.
+    /// [`Topic::PlannerSwitch`].
     pub fn planner_switch(&self) -> String {
-        format!("{}/planner/switch", self.prefix)
+        self.key(Topic::PlannerSwitch)
     }
 
-    /// The shadow score of one forecast stream.
+    /// [`Topic::ForecastScore`].
     pub fn forecast_score(&self, predictor_id: &str) -> String {
-        format!("{}/forecast-score/{predictor_id}", self.prefix)
+        self.key(Topic::ForecastScore(predictor_id))
     }
 
     /// Every shadow score.
     pub fn forecast_score_all(&self) -> String {
-        format!("{}/forecast-score/*", self.prefix)
+        self.key(Topic::ForecastScore("*"))
     }
 
-    /// Ground truth of the simulation, one per step.
+    /// [`Topic::SimTruth`].
     pub fn sim_truth(&self) -> String {
-        format!("{}/sim/truth", self.prefix)
+        self.key(Topic::SimTruth)
     }
 
-    /// The simulator's summary at the end of a run.
+    /// [`Topic::SimSummary`].
     pub fn sim_summary(&self) -> String {
-        format!("{}/sim/summary", self.prefix)
+        self.key(Topic::SimSummary)
     }
 
-    /// The liveliness token of one component.
+    /// [`Topic::Frames`].
+    pub fn frames(&self) -> String {
+        self.key(Topic::Frames)
+    }
+
+    /// [`Topic::Alive`].
     pub fn alive(&self, component: &str, id: &str) -> String {
-        format!("{}/alive/{component}/{id}", self.prefix)
+        self.key(Topic::Alive { component, id })
     }
 
     /// Every liveliness token of this robot.
@@ -128,10 +261,10 @@ impl Keys {
 
     /// `(component, id)` of a liveliness key.
     pub fn parse_alive<'a>(&self, key: &'a str) -> Option<(&'a str, &'a str)> {
-        let rest = key
-            .strip_prefix(self.prefix.as_str())?
-            .strip_prefix("/alive/")?;
-        rest.split_once('/')
+        match self.topic(key)? {
+            Topic::Alive { component, id } => Some((component, id)),
+            _ => None,
+        }
     }
 }
 
@@ -152,6 +285,33 @@ mod tests {
             k.parse_alive("auvms/spir/alive/predictor/ar2"),
             Some(("predictor", "ar2"))
         );
+        let key = k.forecast_score("ar2");
+        assert_eq!(
+            Topic::parse(&key),
+            Some(("spir", Topic::ForecastScore("ar2")))
+        );
+        for t in [
+            Topic::VehicleState,
+            Topic::Disturbance,
+            Topic::Forecast("x"),
+            Topic::ArmCommand,
+            Topic::Target,
+            Topic::PlannerStatus,
+            Topic::PlannerForecastSource,
+            Topic::PlannerSwitch,
+            Topic::ForecastScore("x"),
+            Topic::SimTruth,
+            Topic::SimSummary,
+            Topic::Frames,
+            Topic::Alive {
+                component: "planner",
+                id: "p",
+            },
+        ] {
+            assert_eq!(k.topic(&k.key(t)), Some(t), "{t:?}");
+        }
+        assert_eq!(Topic::parse_path("forecast/"), None);
+        assert_eq!(Topic::parse_path("alive/planner"), None);
         for bad in ["", "a/b", "a*", "x y", "$z", "q?"] {
             assert!(Keys::new(bad).is_err(), "{bad}");
         }

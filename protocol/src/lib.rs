@@ -12,7 +12,7 @@ pub mod keys;
 mod messages;
 mod validate;
 
-pub use keys::{validate_chunk, Keys};
+pub use keys::{validate_chunk, Keys, Topic};
 pub use messages::*;
 pub use validate::{DropCounter, DropKind, SeqTracker};
 
@@ -54,7 +54,8 @@ impl DecodeError {
     }
 }
 
-/// A message type of the protocol.
+/// A message type of the protocol. Implemented for every type by [`message_types!`], from
+/// its [`Validate`] checks; the list of types is written once, there.
 pub trait Message: serde::Serialize + serde::de::DeserializeOwned + schemars::JsonSchema {
     /// The type's name, as in the schema.
     const NAME: &'static str;
@@ -63,6 +64,63 @@ pub trait Message: serde::Serialize + serde::de::DeserializeOwned + schemars::Js
     /// Checks finiteness and consistency after parsing.
     fn check(&self) -> Result<(), DecodeError>;
 }
+
+/// The checks of a message type after parsing (finite numbers, consistent fields); none by
+/// default.
+pub trait Validate {
+    /// Checks the parsed message.
+    fn validate(&self) -> Result<(), DecodeError> {
+        Ok(())
+    }
+}
+
+/// Implements [`Message`] for every listed type (each with a `header` field and a
+/// [`Validate`] impl), and the functions that go over all of them: [`MESSAGE_TYPES`],
+/// [`schemas`], [`check_payload`].
+macro_rules! message_types {
+    ($($t:ident),* $(,)?) => {
+        $(impl Message for $t {
+            const NAME: &'static str = stringify!($t);
+            fn header(&self) -> &Header {
+                &self.header
+            }
+            fn check(&self) -> Result<(), DecodeError> {
+                Validate::validate(self)
+            }
+        })*
+
+        /// The name of every message type.
+        pub const MESSAGE_TYPES: &[&str] = &[$(stringify!($t)),*];
+
+        /// The JSON Schema of every message type, by name.
+        pub fn schemas() -> Vec<(&'static str, serde_json::Value)> {
+            vec![$(($t::NAME, schemars::schema_for!($t).to_value())),*]
+        }
+
+        /// Decodes and checks a payload as the named message type; returns its header.
+        pub fn check_payload(type_name: &str, bytes: &[u8]) -> Result<Header, DecodeError> {
+            match type_name {
+                $(stringify!($t) => decode::<$t>(bytes).map(|m| m.header().clone()),)*
+                other => Err(DecodeError::Invalid(format!("unknown message type {other}"))),
+            }
+        }
+    };
+}
+
+message_types!(
+    VehicleState,
+    Disturbance,
+    Forecast,
+    ArmCommand,
+    Target,
+    PlannerStatus,
+    ForecastSource,
+    ForecastScore,
+    SimTruth,
+    SimSummary,
+    SwitchRequest,
+    SwitchReply,
+);
 
 /// Encodes a message as JSON.
 pub fn encode<M: Message>(msg: &M) -> Vec<u8> {
@@ -95,72 +153,9 @@ pub fn decode<M: Message>(bytes: &[u8]) -> Result<M, DecodeError> {
     Ok(msg)
 }
 
-/// The JSON Schema of every message type, by name.
-pub fn schemas() -> Vec<(&'static str, serde_json::Value)> {
-    fn one<M: Message>() -> (&'static str, serde_json::Value) {
-        (M::NAME, schemars::schema_for!(M).to_value())
-    }
-    vec![
-        one::<VehicleState>(),
-        one::<Disturbance>(),
-        one::<Forecast>(),
-        one::<ArmCommand>(),
-        one::<Target>(),
-        one::<PlannerStatus>(),
-        one::<ForecastSource>(),
-        one::<ForecastScore>(),
-        one::<SimTruth>(),
-        one::<SimSummary>(),
-        one::<SwitchRequest>(),
-        one::<SwitchReply>(),
-    ]
-}
-
 /// The message type carried on a key of this protocol (`auvms/<robot>/...`), if any.
 pub fn type_of_key(key: &str) -> Option<&'static str> {
-    let mut parts = key.splitn(3, '/');
-    if parts.next() != Some("auvms") {
-        return None;
-    }
-    parts.next()?;
-    let rest = parts.next()?;
-    Some(match rest {
-        "vehicle/state" => VehicleState::NAME,
-        "disturbance" => Disturbance::NAME,
-        "arm/command" => ArmCommand::NAME,
-        "target" => Target::NAME,
-        "planner/status" => PlannerStatus::NAME,
-        "planner/forecast-source" => ForecastSource::NAME,
-        "sim/truth" => SimTruth::NAME,
-        "sim/summary" => SimSummary::NAME,
-        r if r.starts_with("forecast/") && !r[9..].contains('/') => Forecast::NAME,
-        r if r.starts_with("forecast-score/") && !r[15..].contains('/') => ForecastScore::NAME,
-        _ => return None,
-    })
-}
-
-/// Decodes and checks a payload as the named message type; returns its header.
-pub fn check_payload(type_name: &str, bytes: &[u8]) -> Result<Header, DecodeError> {
-    fn h<M: Message>(bytes: &[u8]) -> Result<Header, DecodeError> {
-        decode::<M>(bytes).map(|m| m.header().clone())
-    }
-    match type_name {
-        VehicleState::NAME => h::<VehicleState>(bytes),
-        Disturbance::NAME => h::<Disturbance>(bytes),
-        Forecast::NAME => h::<Forecast>(bytes),
-        ArmCommand::NAME => h::<ArmCommand>(bytes),
-        Target::NAME => h::<Target>(bytes),
-        PlannerStatus::NAME => h::<PlannerStatus>(bytes),
-        ForecastSource::NAME => h::<ForecastSource>(bytes),
-        ForecastScore::NAME => h::<ForecastScore>(bytes),
-        SimTruth::NAME => h::<SimTruth>(bytes),
-        SimSummary::NAME => h::<SimSummary>(bytes),
-        SwitchRequest::NAME => h::<SwitchRequest>(bytes),
-        SwitchReply::NAME => h::<SwitchReply>(bytes),
-        other => Err(DecodeError::Invalid(format!(
-            "unknown message type {other}"
-        ))),
-    }
+    Topic::parse(key).and_then(|(_, t)| t.type_name())
 }
 
 /// The JSON Schema of the named message type.

@@ -4,7 +4,7 @@
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
-use crate::{DecodeError, Message};
+use crate::{DecodeError, Validate};
 
 /// The header of every message.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
@@ -60,12 +60,8 @@ pub struct VehicleState {
     pub arm_stopped: bool,
 }
 
-impl Message for VehicleState {
-    const NAME: &'static str = "VehicleState";
-    fn header(&self) -> &Header {
-        &self.header
-    }
-    fn check(&self) -> Result<(), DecodeError> {
+impl Validate for VehicleState {
+    fn validate(&self) -> Result<(), DecodeError> {
         finite("t_secs", [self.t_secs])?;
         finite("q_rad", self.q_rad)?;
         finite("vehicle_position_m", self.vehicle_position_m)?;
@@ -89,12 +85,8 @@ pub struct Disturbance {
     pub nu: Option<[f64; 6]>,
 }
 
-impl Message for Disturbance {
-    const NAME: &'static str = "Disturbance";
-    fn header(&self) -> &Header {
-        &self.header
-    }
-    fn check(&self) -> Result<(), DecodeError> {
+impl Validate for Disturbance {
+    fn validate(&self) -> Result<(), DecodeError> {
         if let Some(nu) = self.nu {
             finite("nu", nu)?;
         }
@@ -126,12 +118,8 @@ pub struct Forecast {
     pub steps: Vec<[f64; 6]>,
 }
 
-impl Message for Forecast {
-    const NAME: &'static str = "Forecast";
-    fn header(&self) -> &Header {
-        &self.header
-    }
-    fn check(&self) -> Result<(), DecodeError> {
+impl Validate for Forecast {
+    fn validate(&self) -> Result<(), DecodeError> {
         finite("dt_secs", [self.dt_secs])?;
         finite("steps", self.steps.iter().flatten().copied())?;
         if self.steps.is_empty() {
@@ -153,12 +141,8 @@ pub struct ArmCommand {
     pub qdot_rad_s: [f64; 6],
 }
 
-impl Message for ArmCommand {
-    const NAME: &'static str = "ArmCommand";
-    fn header(&self) -> &Header {
-        &self.header
-    }
-    fn check(&self) -> Result<(), DecodeError> {
+impl Validate for ArmCommand {
+    fn validate(&self) -> Result<(), DecodeError> {
         finite("qdot_rad_s", self.qdot_rad_s)
     }
 }
@@ -175,12 +159,8 @@ pub struct Target {
     pub rotation: Rotation,
 }
 
-impl Message for Target {
-    const NAME: &'static str = "Target";
-    fn header(&self) -> &Header {
-        &self.header
-    }
-    fn check(&self) -> Result<(), DecodeError> {
+impl Validate for Target {
+    fn validate(&self) -> Result<(), DecodeError> {
         finite("position_m", self.position_m)?;
         finite("rotation", flat(&self.rotation))
     }
@@ -252,12 +232,8 @@ pub struct PlannerStatus {
     pub dropped: DropCounts,
 }
 
-impl Message for PlannerStatus {
-    const NAME: &'static str = "PlannerStatus";
-    fn header(&self) -> &Header {
-        &self.header
-    }
-    fn check(&self) -> Result<(), DecodeError> {
+impl Validate for PlannerStatus {
+    fn validate(&self) -> Result<(), DecodeError> {
         finite("solve_time_us", [self.solve_time_us, self.step_time_us])
     }
 }
@@ -272,15 +248,7 @@ pub struct ForecastSource {
     pub predictor_id: String,
 }
 
-impl Message for ForecastSource {
-    const NAME: &'static str = "ForecastSource";
-    fn header(&self) -> &Header {
-        &self.header
-    }
-    fn check(&self) -> Result<(), DecodeError> {
-        Ok(())
-    }
-}
+impl Validate for ForecastSource {}
 
 /// The shadow score of one forecast stream (`forecast-score/<predictor-id>`): RMSE against the
 /// disturbance that then happened, per horizon step and axis, over a sliding window.
@@ -297,12 +265,8 @@ pub struct ForecastScore {
     pub rmse: Vec<[f64; 6]>,
 }
 
-impl Message for ForecastScore {
-    const NAME: &'static str = "ForecastScore";
-    fn header(&self) -> &Header {
-        &self.header
-    }
-    fn check(&self) -> Result<(), DecodeError> {
+impl Validate for ForecastScore {
+    fn validate(&self) -> Result<(), DecodeError> {
         finite("rmse", self.rmse.iter().flatten().copied())
     }
 }
@@ -327,12 +291,8 @@ pub struct SimTruth {
     pub arm_stopped: bool,
 }
 
-impl Message for SimTruth {
-    const NAME: &'static str = "SimTruth";
-    fn header(&self) -> &Header {
-        &self.header
-    }
-    fn check(&self) -> Result<(), DecodeError> {
+impl Validate for SimTruth {
+    fn validate(&self) -> Result<(), DecodeError> {
         finite("pos_error_mm", [self.pos_error_mm, self.ang_error_deg])?;
         finite("ee_position_m", self.ee_position_m)?;
         finite("ee_rotation", flat(&self.ee_rotation))
@@ -375,15 +335,7 @@ pub struct SimSummary {
     pub wall_secs: f64,
 }
 
-impl Message for SimSummary {
-    const NAME: &'static str = "SimSummary";
-    fn header(&self) -> &Header {
-        &self.header
-    }
-    fn check(&self) -> Result<(), DecodeError> {
-        Ok(())
-    }
-}
+impl Validate for SimSummary {}
 
 /// A request to the planner's switch queryable.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
@@ -395,12 +347,8 @@ pub struct SwitchRequest {
     pub predictor_id: String,
 }
 
-impl Message for SwitchRequest {
-    const NAME: &'static str = "SwitchRequest";
-    fn header(&self) -> &Header {
-        &self.header
-    }
-    fn check(&self) -> Result<(), DecodeError> {
+impl Validate for SwitchRequest {
+    fn validate(&self) -> Result<(), DecodeError> {
         crate::validate_chunk("predictor id", &self.predictor_id).map_err(DecodeError::Invalid)
     }
 }
@@ -419,12 +367,4 @@ pub struct SwitchReply {
     pub selected: String,
 }
 
-impl Message for SwitchReply {
-    const NAME: &'static str = "SwitchReply";
-    fn header(&self) -> &Header {
-        &self.header
-    }
-    fn check(&self) -> Result<(), DecodeError> {
-        Ok(())
-    }
-}
+impl Validate for SwitchReply {}

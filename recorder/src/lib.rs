@@ -13,8 +13,12 @@
 use std::collections::{BTreeMap, HashMap};
 use std::io::{Seek, Write};
 
+pub mod frames;
+#[cfg(feature = "node")]
+pub mod node;
 mod play;
 mod read;
+pub use frames::frames_of;
 pub use play::{plan, PlayItem, PlayWindow, Remap};
 pub use protocol::foxglove::{FrameTransform, FRAME_TRANSFORM as FRAMES_SCHEMA};
 pub use read::{read_recording, ReadError, RecordedMessage, Recording};

@@ -1,13 +1,20 @@
 //! The true world of auvms: the vehicle's pose under a body-velocity disturbance (exact SE(3)
 //! integration), the arm's joints under commanded rates clamped as a driver would, optional
 //! station keeping, and the disturbance sources: motion-file replay through the reference
-//! scenario's pipeline, and a seeded synthetic sea. No file or network I/O: parsers take
-//! readers.
+//! scenario's pipeline, and a seeded synthetic sea; the arm driver's watchdog and the run's
+//! metrics. No file or network I/O: parsers take readers. The Zenoh process is [`node`],
+//! behind the `node` feature.
 
+pub mod driver;
+pub mod metrics;
 pub mod motion;
+#[cfg(feature = "node")]
+pub mod node;
 pub mod sea;
 pub mod sim;
 
+pub use driver::ArmWatchdog;
+pub use metrics::{ErrorMetrics, ErrorSummary, JointLimits};
 pub use motion::{read_motion_csv, MotionPipeline, MotionSeries, RawMotion, MOTION_COLUMNS};
 pub use sea::SeaState;
 pub use sim::{SimConfig, SimState, StepReport, VehicleSim};

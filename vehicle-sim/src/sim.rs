@@ -44,6 +44,18 @@ pub struct SimConfig {
     pub noise_seed: u64,
 }
 
+impl SimConfig {
+    /// The speed and joint limits the driver holds a command to.
+    pub fn limits(&self) -> crate::JointLimits {
+        crate::JointLimits {
+            dt_secs: self.dt_secs,
+            qdot_max_rad_s: self.qdot_max_rad_s,
+            q_min_rad: self.q_min_rad,
+            q_max_rad: self.q_max_rad,
+        }
+    }
+}
+
 /// One measured state.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SimState {

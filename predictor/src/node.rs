@@ -1,19 +1,18 @@
-//! `auvms predictor`: one predictor as a Zenoh process. It takes each step's newest
-//! disturbance sample and publishes a forecast of the following steps on its own key,
+//! `auvms predictor`: one predictor as a Zenoh process (feature `node`). It takes each step's
+//! newest disturbance sample and publishes a forecast of the following steps on its own key,
 //! `forecast/<id>`, starting at the step it is for. A resent sample (same step) gets the same
 //! forecast again, so that the lockstep loop survives a lost message.
 
 use std::sync::{Arc, Mutex};
 
-use predictor::PredictorSpec;
-use protocol::{decode, Disturbance, DropCounter, DropKind, Forecast, Keys, SeqTracker};
-use zenoh::Wait;
+use node_kit::{control_publisher, publish, Clock, ClockKind, Inbox, Source};
+use protocol::{Disturbance, DropKind, Forecast, Keys};
 
-use crate::node::{control_publisher, drop_message, epoch_ns, ClockKind, Source};
+use crate::{Predictor, PredictorSpec};
 
-/// Options of a predictor process.
+/// Options of a predictor process: the predictor's own configuration.
 #[derive(Debug, Clone)]
-pub struct PredictorOptions {
+pub struct PredictorNodeOptions {
     /// The model.
     pub spec: PredictorSpec,
     /// AR window, samples.
@@ -30,10 +29,10 @@ pub struct PredictorOptions {
 }
 
 struct State {
-    pred: Box<dyn predictor::Predictor>,
+    pred: Box<dyn Predictor>,
     src: Source,
-    seq: SeqTracker,
-    drops: DropCounter,
+    inbox: Inbox<1>,
+    clock: Clock,
     buf: Vec<f64>,
     last: Option<Forecast>,
     published: u64,
@@ -41,23 +40,13 @@ struct State {
 
 impl State {
     /// The forecast to publish for one disturbance message, if any.
-    fn on_sample(&mut self, opts: &PredictorOptions, key: &str, bytes: &[u8]) -> Option<Forecast> {
-        let d = match decode::<Disturbance>(bytes) {
-            Ok(d) => d,
-            Err(e) => {
-                drop_message(&mut self.drops, e.kind(), key, &e);
-                return None;
-            }
-        };
-        if !self.seq.accept(&d.header) {
-            drop_message(
-                &mut self.drops,
-                DropKind::StaleSequence,
-                key,
-                &"repeated or old sequence number",
-            );
-            return None;
-        }
+    fn on_sample(
+        &mut self,
+        opts: &PredictorNodeOptions,
+        key: &str,
+        bytes: &[u8],
+    ) -> Option<Forecast> {
+        let d = self.inbox.take::<Disturbance>(0, key, bytes)?;
         let k = d.header.k;
         match &self.last {
             Some(f) if f.start_step == k => {
@@ -71,25 +60,21 @@ impl State {
         }
         if let (Some(nu), Some(t)) = (d.nu, d.sample_t_secs) {
             if let Err(e) = self.pred.observe(t, &nu) {
-                drop_message(&mut self.drops, DropKind::Invalid, key, &e);
+                self.inbox.drop(DropKind::Invalid, key, &e);
             }
         }
         if let Err(e) = self.pred.forecast(opts.steps, &mut self.buf) {
             tracing::error!("forecast failed: {e}");
             return None;
         }
-        let stamp = match opts.clock {
-            ClockKind::Lockstep => d.header.stamp_ns,
-            ClockKind::Realtime => epoch_ns(),
-        };
         let f = Forecast {
-            header: self.src.header(k, stamp),
+            header: self
+                .src
+                .header(k, self.clock.answer_stamp(d.header.stamp_ns)),
             model: opts.spec.to_string(),
             start_step: k,
             dt_secs: opts.dt_secs,
-            steps: self
-                .buf
-                .chunks_exact(6)
+            steps: (self.buf.chunks_exact(6))
                 .map(|c| std::array::from_fn(|i| c[i]))
                 .collect(),
         };
@@ -103,7 +88,7 @@ impl State {
 /// in the subscriber's callback, on the thread that received it: no hand-off between threads
 /// on the control path.
 pub async fn run(
-    opts: PredictorOptions,
+    opts: PredictorNodeOptions,
     session: &zenoh::Session,
     keys: &Keys,
     shutdown: impl std::future::Future<Output = ()>,
@@ -112,26 +97,25 @@ pub async fn run(
     let state = Arc::new(Mutex::new(State {
         pred: opts.spec.build(6, opts.window)?,
         src: Source::new(&opts.id)?,
-        seq: SeqTracker::default(),
-        drops: DropCounter::default(),
+        inbox: Inbox::default(),
+        clock: Clock::start(opts.clock, opts.dt_secs),
         buf: vec![0.0; opts.steps * 6],
         last: None,
         published: 0,
     }));
-    let publisher = Arc::new(control_publisher(session, keys.forecast(&opts.id)).await?);
-    let (st, pb, o) = (state.clone(), publisher.clone(), opts.clone());
+    let publisher = control_publisher(session, keys.forecast(&opts.id)).await?;
+    let (st, o) = (state.clone(), opts.clone());
     let _samples = session
         .declare_subscriber(keys.disturbance())
         .callback(move |sample| {
-            let key = sample.key_expr().as_str().to_string();
-            let out = match st.lock() {
-                Ok(mut s) => s.on_sample(&o, &key, &sample.payload().to_bytes()),
-                Err(_) => None,
-            };
+            let key = sample.key_expr().as_str();
+            let bytes = sample.payload().to_bytes();
+            let out = st
+                .lock()
+                .ok()
+                .and_then(|mut s| s.on_sample(&o, key, &bytes));
             if let Some(f) = out {
-                if let Err(e) = pb.put(protocol::encode(&f)).wait() {
-                    tracing::warn!("publish failed: {e}");
-                }
+                publish(&publisher, &f);
             }
         })
         .await

@@ -6,7 +6,7 @@
 use std::collections::HashMap;
 use std::time::{Duration, Instant};
 
-use recorder::{PlayItem, PlayWindow, Recording, Remap};
+use crate::{PlayItem, PlayWindow, Recording, Remap};
 use zenoh::key_expr::KeyExpr;
 
 /// Options of a playback.
@@ -59,7 +59,7 @@ pub fn plan(rec: &Recording, opts: &PlayOptions) -> anyhow::Result<Vec<PlayItem>
         (None, Ok(_)) => true,
         (Some(sel), Ok(k)) => sel.intersects(&k),
     };
-    let items = recorder::plan(rec, &opts.window, select, &opts.remap);
+    let items = crate::plan(rec, &opts.window, select, &opts.remap);
     for item in &items {
         if KeyExpr::try_from(item.key.as_str()).is_err() {
             anyhow::bail!(

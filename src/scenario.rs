@@ -147,6 +147,41 @@ pub struct NoiseSection {
     pub seed: u64,
 }
 
+/// `[runtime]`: the constants of the distributed runtime. Every field has a default, so that
+/// configurations stored in older recordings (without this section) still load.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RuntimeSection {
+    /// Lockstep: the simulator sends a state again after this long without its command, s.
+    pub resend_period_secs: f64,
+    /// Realtime: the arm driver stops the arm after this many periods without a command.
+    pub command_timeout_periods: u32,
+    /// Lockstep: a step gives up on its command after this long (a stuck planner), s.
+    pub lockstep_timeout_secs: f64,
+    /// Realtime: how long the planner waits for the forecast of a step, periods.
+    pub forecast_wait_periods: f64,
+    /// A forecast more than this many periods old is not used.
+    pub stale_forecast_periods: u64,
+    /// Forecasts per horizon step in a shadow score's window.
+    pub score_window: usize,
+    /// Shadow scores are computed and published every this many steps.
+    pub score_every_steps: u64,
+}
+
+impl Default for RuntimeSection {
+    fn default() -> Self {
+        Self {
+            resend_period_secs: 0.2,
+            command_timeout_periods: 2,
+            lockstep_timeout_secs: 10.0,
+            forecast_wait_periods: 0.5,
+            stale_forecast_periods: 2,
+            score_window: 200,
+            score_every_steps: 20,
+        }
+    }
+}
+
 /// A whole scenario.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -167,6 +202,9 @@ pub struct Scenario {
     pub disturbance: DisturbanceSection,
     /// `[noise]`.
     pub noise: NoiseSection,
+    /// `[runtime]`.
+    #[serde(default)]
+    pub runtime: RuntimeSection,
 }
 
 fn merge(base: &mut toml::Value, over: toml::Value) {
@@ -330,6 +368,56 @@ impl Scenario {
         if let Err(e) = d.sea.validate(t.dt_secs) {
             return bad("disturbance.sea", e.to_string());
         }
+        let r = &self.runtime;
+        for (field, v, lo, hi) in [
+            (
+                "runtime.resend_period_secs",
+                r.resend_period_secs,
+                0.001,
+                60.0,
+            ),
+            (
+                "runtime.lockstep_timeout_secs",
+                r.lockstep_timeout_secs,
+                0.001,
+                3600.0,
+            ),
+            (
+                "runtime.forecast_wait_periods",
+                r.forecast_wait_periods,
+                0.0,
+                1.0,
+            ),
+        ] {
+            if !(v.is_finite() && (lo..=hi).contains(&v)) {
+                return bad(field, format!("{v} is outside [{lo}, {hi}]"));
+            }
+        }
+        for (field, v, lo, hi) in [
+            (
+                "runtime.command_timeout_periods",
+                u64::from(r.command_timeout_periods),
+                1,
+                1000,
+            ),
+            (
+                "runtime.stale_forecast_periods",
+                r.stale_forecast_periods,
+                0,
+                1000,
+            ),
+            ("runtime.score_window", r.score_window as u64, 1, 1_000_000),
+            (
+                "runtime.score_every_steps",
+                r.score_every_steps,
+                1,
+                1_000_000,
+            ),
+        ] {
+            if !(lo..=hi).contains(&v) {
+                return bad(field, format!("{v} is outside {lo}..={hi}"));
+            }
+        }
         for (field, v) in [
             ("noise.joint_rate_rad_s", self.noise.joint_rate_rad_s),
             ("noise.position_m", self.noise.position_m),
@@ -416,6 +504,36 @@ impl Scenario {
             yaw_scale: self.disturbance.yaw_scale,
             amplitude_scale: self.disturbance.amplitude_scale,
         }
+    }
+
+    /// The speed and joint limits every command is held to.
+    pub fn limits(&self) -> vehicle_sim::JointLimits {
+        vehicle_sim::JointLimits {
+            dt_secs: self.timing.dt_secs,
+            qdot_max_rad_s: self.arm.qdot_max_rad_s,
+            q_min_rad: self.arm.q_min_rad,
+            q_max_rad: self.arm.q_max_rad,
+        }
+    }
+
+    /// The error metrics of a run of `steps` steps.
+    pub fn error_metrics(&self, steps: usize) -> vehicle_sim::ErrorMetrics {
+        vehicle_sim::ErrorMetrics::new(self.timing.metrics_from_secs, self.timing.dt_secs, steps)
+    }
+
+    /// A controller holding `target` at horizon `horizon`.
+    pub fn controller(
+        &self,
+        horizon: usize,
+        target: Transform,
+    ) -> Result<planner::Controller, ConfigError> {
+        let invalid = |field: &str, message: String| ConfigError::Invalid {
+            file: "configuration".into(),
+            field: field.into(),
+            message,
+        };
+        planner::Controller::new(self.system()?, self.mpc_config(horizon), target)
+            .map_err(|e| invalid("mpc", e.to_string()))
     }
 
     /// Number of control steps in a run.

@@ -5,15 +5,14 @@
 
 use std::collections::BTreeMap;
 
-use anyhow::Context;
 use predictor::ShadowScorer;
-use protocol::{decode, Disturbance, Forecast, PlannerStatus, SimSummary, SimTruth, VehicleState};
+use protocol::{Forecast, SimTruth};
 use recorder::Recording;
 use serde::Serialize;
 
-use crate::closed_loop::RunMetrics;
-use crate::config::Scenario;
-use crate::stats::{mean_std, percentile};
+use super::closed_loop::RunMetrics;
+pub use crate::recording::Session;
+use vehicle_sim::metrics::{first_metrics_step, mean_std, percentile};
 
 /// A report, with the field names of `sweep --json` and the runtime's.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -32,106 +31,7 @@ pub struct Report {
     pub complete: bool,
 }
 
-fn by_step<T>(mut v: Vec<(u64, T)>) -> Vec<T> {
-    v.sort_by_key(|(k, _)| *k);
-    v.dedup_by_key(|(k, _)| *k);
-    v.into_iter().map(|(_, t)| t).collect()
-}
-
-/// Reads the recording at `path` (tolerantly: see [`recorder::read_recording`]); returns the
-/// name errors use for it, and the recording.
-pub fn read_recording_file(path: &std::path::Path) -> anyhow::Result<(String, Recording)> {
-    let name = path.display().to_string();
-    let bytes = std::fs::read(path).with_context(|| format!("cannot read {name}"))?;
-    let rec = recorder::read_recording(&name, &bytes)?;
-    Ok((name, rec))
-}
-
-/// The configuration recorded with `rec` (its `configuration` metadata), if it has one.
-pub fn recorded_scenario(name: &str, rec: &Recording) -> anyhow::Result<Option<Scenario>> {
-    rec.metadata
-        .get("configuration")
-        .map(|text| Scenario::from_toml_str(text, &format!("{name} (its configuration metadata)")))
-        .transpose()
-        .map_err(Into::into)
-}
-
-/// A session's messages by type, in step order (resends removed), as read from its recording.
-#[derive(Debug, Clone)]
-pub struct Session {
-    /// The configuration recorded with it (the reference scenario if none was).
-    pub scenario: Scenario,
-    /// `sim/truth`, one per step.
-    pub truths: Vec<SimTruth>,
-    /// `planner/status`, one per step.
-    pub statuses: Vec<PlannerStatus>,
-    /// `disturbance`, one per step.
-    pub samples: Vec<Disturbance>,
-    /// `vehicle/state`, one per step.
-    pub states: Vec<VehicleState>,
-    /// `forecast/<id>`: (id, forecast), in file order.
-    pub forecasts: Vec<(String, Forecast)>,
-    /// `sim/summary`, if the run ended.
-    pub summary: Option<SimSummary>,
-}
-
 impl Session {
-    /// The session of `rec`; `name` is used in errors.
-    pub fn from_recording(name: &str, rec: &Recording) -> anyhow::Result<Self> {
-        let scenario = recorded_scenario(name, rec)?.unwrap_or_else(Scenario::reference);
-        let ends = |topic: &str, suffix: &str| topic.ends_with(suffix);
-        let mut truths = Vec::new();
-        let mut statuses = Vec::new();
-        let mut samples = Vec::new();
-        let mut states = Vec::new();
-        let mut forecasts: Vec<(String, Forecast)> = Vec::new();
-        let mut summary: Option<SimSummary> = None;
-        for m in &rec.messages {
-            let t = m.topic.as_str();
-            if m.schema.is_none() {
-                continue; // raw channels: payloads that did not decode
-            }
-            if ends(t, "/sim/truth") {
-                if let Ok(x) = decode::<SimTruth>(&m.data) {
-                    truths.push((x.header.k, x));
-                }
-            } else if ends(t, "/planner/status") {
-                if let Ok(x) = decode::<PlannerStatus>(&m.data) {
-                    statuses.push((x.header.k, x));
-                }
-            } else if ends(t, "/disturbance") {
-                if let Ok(x) = decode::<Disturbance>(&m.data) {
-                    samples.push((x.header.k, x));
-                }
-            } else if ends(t, "/vehicle/state") {
-                if let Ok(x) = decode::<VehicleState>(&m.data) {
-                    states.push((x.header.k, x));
-                }
-            } else if ends(t, "/sim/summary") {
-                summary = decode::<SimSummary>(&m.data).ok();
-            } else if let Some(id) = t.rsplit_once("/forecast/").map(|(_, id)| id) {
-                if let Ok(x) = decode::<Forecast>(&m.data) {
-                    forecasts.push((id.to_string(), x));
-                }
-            }
-        }
-        let truths = by_step(truths);
-        if truths.is_empty() {
-            anyhow::bail!(
-                "{name}: no sim/truth messages: nothing to measure (was the simulator running?)"
-            );
-        }
-        Ok(Self {
-            scenario,
-            truths,
-            statuses: by_step(statuses),
-            samples: by_step(samples),
-            states: by_step(states),
-            forecasts,
-            summary,
-        })
-    }
-
     /// The session's figures; `complete` is the recording's.
     pub fn report(&self, complete: bool) -> Report {
         let scn = &self.scenario;
@@ -140,7 +40,7 @@ impl Session {
         let mut forecasts: Vec<&(String, Forecast)> = self.forecasts.iter().collect();
         // The same window and order as the simulator's own metrics.
         let dt = scn.timing.dt_secs;
-        let first = (scn.timing.metrics_from_secs / dt - 1e-9).ceil().max(0.0) as u64;
+        let first = first_metrics_step(scn.timing.metrics_from_secs, dt) as u64;
         let counted: Vec<&SimTruth> = truths.iter().filter(|t| t.header.k >= first).collect();
         let pos: Vec<f64> = counted.iter().map(|t| t.pos_error_mm).collect();
         let ang: Vec<f64> = counted.iter().map(|t| t.ang_error_deg).collect();

@@ -8,9 +8,9 @@ use planner::Backend;
 use predictor::PredictorSpec;
 use serde::Serialize;
 
-use crate::closed_loop::{self, RunSpec};
-use crate::config::Scenario;
-use crate::stats::percentile;
+use super::closed_loop::{self, RunSpec};
+use crate::scenario::Scenario;
+use vehicle_sim::metrics::percentile;
 
 /// One measured quantity.
 #[derive(Debug, Clone, Serialize)]

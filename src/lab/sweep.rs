@@ -9,9 +9,10 @@ use std::sync::Mutex;
 
 use anyhow::Context;
 
-use crate::closed_loop::{self, RunMetrics, RunResult, RunSpec, SeriesRow};
-use crate::config::Scenario;
-use crate::paper;
+use super::closed_loop::{self, RunMetrics, RunResult, RunSpec, SeriesRow};
+use super::paper;
+use crate::scenario::Scenario;
+use crate::table::{opt, Table};
 
 /// Runs every spec over `disturbance` on `jobs` threads; results come back in spec order.
 /// `progress` is called with the number of steps just completed.
@@ -55,41 +56,42 @@ pub fn run_grid(
         .collect()
 }
 
-fn fmt_opt(v: Option<f64>) -> String {
-    v.map_or_else(|| "-".to_string(), |x| format!("{x:.2}"))
-}
-
 /// The Markdown table of a sweep, with the paper's Table 2 values beside.
 pub fn markdown_table(metrics: &[RunMetrics]) -> String {
-    let mut s = String::new();
-    let _ = writeln!(
-        s,
-        "| N | predictor | pos mean mm | pos std mm | ang mean deg | ang std deg | paper pos mean mm | paper pos std mm | paper ang mean deg | paper ang std deg | solve p50/p99 us | step p50/p99 us | limit violations |"
-    );
-    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    let mut t = Table::new([
+        "N",
+        "predictor",
+        "pos mean mm",
+        "pos std mm",
+        "ang mean deg",
+        "ang std deg",
+        "paper pos mean mm",
+        "paper pos std mm",
+        "paper ang mean deg",
+        "paper ang std deg",
+        "solve p50/p99 us",
+        "step p50/p99 us",
+        "limit violations",
+    ]);
     for m in metrics {
         let p = paper::lookup(m.horizon, &m.predictor);
-        let _ = writeln!(
-            s,
-            "| {} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {} | {} | {} | {} | {:.1} / {:.1} | {:.1} / {:.1} | {} |",
-            m.horizon,
-            m.predictor,
-            m.pos_mean_mm,
-            m.pos_std_mm,
-            m.ang_mean_deg,
-            m.ang_std_deg,
-            fmt_opt(p.map(|r| r.2)),
-            fmt_opt(p.map(|r| r.3)),
-            fmt_opt(p.map(|r| r.4)),
-            fmt_opt(p.map(|r| r.5)),
-            m.solve_p50_us,
-            m.solve_p99_us,
-            m.step_p50_us,
-            m.step_p99_us,
-            m.limit_violations,
-        );
+        t.row([
+            m.horizon.to_string(),
+            m.predictor.clone(),
+            format!("{:.3}", m.pos_mean_mm),
+            format!("{:.3}", m.pos_std_mm),
+            format!("{:.3}", m.ang_mean_deg),
+            format!("{:.3}", m.ang_std_deg),
+            opt(p.map(|r| r.2), 2),
+            opt(p.map(|r| r.3), 2),
+            opt(p.map(|r| r.4), 2),
+            opt(p.map(|r| r.5), 2),
+            format!("{:.1} / {:.1}", m.solve_p50_us, m.solve_p99_us),
+            format!("{:.1} / {:.1}", m.step_p50_us, m.step_p99_us),
+            m.limit_violations.to_string(),
+        ]);
     }
-    s
+    t.to_string()
 }
 
 /// The header of a run's CSV time series (documented in the README).
@@ -177,28 +179,30 @@ pub fn rank(metrics: &[RunMetrics]) -> Vec<Ranked> {
 
 /// The leaderboard as a Markdown table.
 pub fn leaderboard_table(rows: &[Ranked]) -> String {
-    let mut s = String::new();
-    let _ = writeln!(
-        s,
-        "| N | rank | predictor | pos mean mm | pos std mm | ang mean deg | ang std deg | % of none | step p99 us |"
-    );
-    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|");
+    let mut t = Table::new([
+        "N",
+        "rank",
+        "predictor",
+        "pos mean mm",
+        "pos std mm",
+        "ang mean deg",
+        "ang std deg",
+        "% of none",
+        "step p99 us",
+    ]);
     for r in rows {
         let m = &r.metrics;
-        let _ = writeln!(
-            s,
-            "| {} | {} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {} | {:.1} |",
-            m.horizon,
-            r.rank,
-            m.predictor,
-            m.pos_mean_mm,
-            m.pos_std_mm,
-            m.ang_mean_deg,
-            m.ang_std_deg,
-            r.vs_none
-                .map_or_else(|| "-".to_string(), |x| format!("{:.1}", 100.0 * x)),
-            m.step_p99_us,
-        );
+        t.row([
+            m.horizon.to_string(),
+            r.rank.to_string(),
+            m.predictor.clone(),
+            format!("{:.3}", m.pos_mean_mm),
+            format!("{:.3}", m.pos_std_mm),
+            format!("{:.3}", m.ang_mean_deg),
+            format!("{:.3}", m.ang_std_deg),
+            opt(r.vs_none.map(|x| 100.0 * x), 1),
+            format!("{:.1}", m.step_p99_us),
+        ]);
     }
-    s
+    t.to_string()
 }

@@ -344,7 +344,7 @@ fn figure(path: &Path, size: (u32, u32), panels: &[Panel<'_>]) -> anyhow::Result
 /// start, mm, per axis of {I}: the arm holding still while the body moves), forecasts.png
 /// (one-step forecasts of heave rate w and pitch rate q by every recorded predictor against
 /// the recorded motion, 5 s) and timing.png (solve and step time per step). Returns the files.
-pub fn plot_session(session: &crate::report::Session, out: &Path) -> anyhow::Result<Vec<PathBuf>> {
+pub fn plot_session(session: &super::report::Session, out: &Path) -> anyhow::Result<Vec<PathBuf>> {
     ensure_font()?;
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     let dt = session.scenario.timing.dt_secs;

@@ -1,57 +1,122 @@
-//! Where a run's disturbance comes from: a motion file (CSV) through the scenario's pipeline,
-//! a recorded session's disturbance stream (an auvms MCAP recording, replayed as it was), or
-//! the built-in seeded synthetic sea.
-
-use std::fs::File;
-use std::io::{BufReader, Read};
-use std::path::Path;
+//! Reading a recording back: the one module that `report`, `evaluate`, `play` and
+//! `--motion FILE.mcap` share. It reads a file (tolerantly: see [`recorder::read_recording`]),
+//! the configuration recorded with it, and the sea it holds.
 
 use anyhow::{bail, Context};
-use protocol::{decode, Disturbance};
+use protocol::{
+    decode, Disturbance, Forecast, Message, PlannerStatus, SimSummary, SimTruth, Topic,
+    VehicleState,
+};
 use recorder::Recording;
-use vehicle_sim::{read_motion_csv, MotionSeries};
+use vehicle_sim::MotionSeries;
 
-use crate::config::Scenario;
+use crate::scenario::Scenario;
 
-/// The first bytes of every MCAP file.
-const MCAP_MAGIC: &[u8] = b"\x89MCAP0\r\n";
-
-/// Whether `path` starts with the MCAP magic (a recording rather than a CSV motion file).
-pub fn is_mcap(path: &Path) -> bool {
-    let mut head = [0u8; 8];
-    File::open(path)
-        .and_then(|mut f| f.read_exact(&mut head))
-        .is_ok_and(|()| head == MCAP_MAGIC)
+/// Reads the recording at `path` (tolerantly: see [`recorder::read_recording`]); returns the
+/// name errors use for it, and the recording.
+pub fn read_recording_file(path: &std::path::Path) -> anyhow::Result<(String, Recording)> {
+    let name = path.display().to_string();
+    let bytes = std::fs::read(path).with_context(|| format!("cannot read {name}"))?;
+    let rec = recorder::read_recording(&name, &bytes)?;
+    Ok((name, rec))
 }
 
-/// The whole disturbance series for a scenario: from `motion` when given (a CSV motion file
-/// through the pipeline, or an MCAP recording's disturbance stream as recorded), else the
-/// synthetic sea of `seed`, long enough for the scenario's start and duration. Window it with
-/// [`MotionSeries::window`].
-pub fn load(scn: &Scenario, motion: Option<&Path>, seed: u64) -> anyhow::Result<MotionSeries> {
-    let pipeline = scn.pipeline();
-    match motion {
-        Some(path) if is_mcap(path) => {
-            let (name, rec) = crate::report::read_recording_file(path)?;
-            recorded_motion(&name, &rec, scn)
+/// The configuration recorded with `rec` (its `configuration` metadata), if it has one.
+pub fn recorded_scenario(name: &str, rec: &Recording) -> anyhow::Result<Option<Scenario>> {
+    rec.metadata
+        .get("configuration")
+        .map(|text| Scenario::from_toml_str(text, &format!("{name} (its configuration metadata)")))
+        .transpose()
+        .map_err(Into::into)
+}
+
+fn by_step<T>(mut v: Vec<(u64, T)>) -> Vec<T> {
+    v.sort_by_key(|(k, _)| *k);
+    v.dedup_by_key(|(k, _)| *k);
+    v.into_iter().map(|(_, t)| t).collect()
+}
+
+/// A session's messages by type, in step order (resends removed), as read from its recording.
+#[derive(Debug, Clone)]
+pub struct Session {
+    /// The configuration recorded with it (the reference scenario if none was).
+    pub scenario: Scenario,
+    /// `sim/truth`, one per step.
+    pub truths: Vec<SimTruth>,
+    /// `planner/status`, one per step.
+    pub statuses: Vec<PlannerStatus>,
+    /// `disturbance`, one per step.
+    pub samples: Vec<Disturbance>,
+    /// `vehicle/state`, one per step.
+    pub states: Vec<VehicleState>,
+    /// `forecast/<id>`: (id, forecast), in file order.
+    pub forecasts: Vec<(String, Forecast)>,
+    /// `sim/summary`, if the run ended.
+    pub summary: Option<SimSummary>,
+}
+
+impl Session {
+    /// The session of `rec`; `name` is used in errors.
+    pub fn from_recording(name: &str, rec: &Recording) -> anyhow::Result<Self> {
+        let scenario = recorded_scenario(name, rec)?.unwrap_or_else(Scenario::reference);
+        let mut truths = Vec::new();
+        let mut statuses = Vec::new();
+        let mut samples = Vec::new();
+        let mut states = Vec::new();
+        let mut forecasts: Vec<(String, Forecast)> = Vec::new();
+        let mut summary: Option<SimSummary> = None;
+        for m in &rec.messages {
+            if m.schema.is_none() {
+                continue; // raw channels: payloads that did not decode
+            }
+            let Some((_, topic)) = Topic::parse(&m.topic) else {
+                continue;
+            };
+            match topic {
+                Topic::SimTruth => {
+                    if let Ok(x) = decode::<SimTruth>(&m.data) {
+                        truths.push((x.header.k, x));
+                    }
+                }
+                Topic::PlannerStatus => {
+                    if let Ok(x) = decode::<PlannerStatus>(&m.data) {
+                        statuses.push((x.header.k, x));
+                    }
+                }
+                Topic::Disturbance => {
+                    if let Ok(x) = decode::<Disturbance>(&m.data) {
+                        samples.push((x.header.k, x));
+                    }
+                }
+                Topic::VehicleState => {
+                    if let Ok(x) = decode::<VehicleState>(&m.data) {
+                        states.push((x.header.k, x));
+                    }
+                }
+                Topic::SimSummary => summary = decode::<SimSummary>(&m.data).ok(),
+                Topic::Forecast(id) => {
+                    if let Ok(x) = decode::<Forecast>(&m.data) {
+                        forecasts.push((id.to_string(), x));
+                    }
+                }
+                _ => {}
+            }
         }
-        Some(path) => {
-            let name = path.display().to_string();
-            let file = File::open(path).with_context(|| {
-                format!(
-                    "cannot open motion file {name}: give a CSV with a header t,u,v,w,p,q,r \
-                     or an auvms recording (.mcap)"
-                )
-            })?;
-            let raw = read_motion_csv(BufReader::new(file), &name)?;
-            Ok(pipeline.apply(&raw)?)
+        let truths = by_step(truths);
+        if truths.is_empty() {
+            anyhow::bail!(
+                "{name}: no sim/truth messages: nothing to measure (was the simulator running?)"
+            );
         }
-        None => {
-            let dt = scn.timing.dt_secs;
-            let steps = ((scn.timing.start_secs + scn.timing.duration_secs) / dt).round() as usize;
-            let raw = scn.disturbance.sea.generate(seed, dt, steps)?;
-            Ok(pipeline.finish(&format!("built-in sea (seed {seed})"), raw))
-        }
+        Ok(Self {
+            scenario,
+            truths,
+            statuses: by_step(statuses),
+            samples: by_step(samples),
+            states: by_step(states),
+            forecasts,
+            summary,
+        })
     }
 }
 
@@ -75,7 +140,7 @@ pub fn recorded_motion(
              replay it with disturbance.station_keeping_tau_secs = 0 (or without --station-keeping)"
         );
     }
-    if let Some(recorded) = crate::report::recorded_scenario(name, rec)? {
+    if let Some(recorded) = recorded_scenario(name, rec)? {
         if recorded.timing.dt_secs != dt {
             bail!(
                 "{name}: recorded at timing.dt_secs = {} s, but the scenario has {} s: replay it \
@@ -89,7 +154,8 @@ pub fn recorded_motion(
     // step numbers a file holds.
     let mut found: Vec<(u64, [f64; 6], &str)> = Vec::new();
     for m in &rec.messages {
-        if m.schema.as_deref() != Some("Disturbance") || !m.topic.ends_with("/disturbance") {
+        let on_disturbance = matches!(Topic::parse(&m.topic), Some((_, Topic::Disturbance)));
+        if m.schema.as_deref() != Some(Disturbance::NAME) || !on_disturbance {
             continue;
         }
         let Ok(d) = decode::<Disturbance>(&m.data) else {

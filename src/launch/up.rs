@@ -1,24 +1,24 @@
 //! `auvms up`: every component as its own OS process on one Zenoh session, a live summary, the
-//! metrics table at the end, and a clean stop of every child. Also `auvms ps` and
-//! `auvms switch`.
+//! metrics table at the end, and a clean stop of every child. Each child is a direct
+//! `auvms <subcommand>` process that gets one resolved scenario file (`--config`), the sea
+//! (`--motion`), the robot and the endpoints to connect to.
 
-use std::collections::{BTreeMap, BTreeSet};
+use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::process::Stdio;
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context};
 use indicatif::{ProgressBar, ProgressStyle};
-use protocol::{
-    decode, encode, ForecastScore, Keys, PlannerStatus, SimSummary, SimTruth, SwitchReply,
-    SwitchRequest,
-};
+use protocol::{decode, ForecastScore, Keys, PlannerStatus, SimSummary, SimTruth};
 use serde::Serialize;
 use tokio::process::{Child, Command};
 
-use crate::closed_loop::RunMetrics;
-use crate::node::{epoch_ns, ClockKind, Source};
-use crate::stats::percentile;
+use node_kit::ClockKind;
+use vehicle_sim::metrics::percentile;
+
+use super::ps::ps;
+use crate::lab::closed_loop::RunMetrics;
 
 /// The result of `up`, with the fields of `sweep --json` and the runtime's own.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -74,8 +74,10 @@ impl std::str::FromStr for PredictorLaunch {
 pub struct UpOptions {
     /// The auvms executable to start the components with.
     pub exe: PathBuf,
-    /// Scenario flags passed to every component (`--config`, `--motion`, ...).
-    pub scenario_flags: Vec<String>,
+    /// The resolved scenario every component is started with (`--config FILE`).
+    pub config_file: PathBuf,
+    /// The sea (`--motion FILE`), if not the built-in one.
+    pub motion: Option<PathBuf>,
     /// Robot id.
     pub robot: String,
     /// Which clock.
@@ -102,8 +104,11 @@ struct Proc {
 
 async fn spawn(opts: &UpOptions, name: &str, args: Vec<String>) -> anyhow::Result<Proc> {
     let mut cmd = Command::new(&opts.exe);
-    cmd.args(&args)
-        .arg("--robot")
+    cmd.args(&args).arg("--config").arg(&opts.config_file);
+    if let Some(m) = &opts.motion {
+        cmd.arg("--motion").arg(m);
+    }
+    cmd.arg("--robot")
         .arg(&opts.robot)
         .arg("--parent-pid")
         .arg(std::process::id().to_string())
@@ -177,12 +182,11 @@ pub async fn run(
     let clock = opts.clock.as_str().to_string();
     let mut procs = Vec::new();
     if let Some(out) = &opts.record {
-        let mut args = vec![
+        let args = vec![
             "record".to_string(),
             "--out".into(),
             out.display().to_string(),
         ];
-        args.extend(opts.scenario_flags.iter().cloned());
         procs.push(spawn(&opts, "recorder", args).await?);
         // Everything the run publishes must be recorded: wait for the recorder's token.
         let deadline = Instant::now() + Duration::from_secs(15);
@@ -200,7 +204,7 @@ pub async fn run(
     }
     let predictor_steps = (opts.horizon + 2).to_string();
     for p in &opts.predictors {
-        let mut args = vec![
+        let args = vec![
             "predictor".to_string(),
             "--model".into(),
             p.spec.to_string(),
@@ -211,15 +215,9 @@ pub async fn run(
             "--clock".into(),
             clock.clone(),
         ];
-        args.extend(
-            opts.scenario_flags
-                .iter()
-                .filter(|f| !f.is_empty())
-                .cloned(),
-        );
         procs.push(spawn(&opts, &format!("predictor {}", p.id), args).await?);
     }
-    let mut args = vec![
+    let args = vec![
         "planner".to_string(),
         "--horizon".into(),
         opts.horizon.to_string(),
@@ -228,10 +226,8 @@ pub async fn run(
         "--clock".into(),
         clock.clone(),
     ];
-    args.extend(opts.scenario_flags.iter().cloned());
     procs.push(spawn(&opts, "planner", args).await?);
-    let mut args = vec!["vehicle-sim".to_string(), "--clock".into(), clock.clone()];
-    args.extend(opts.scenario_flags.iter().cloned());
+    let args = vec!["vehicle-sim".to_string(), "--clock".into(), clock.clone()];
     procs.push(spawn(&opts, "vehicle-sim", args).await?);
 
     let bar = if opts.live {
@@ -363,65 +359,4 @@ pub async fn run(
         latency_max_us: sm.latency_max_us,
         ticks_per_sec: sm.ticks as f64 / sm.wall_secs,
     }))
-}
-
-/// `auvms ps`: the live components of a robot, from their liveliness tokens.
-pub async fn ps(
-    session: &zenoh::Session,
-    keys: &Keys,
-    wait: Duration,
-) -> anyhow::Result<BTreeSet<(String, String)>> {
-    let replies = session
-        .liveliness()
-        .get(keys.alive_all())
-        .timeout(wait)
-        .await
-        .map_err(|e| anyhow::anyhow!("liveliness query: {e}"))?;
-    let mut out = BTreeSet::new();
-    while let Ok(reply) = replies.recv_async().await {
-        if let Ok(sample) = reply.result() {
-            if let Some((c, id)) = keys.parse_alive(sample.key_expr().as_str()) {
-                out.insert((c.to_string(), id.to_string()));
-            }
-        }
-    }
-    Ok(out)
-}
-
-/// `auvms switch`: asks the planner to use another predictor.
-pub async fn switch(
-    session: &zenoh::Session,
-    keys: &Keys,
-    predictor_id: &str,
-    wait: Duration,
-) -> anyhow::Result<SwitchReply> {
-    protocol::validate_chunk("--predictor", predictor_id).map_err(anyhow::Error::msg)?;
-    let src = Source::new("switch")?;
-    let req = SwitchRequest {
-        header: src.header(0, epoch_ns()),
-        predictor_id: predictor_id.to_string(),
-    };
-    let replies = session
-        .get(keys.planner_switch())
-        .payload(encode(&req))
-        .timeout(wait)
-        .await
-        .map_err(|e| anyhow::anyhow!("query {}: {e}", keys.planner_switch()))?;
-    if let Ok(reply) = replies.recv_async().await {
-        match reply.result() {
-            Ok(sample) => {
-                return decode::<SwitchReply>(&sample.payload().to_bytes())
-                    .map_err(|e| anyhow::anyhow!("bad reply from the planner: {e}"));
-            }
-            Err(e) => bail!(
-                "the planner answered with an error: {}",
-                String::from_utf8_lossy(&e.payload().to_bytes())
-            ),
-        }
-    }
-    bail!(
-        "no planner answered on {} within {:?}: is a planner running for this robot (auvms ps)?",
-        keys.planner_switch(),
-        wait
-    )
 }

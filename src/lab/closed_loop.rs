@@ -6,15 +6,15 @@
 
 use std::time::Instant;
 
-use kinematics::{angle_error_rad, ErrorModel, Transform, JOINTS};
+use kinematics::{Transform, JOINTS};
 use nalgebra::Vector6;
 use planner::{Mpc, PlanCounters, PlanSource};
 use predictor::PredictorSpec;
 use serde::Serialize;
+use vehicle_sim::metrics::{percentile, sample_known_at};
 use vehicle_sim::VehicleSim;
 
-use crate::config::Scenario;
-use crate::stats::{mean_std, percentile};
+use crate::scenario::Scenario;
 
 /// One run of the grid: a predictor at a horizon.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -104,108 +104,6 @@ pub enum RunError {
     },
 }
 
-/// The accuracy metrics of a run: position and angle error of the true end-effector pose
-/// against the target at every step with t >= `metrics_from_secs`. The in-process loop and the
-/// distributed simulator both use this, so that their figures agree bit for bit.
-#[derive(Debug, Clone)]
-pub struct ErrorMetrics {
-    first_step: usize,
-    pos_mm: Vec<f64>,
-    ang_deg: Vec<f64>,
-}
-
-impl ErrorMetrics {
-    /// Metrics for `steps` steps of a scenario.
-    pub fn new(scn: &Scenario, steps: usize) -> Self {
-        let first_step = (scn.timing.metrics_from_secs / scn.timing.dt_secs - 1e-9)
-            .ceil()
-            .max(0.0) as usize;
-        let counted = steps.saturating_sub(first_step);
-        Self {
-            first_step,
-            pos_mm: Vec::with_capacity(counted),
-            ang_deg: Vec::with_capacity(counted),
-        }
-    }
-
-    /// The errors of `ee` against `target` at step `k`: `(position mm, angle deg)`, recorded
-    /// when `k` is inside the metrics window.
-    pub fn record(&mut self, k: usize, ee: &Transform, target: &Transform) -> (f64, f64) {
-        let pos = (ee.translation - target.translation).norm() * 1000.0;
-        let ang = angle_error_rad(&ee.rotation, &target.rotation).to_degrees();
-        if k >= self.first_step {
-            self.pos_mm.push(pos);
-            self.ang_deg.push(ang);
-        }
-        (pos, ang)
-    }
-
-    /// `(pos mean, pos std, ang mean, ang std, steps)`.
-    pub fn finish(&self) -> (f64, f64, f64, f64, usize) {
-        let (pm, ps) = mean_std(&self.pos_mm);
-        let (am, asd) = mean_std(&self.ang_deg);
-        (pm, ps, am, asd, self.pos_mm.len())
-    }
-}
-
-/// The planning half of a control step, shared by the in-process loop and the planner
-/// process: the error model at the measured state, then the MPC.
-pub struct Controller {
-    system: kinematics::Auvms,
-    target: Transform,
-    mpc: Mpc,
-}
-
-impl Controller {
-    /// A controller holding `target` with the scenario's arm at horizon `horizon`.
-    pub fn new(scn: &Scenario, horizon: usize, target: Transform) -> Result<Self, RunError> {
-        let system = scn.system().map_err(|e| RunError::Setup(e.to_string()))?;
-        let mpc = Mpc::new(scn.mpc_config(horizon)).map_err(|e| RunError::Setup(e.to_string()))?;
-        Ok(Self {
-            system,
-            target,
-            mpc,
-        })
-    }
-
-    /// Plans step k from the measured joints and vehicle pose and a forecast of N rows.
-    pub fn plan(
-        &mut self,
-        q_rad: &[f64; JOINTS],
-        vehicle: &Transform,
-        forecast: &[f64],
-    ) -> Result<planner::PlanOutcome, RunError> {
-        let ee_state = self.system.ee_state(vehicle, q_rad);
-        let model = ErrorModel::new(&ee_state, &self.target);
-        self.mpc
-            .step(q_rad, &model, forecast)
-            .map_err(|e| RunError::Setup(e.to_string()))
-    }
-
-    /// The planner.
-    pub fn mpc(&self) -> &Mpc {
-        &self.mpc
-    }
-
-    /// The target.
-    pub fn target(&self) -> &Transform {
-        &self.target
-    }
-}
-
-/// Whether a command leaves a speed or joint limit by more than 1e-9.
-pub fn violates_limits(scn: &Scenario, q_rad: &[f64; JOINTS], qdot: &[f64; JOINTS]) -> bool {
-    const TOL: f64 = 1e-9;
-    let dt = scn.timing.dt_secs;
-    (0..JOINTS).any(|i| {
-        let q_next = q_rad[i] + dt * qdot[i];
-        qdot[i].abs() > scn.arm.qdot_max_rad_s[i] + TOL
-            || q_next < scn.arm.q_min_rad[i] - TOL
-            || q_next > scn.arm.q_max_rad[i] + TOL
-            || !qdot[i].is_finite()
-    })
-}
-
 /// The end-effector target: its pose at t = 0.
 pub fn initial_target(scn: &Scenario) -> Result<Transform, RunError> {
     let sim = VehicleSim::new(
@@ -253,12 +151,15 @@ pub fn run_inspected(
         .predictor
         .build(6, scn.predictor.window)
         .map_err(|e| setup(&e))?;
-    let mut controller = Controller::new(scn, spec.horizon, target)?;
+    let mut controller = scn
+        .controller(spec.horizon, target)
+        .map_err(|e| setup(&e))?;
+    let limits = scn.limits();
     let dt = scn.timing.dt_secs;
     let n = spec.horizon;
     let mut forecast = vec![0.0; n * 6];
     let mut prev_nu: Option<[f64; 6]> = None;
-    let mut metrics = ErrorMetrics::new(scn, steps);
+    let mut metrics = scn.error_metrics(steps);
     let mut solve_us = Vec::with_capacity(steps);
     let mut step_us = Vec::with_capacity(steps);
     let mut violations = 0usize;
@@ -266,17 +167,18 @@ pub fn run_inspected(
     for (k, nu_k) in disturbance.iter().take(steps).enumerate() {
         let state = sim.measure();
         let started = Instant::now();
-        if let Some(nu) = prev_nu {
+        if let (Some(nu), Some((_, t_secs))) = (prev_nu, sample_known_at(k as u64, dt)) {
             // A rejected sample (it cannot be, from the simulator) would leave the window as is.
-            let _ = pred.observe((k as f64 - 1.0) * dt, &nu);
+            let _ = pred.observe(t_secs, &nu);
         }
         pred.forecast(n, &mut forecast).map_err(|e| setup(&e))?;
-        let outcome = controller.plan(&state.q_rad, &state.vehicle, &forecast)?;
+        let outcome =
+            (controller.plan(&state.q_rad, &state.vehicle, &forecast)).map_err(|e| setup(&e))?;
         step_us.push(started.elapsed().as_secs_f64() * 1e6);
         solve_us.push(outcome.solve_time_us);
         inspect(controller.mpc(), &outcome);
         if outcome.source != PlanSource::SafeStop
-            && violates_limits(scn, &state.q_rad, &outcome.qdot_rad_s)
+            && limits.violated_by(&state.q_rad, &outcome.qdot_rad_s)
         {
             violations += 1;
         }
@@ -303,17 +205,17 @@ pub fn run_inspected(
         }
     }
     on_step(steps);
-    let (pos_mean_mm, pos_std_mm, ang_mean_deg, ang_std_deg, counted) = metrics.finish();
+    let m = metrics.finish();
     Ok(RunResult {
         spec,
         metrics: RunMetrics {
             horizon: n,
             predictor: spec.predictor.to_string(),
-            pos_mean_mm,
-            pos_std_mm,
-            ang_mean_deg,
-            ang_std_deg,
-            steps: counted,
+            pos_mean_mm: m.pos_mean_mm,
+            pos_std_mm: m.pos_std_mm,
+            ang_mean_deg: m.ang_mean_deg,
+            ang_std_deg: m.ang_std_deg,
+            steps: m.steps,
             solve_p50_us: percentile(&mut solve_us, 50.0),
             solve_p99_us: percentile(&mut solve_us, 99.0),
             step_p50_us: percentile(&mut step_us, 50.0),

@@ -12,11 +12,13 @@ use std::sync::mpsc::{sync_channel, RecvTimeoutError};
 use std::sync::Arc;
 use std::time::Duration;
 
+use crate::{RecordStats, Recorder, RecorderOptions};
 use anyhow::Context;
-use protocol::{foxglove, Keys, Message, VehicleState};
-use recorder::{FrameTransform, RecordStats, Recorder, RecorderOptions};
+use protocol::{Keys, Message, Topic, VehicleState};
 
-use crate::node::epoch_ns;
+use node_kit::epoch_ns;
+
+use crate::frames::frames_of;
 
 /// Options of the recorder process.
 #[derive(Debug, Clone)]
@@ -36,64 +38,6 @@ pub struct RecordOptions {
     pub frames: Option<kinematics::Auvms>,
 }
 
-/// The frames of one vehicle state: the body and the end effector in the inertial frame
-/// (north-east-down), and that frame in an east-north-up one for viewers whose up is +z.
-pub fn frames_of(system: &kinematics::Auvms, s: &VehicleState) -> [FrameTransform; 3] {
-    let r = &s.vehicle_rotation;
-    let rotation = nalgebra::Matrix3::new(
-        r[0][0], r[0][1], r[0][2], r[1][0], r[1][1], r[1][2], r[2][0], r[2][1], r[2][2],
-    );
-    let body = kinematics::Transform {
-        rotation,
-        translation: nalgebra::Vector3::from(s.vehicle_position_m),
-    };
-    let ee = system.ee_transform(&body, &s.q_rad);
-    let frame = |child: &'static str, t: &kinematics::Transform| {
-        let q = nalgebra::UnitQuaternion::from_rotation_matrix(
-            &nalgebra::Rotation3::from_matrix_unchecked(t.rotation),
-        );
-        FrameTransform {
-            timestamp: foxglove::Time::from_ns(s.header.stamp_ns),
-            parent_frame_id: foxglove::FRAME_WORLD.into(),
-            child_frame_id: child.into(),
-            translation: foxglove::Vector3 {
-                x: t.translation.x,
-                y: t.translation.y,
-                z: t.translation.z,
-            },
-            rotation: foxglove::Quaternion {
-                x: q.i,
-                y: q.j,
-                z: q.k,
-                w: q.w,
-            },
-        }
-    };
-    // NED in ENU: x_enu = y_ned, y_enu = x_ned, z_enu = -z_ned (a proper rotation: the
-    // half turn about the axis (1, 1, 0) / sqrt 2).
-    let ned_in_enu = FrameTransform {
-        timestamp: foxglove::Time::from_ns(s.header.stamp_ns),
-        parent_frame_id: foxglove::FRAME_MAP.into(),
-        child_frame_id: foxglove::FRAME_WORLD.into(),
-        translation: foxglove::Vector3 {
-            x: 0.0,
-            y: 0.0,
-            z: 0.0,
-        },
-        rotation: foxglove::Quaternion {
-            x: std::f64::consts::FRAC_1_SQRT_2,
-            y: std::f64::consts::FRAC_1_SQRT_2,
-            z: 0.0,
-            w: 0.0,
-        },
-    };
-    [
-        ned_in_enu,
-        frame(foxglove::FRAME_BODY, &body),
-        frame(foxglove::FRAME_EE, &ee),
-    ]
-}
-
 /// What a recording did.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct RecordReport {
@@ -109,6 +53,11 @@ pub fn default_path(robot: &str) -> PathBuf {
         .to_string()
         .replace(':', "-");
     PathBuf::from("recordings").join(format!("{robot}-{t}.mcap"))
+}
+
+/// The key the frames derived from a robot's states are recorded under.
+fn frames_key(robot: &str) -> String {
+    format!("auvms/{robot}/{}", Topic::Frames.path())
 }
 
 /// Records until `shutdown`.
@@ -141,9 +90,7 @@ pub async fn run(
     let mut frames_topics: std::collections::HashMap<Arc<str>, String> =
         std::collections::HashMap::new();
     let mut write = move |rec: &mut Recorder<_>, key: &Arc<str>, payload: &[u8], log_ns: u64| {
-        let prefix = key.strip_suffix("/vehicle/state");
-        let (Some(system), Some(prefix), Some(VehicleState::NAME)) =
-            (&system, prefix, protocol::type_of_key(key))
+        let (Some(system), Some((robot, Topic::VehicleState))) = (&system, Topic::parse(key))
         else {
             rec.record(key, payload, log_ns)?;
             return anyhow::Ok(());
@@ -161,13 +108,13 @@ pub async fn run(
                 )?;
                 let frames = frames_of(system, &state);
                 if frames_topics.len() < 64 && !frames_topics.contains_key(key) {
-                    frames_topics.insert(key.clone(), format!("{prefix}/frames"));
+                    frames_topics.insert(key.clone(), frames_key(robot));
                 }
                 let uncached;
                 let topic = match frames_topics.get(key) {
                     Some(t) => t.as_str(),
                     None => {
-                        uncached = format!("{prefix}/frames");
+                        uncached = frames_key(robot);
                         uncached.as_str()
                     }
                 };
@@ -251,63 +198,4 @@ pub async fn run(
         );
     }
     Ok(report)
-}
-
-#[cfg(test)]
-mod tests {
-    #![allow(clippy::unwrap_used)]
-    use super::*;
-    use nalgebra::{Quaternion, UnitQuaternion, Vector3};
-
-    fn rotation(q: &foxglove::Quaternion) -> nalgebra::Matrix3<f64> {
-        UnitQuaternion::from_quaternion(Quaternion::new(q.w, q.x, q.y, q.z))
-            .to_rotation_matrix()
-            .into_inner()
-    }
-
-    #[test]
-    fn frames_put_the_body_and_end_effector_where_the_kinematics_do() {
-        let system = crate::config::Scenario::reference().system().unwrap();
-        let eta = [0.3, -0.2, 1.5, 0.1, -0.05, 0.7];
-        let body = kinematics::transform_from_eta(&eta.into());
-        let r = body.rotation;
-        let state = VehicleState {
-            header: protocol::Header {
-                schema: protocol::SCHEMA_VERSION,
-                k: 3,
-                stamp_ns: 1_500_000_123,
-                source: "sim".into(),
-                incarnation: 1,
-                seq: 3,
-            },
-            t_secs: 0.15,
-            q_rad: [0.1, -0.4, 0.8, 0.2, 0.3, -0.1],
-            vehicle_position_m: body.translation.into(),
-            vehicle_rotation: std::array::from_fn(|i| std::array::from_fn(|j| r[(i, j)])),
-            vehicle_eta: eta,
-            arm_stopped: false,
-        };
-        let [enu, b, e] = frames_of(&system, &state);
-        assert_eq!(
-            b.timestamp,
-            foxglove::Time {
-                sec: 1,
-                nsec: 500_000_123
-            }
-        );
-        assert!((rotation(&b.rotation) - r).abs().max() < 1e-12);
-        let ee = system.ee_transform(&body, &state.q_rad);
-        assert!((rotation(&e.rotation) - ee.rotation).abs().max() < 1e-12);
-        let p = Vector3::new(e.translation.x, e.translation.y, e.translation.z);
-        assert!((p - ee.translation).abs().max() < 1e-12);
-        // North is the viewer's +y, east its +x, down its -z.
-        let m = rotation(&enu.rotation);
-        assert!((m * Vector3::x() - Vector3::y()).norm() < 1e-12);
-        assert!((m * Vector3::y() - Vector3::x()).norm() < 1e-12);
-        assert!((m * Vector3::z() + Vector3::z()).norm() < 1e-12);
-        assert_eq!(
-            (enu.parent_frame_id.as_ref(), enu.child_frame_id.as_ref()),
-            ("map", "world")
-        );
-    }
 }

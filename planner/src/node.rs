@@ -1,0 +1,217 @@
+//! `auvms planner`: the MPC as a Zenoh process (feature `node`). Which forecast a step is
+//! planned on is the [`crate::ForecastSupervisor`]'s decision; this is the wiring. States,
+//! forecasts, samples and targets are handled in their subscribers' callbacks, on the thread
+//! that received them (no hand-off between threads on the control path); liveliness, switch
+//! queries, the realtime deadline and the scores in the async loop. Every forecast stream is
+//! scored against what then happened (`forecast-score/<id>`).
+
+mod state;
+
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use kinematics::Auvms;
+use node_kit::{control_publisher, data_publisher, epoch_ns, put, ClockKind, Source};
+use protocol::{decode, encode, ForecastScore, Keys, SwitchReply, SwitchRequest};
+use zenoh::sample::SampleKind;
+
+use crate::MpcConfig;
+use state::{NodeState, Outputs};
+
+/// Options of the planner process: the planner's own configuration, not the scenario.
+#[derive(Debug, Clone)]
+pub struct PlannerNodeOptions {
+    /// The arm and its mount.
+    pub system: Auvms,
+    /// The MPC (its horizon N and period included).
+    pub mpc: MpcConfig,
+    /// Component id.
+    pub id: String,
+    /// Which clock.
+    pub clock: ClockKind,
+    /// The predictor id to use first.
+    pub predictor: String,
+    /// Realtime: how long to wait for the forecast of the current step.
+    pub forecast_wait: Duration,
+    /// A forecast older than this many periods is stale.
+    pub stale_periods: u64,
+    /// Forecasts per horizon step in the shadow score's window.
+    pub score_window: usize,
+    /// Publish scores every this many steps.
+    pub score_every: u64,
+    /// How long to wait for the selected predictor before announcing the planner.
+    pub startup_timeout: Duration,
+}
+
+/// What the planner did over its run.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct PlannerReport {
+    /// Steps planned.
+    pub steps: u64,
+    /// Steps on the fallback forecast.
+    pub fallback_ticks: u64,
+    /// Steps that ended in the safe command.
+    pub safe_stops: u64,
+    /// Messages dropped.
+    pub dropped: u64,
+    /// Steps planned on a forecast shifted because it arrived late.
+    pub shifted_ticks: u64,
+    /// Steps per forecast source used.
+    pub used_sources: std::collections::BTreeMap<String, u64>,
+}
+
+type Shared = (Arc<Mutex<NodeState>>, Arc<Outputs>);
+
+async fn subscribe(
+    session: &zenoh::Session,
+    key: String,
+    (st, out): Shared,
+    handle: impl Fn(&mut NodeState, &str, &[u8], &Outputs) + Send + Sync + 'static,
+) -> anyhow::Result<zenoh::pubsub::Subscriber<()>> {
+    session
+        .declare_subscriber(key.clone())
+        .callback(move |sample| {
+            let bytes = sample.payload().to_bytes();
+            if let Ok(mut s) = st.lock() {
+                handle(&mut s, sample.key_expr().as_str(), &bytes, &out);
+            }
+        })
+        .await
+        .map_err(|e| anyhow::anyhow!("subscribe {key}: {e}"))
+}
+
+/// Answers one switch request.
+fn switch_reply(st: &mut NodeState, src: &Source, request: &[u8]) -> SwitchReply {
+    let (ok, message) = match decode::<SwitchRequest>(request) {
+        Err(e) => (false, format!("bad request: {e}")),
+        Ok(r) => match st.sup.switch(&r.predictor_id) {
+            Ok(_) => (
+                true,
+                format!("using {} from the next tick on", r.predictor_id),
+            ),
+            Err(e) => (false, e.to_string()),
+        },
+    };
+    let selected = st.sup.selected().to_string();
+    SwitchReply {
+        header: src.header(0, epoch_ns()),
+        ok,
+        message,
+        selected,
+    }
+}
+
+/// Runs until `shutdown`; returns what the planner did.
+pub async fn run(
+    opts: PlannerNodeOptions,
+    session: &zenoh::Session,
+    keys: &Keys,
+    shutdown: impl std::future::Future<Output = ()>,
+) -> anyhow::Result<PlannerReport> {
+    tokio::pin!(shutdown);
+    protocol::validate_chunk("--predictor", &opts.predictor).map_err(anyhow::Error::msg)?;
+    opts.mpc.validate()?;
+    let out = Arc::new(Outputs {
+        src: Source::new(&opts.id)?,
+        cmd: control_publisher(session, keys.arm_command()).await?,
+        status: data_publisher(session, keys.planner_status()).await?,
+        source: data_publisher(session, keys.planner_forecast_source()).await?,
+    });
+    let (startup_deadline, token_key) = (
+        Instant::now() + opts.startup_timeout,
+        keys.alive("planner", &opts.id),
+    );
+    let st = Arc::new(Mutex::new(NodeState::new(opts)));
+    let shared = || (st.clone(), out.clone());
+    let _states = subscribe(session, keys.vehicle_state(), shared(), |s, k, b, o| {
+        s.on_state(k, b, o)
+    })
+    .await?;
+    let _samples = subscribe(session, keys.disturbance(), shared(), |s, k, b, _| {
+        s.on_sample(k, b)
+    })
+    .await?;
+    let ks = keys.clone();
+    let _forecasts = subscribe(session, keys.forecast_all(), shared(), move |s, k, b, o| {
+        if let Some(id) = ks.forecast_id(k) {
+            s.on_forecast(&id.to_string(), k, b, o);
+        }
+    })
+    .await?;
+    let _targets = subscribe(session, keys.target(), shared(), |s, k, b, o| {
+        s.on_target(k, b, o)
+    })
+    .await?;
+    let alive = (session
+        .liveliness()
+        .declare_subscriber(keys.alive("predictor", "*"))
+        .history(true)
+        .await)
+        .map_err(|e| anyhow::anyhow!("liveliness subscriber: {e}"))?;
+    let switch = (session.declare_queryable(keys.planner_switch()).await)
+        .map_err(|e| anyhow::anyhow!("queryable {}: {e}", keys.planner_switch()))?;
+    let mut score_pubs: HashMap<String, zenoh::pubsub::Publisher<'static>> = HashMap::new();
+    // The planner's own token is declared once its selected predictor is alive (or after
+    // `startup_timeout`): a simulator that waits for a planner then also has a forecast source,
+    // and a lockstep run starts the same way every time.
+    let mut token: Option<zenoh::liveliness::LivelinessToken> = None;
+    let mut tick = tokio::time::interval(Duration::from_millis(5));
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    loop {
+        tokio::select! {
+            _ = &mut shutdown => break,
+            s = alive.recv_async() => {
+                let Ok(s) = s else { break };
+                let (Some((_, id)), Ok(mut p)) = (keys.parse_alive(s.key_expr().as_str()), st.lock()) else { continue };
+                match s.kind() {
+                    SampleKind::Put => p.sup.alive(id),
+                    SampleKind::Delete => if p.sup.gone(id) {
+                        tracing::warn!(predictor = id, "selected predictor gone: planning on the fallback");
+                    },
+                }
+                p.plan_and_publish(&out);
+            }
+            q = switch.recv_async() => {
+                let Ok(q) = q else { break };
+                let req = q.payload().map(|b| b.to_bytes().to_vec()).unwrap_or_default();
+                let Ok(reply) = st.lock().map(|mut p| switch_reply(&mut p, &out.src, &req)) else { break };
+                if let Err(e) = q.reply(q.key_expr().clone(), encode(&reply)).await {
+                    tracing::warn!("switch reply failed: {e}");
+                }
+            }
+            _ = tick.tick() => {}
+        }
+        let Ok((scores, ready)) = st.lock().map(|mut p| {
+            p.plan_and_publish(&out); // the realtime deadline of a pending state
+            (std::mem::take(&mut p.scores_due), p.sup.selected_alive())
+        }) else {
+            break;
+        };
+        if token.is_none() && (ready || Instant::now() >= startup_deadline) {
+            if !ready {
+                tracing::warn!("selected predictor not alive: starting on the fallback");
+            }
+            let t = session.liveliness().declare_token(token_key.clone()).await;
+            token = Some(t.map_err(|e| anyhow::anyhow!("liveliness token: {e}"))?);
+        }
+        for (k, id, score) in scores {
+            if !score_pubs.contains_key(&id) {
+                let p = data_publisher(session, keys.forecast_score(&id)).await?;
+                score_pubs.insert(id.clone(), p);
+            }
+            if let Some(publisher) = score_pubs.get(&id) {
+                let header = out.src.header(k, epoch_ns());
+                let msg = ForecastScore {
+                    header,
+                    predictor_id: id,
+                    samples: score.samples,
+                    rmse: score.rmse,
+                };
+                put(publisher, &msg).await;
+            }
+        }
+    }
+    let report = st.lock().map(|p| p.report.clone()).unwrap_or_default();
+    Ok(report)
+}

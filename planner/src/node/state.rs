@@ -1,0 +1,237 @@
+//! The planner process's state and its message handlers: the wiring between the inbox, the
+//! [`ForecastSupervisor`], the [`Controller`] and the publishers. Handlers run in the
+//! subscribers' callbacks, on the thread that received the message.
+
+use std::time::Instant;
+
+use kinematics::Transform;
+use node_kit::{publish, Clock, Inbox, Source};
+use predictor::{Score, ShadowScorer};
+use protocol::{
+    ArmCommand, Disturbance, DropKind, Forecast, ForecastSource, PlannerStatus, Target,
+    VehicleState,
+};
+use zenoh::pubsub::Publisher;
+
+use super::{PlannerNodeOptions, PlannerReport};
+use crate::supervisor::{state_action, Choice, FallbackReason, HeldForecast, StateAction};
+use crate::{Controller, ForecastSupervisor, SupervisorConfig, FALLBACK_SOURCE};
+
+/// Subscriptions with a sequence tracker of their own.
+const STATE: usize = 0;
+const SAMPLE: usize = 1;
+const FORECAST: usize = 2;
+
+/// The planner's publishers, shared with the subscriber callbacks.
+pub(super) struct Outputs {
+    pub src: Source,
+    pub cmd: Publisher<'static>,
+    pub status: Publisher<'static>,
+    pub source: Publisher<'static>,
+}
+
+pub(super) struct NodeState {
+    pub opts: PlannerNodeOptions,
+    pub sup: ForecastSupervisor,
+    pub report: PlannerReport,
+    /// Scores computed at their tick, waiting to be published: (tick, id, score).
+    pub scores_due: Vec<(u64, String, Score)>,
+    clock: Clock,
+    controller: Option<Controller>,
+    scorer: ShadowScorer,
+    inbox: Inbox<3>,
+    pending: Option<(VehicleState, Instant)>,
+    last_command: Option<ArmCommand>,
+    forecast_buf: Vec<f64>,
+}
+
+impl NodeState {
+    pub fn new(opts: PlannerNodeOptions) -> Self {
+        let n = opts.mpc.horizon;
+        let clock = Clock::start(opts.clock, opts.mpc.dt_secs);
+        let sup = ForecastSupervisor::new(
+            SupervisorConfig {
+                horizon: n,
+                waits_for_forecast: clock.waits_for_inputs(),
+                forecast_wait: opts.forecast_wait,
+                stale_periods: opts.stale_periods,
+            },
+            &opts.predictor,
+        );
+        Self {
+            scorer: ShadowScorer::new(n, opts.score_window),
+            forecast_buf: vec![0.0; n * 6],
+            sup,
+            clock,
+            controller: None,
+            inbox: Inbox::default(),
+            pending: None,
+            last_command: None,
+            report: PlannerReport::default(),
+            scores_due: Vec::new(),
+            opts,
+        }
+    }
+
+    /// Plans the pending state if its forecast is there (or will not come).
+    fn try_plan(&mut self, src: &Source) -> Option<(ArmCommand, PlannerStatus)> {
+        let (state, arrived) = self.pending.as_ref()?;
+        self.controller.as_ref()?;
+        let k = state.header.k;
+        let choice = self.sup.choose(k, arrived.elapsed());
+        match choice {
+            Choice::Wait => return None,
+            Choice::Fallback(FallbackReason::Short { rows, need }) => self.inbox.drop(
+                DropKind::ShortForecast,
+                self.sup.selected(),
+                &format!("{rows} steps after alignment, the horizon needs {need}"),
+            ),
+            _ => {}
+        }
+        let used = self.sup.fill(choice, &mut self.forecast_buf).to_string();
+        let shift = match choice {
+            Choice::Use { shift } => shift,
+            _ => 0,
+        };
+        let (state, _) = self.pending.take()?;
+        let vehicle = Transform::from_arrays(&state.vehicle_position_m, &state.vehicle_rotation);
+        let started = Instant::now();
+        let outcome =
+            match self
+                .controller
+                .as_mut()?
+                .plan(&state.q_rad, &vehicle, &self.forecast_buf)
+            {
+                Ok(o) => o,
+                Err(e) => {
+                    tracing::error!(step = k, "planning failed: {e}");
+                    return None;
+                }
+            };
+        let step_time_us = started.elapsed().as_secs_f64() * 1e6;
+        let fallback = used == FALLBACK_SOURCE;
+        let r = &mut self.report;
+        r.steps += 1;
+        *r.used_sources.entry(used.clone()).or_insert(0) += 1;
+        r.shifted_ticks += u64::from(shift > 0);
+        r.fallback_ticks += u64::from(fallback);
+        r.safe_stops += u64::from(outcome.source == crate::PlanSource::SafeStop);
+        let stamp = self.clock.answer_stamp(state.header.stamp_ns);
+        let cmd = ArmCommand {
+            header: src.header(k, stamp),
+            qdot_rad_s: outcome.qdot_rad_s,
+        };
+        let drops = self.inbox.counts();
+        r.dropped = drops.total();
+        let status = PlannerStatus {
+            header: src.header(k, stamp),
+            horizon: self.opts.mpc.horizon as u64,
+            selected_source: self.sup.selected().to_string(),
+            used_source: used,
+            fallback,
+            forecast_shift_steps: shift,
+            plan_source: outcome.source.as_str().to_string(),
+            primary_status: format!("{:?}", outcome.primary_status),
+            iterations: outcome.iterations,
+            solve_time_us: outcome.solve_time_us,
+            step_time_us,
+            steps: r.steps,
+            fallback_ticks: r.fallback_ticks,
+            safe_stops: r.safe_stops,
+            dropped: drops,
+        };
+        self.last_command = Some(cmd.clone());
+        Some((cmd, status))
+    }
+
+    /// Plans if it can and publishes the command, the status and a changed source.
+    pub fn plan_and_publish(&mut self, out: &Outputs) {
+        let Some((cmd, status)) = self.try_plan(&out.src) else {
+            return;
+        };
+        publish(&out.cmd, &cmd);
+        let k = cmd.header.k;
+        if k > 0 && k % self.opts.score_every.max(1) == 0 {
+            // Scores describe a defined tick: computed here, published by the async loop.
+            let ids: Vec<String> = self.scorer.ids().map(str::to_string).collect();
+            for id in ids {
+                if let Some(score) = self.scorer.score(&id) {
+                    self.scores_due.push((k, id, score));
+                }
+            }
+        }
+        if self.sup.take_source_changed() {
+            let header = out.src.header(k, cmd.header.stamp_ns);
+            let predictor_id = self.sup.selected().to_string();
+            publish(
+                &out.source,
+                &ForecastSource {
+                    header,
+                    predictor_id,
+                },
+            );
+        }
+        publish(&out.status, &status);
+    }
+
+    pub fn on_state(&mut self, key: &str, bytes: &[u8], out: &Outputs) {
+        let Some(st) = self.inbox.take::<VehicleState>(STATE, key, bytes) else {
+            return;
+        };
+        let k = st.header.k;
+        match state_action(self.last_command.as_ref().map(|c| c.header.k), k) {
+            StateAction::Resend => {
+                if let Some(c) = &self.last_command {
+                    let mut again = c.clone();
+                    again.header = out.src.header(k, c.header.stamp_ns);
+                    publish(&out.cmd, &again);
+                }
+            }
+            StateAction::Ignore => {}
+            StateAction::Plan => {
+                self.pending = Some((st, Instant::now()));
+                self.plan_and_publish(out);
+            }
+        }
+    }
+
+    pub fn on_sample(&mut self, key: &str, bytes: &[u8]) {
+        let Some(d) = self.inbox.take::<Disturbance>(SAMPLE, key, bytes) else {
+            return;
+        };
+        if let (Some(step), Some(nu)) = (d.sample_step, d.nu) {
+            if self.sup.sample(step, nu) {
+                self.scorer.add_actual(step, &nu);
+            }
+        }
+    }
+
+    pub fn on_forecast(&mut self, id: &str, key: &str, bytes: &[u8], out: &Outputs) {
+        let Some(f) = self.inbox.take::<Forecast>(FORECAST, key, bytes) else {
+            return;
+        };
+        self.scorer.add_forecast(id, f.start_step, &f.steps);
+        let held = HeldForecast {
+            start_step: f.start_step,
+            incarnation: f.header.incarnation,
+            rows: f.steps,
+        };
+        if self.sup.forecast(id, held) {
+            self.plan_and_publish(out);
+        }
+    }
+
+    pub fn on_target(&mut self, key: &str, bytes: &[u8], out: &Outputs) {
+        let Some(t) = self.inbox.decode::<Target>(key, bytes) else {
+            return;
+        };
+        if self.controller.is_none() {
+            let target = Transform::from_arrays(&t.position_m, &t.rotation);
+            match Controller::new(self.opts.system.clone(), self.opts.mpc.clone(), target) {
+                Ok(c) => self.controller = Some(c),
+                Err(e) => tracing::error!("cannot build the controller: {e}"),
+            }
+            self.plan_and_publish(out);
+        }
+    }
+}

@@ -1,0 +1,4 @@
+//! The recorder's Zenoh processes (feature `node`): `auvms record` and `auvms play`.
+
+pub mod play;
+pub mod record;

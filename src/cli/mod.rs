@@ -1,0 +1,209 @@
+//! The command line: one file per command, each owning its arguments and its `run`. What
+//! several commands share is here: the scenario flags and the scenario they resolve to, the
+//! sweep grid, `--jobs`, progress bars and JSON output.
+
+pub mod bench;
+pub mod evaluate;
+pub mod planner;
+pub mod play;
+pub mod plot;
+pub mod predict;
+pub mod predictor;
+pub mod ps;
+pub mod record;
+pub mod report;
+pub mod schema;
+pub mod sweep;
+pub mod switch;
+pub mod up;
+pub mod vehicle_sim;
+
+use std::path::{Path, PathBuf};
+
+use ::predictor::PredictorSpec;
+use anyhow::{bail, Context};
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+
+use crate::lab::closed_loop::RunSpec;
+use crate::scenario::Scenario;
+
+/// The scenario flags shared by every command that runs the closed loop.
+#[derive(Args, Debug, Clone)]
+pub struct ScenarioArgs {
+    /// Scenario file (TOML); fields it names override the built-in reference scenario
+    /// (configs/reference.toml).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// The sea: a motion file (CSV with header t,u,v,w,p,q,r in s, m/s, rad/s, body frame;
+    /// any rate; through the scenario's pipeline) or an auvms recording (.mcap: its recorded
+    /// disturbance stream, exactly as recorded, from its first step). Default: the built-in
+    /// seeded synthetic sea.
+    #[arg(long, value_name = "FILE")]
+    pub motion: Option<PathBuf>,
+    /// Seed of the built-in synthetic sea [default: disturbance.seed of the scenario, 1].
+    #[arg(long, value_name = "S")]
+    pub seed: Option<u64>,
+    /// Where the run starts in the disturbance series, s from its start [default: 0].
+    #[arg(long, value_name = "SECS")]
+    pub start: Option<f64>,
+    /// Length of each run, s [default: 60].
+    #[arg(long, value_name = "SECS")]
+    pub duration: Option<f64>,
+    /// AR window n in samples [default: 12]; n - p >= p is required.
+    #[arg(long, value_name = "N")]
+    pub window: Option<usize>,
+    /// Station keeping time constant in s (pulls the vehicle back to its start pose; use 10
+    /// for runs of minutes) [default: off].
+    #[arg(long = "station-keeping", value_name = "TAU_SECS")]
+    pub station_keeping: Option<f64>,
+}
+
+impl ScenarioArgs {
+    /// The scenario: the built-in reference, then the `--config` file, then the flags,
+    /// checked again.
+    pub fn scenario(&self) -> anyhow::Result<Scenario> {
+        let mut s = read_config(self.config.as_deref())?;
+        if let Some(v) = self.start {
+            s.timing.start_secs = v;
+        }
+        if let Some(v) = self.duration {
+            s.timing.duration_secs = v;
+        }
+        if let Some(v) = self.window {
+            s.predictor.window = v;
+        }
+        if let Some(v) = self.station_keeping {
+            s.disturbance.station_keeping_tau_secs = v;
+        }
+        if let Some(v) = self.seed {
+            s.disturbance.seed = v;
+        }
+        s.validate("command line")
+            .map_err(|e| anyhow::anyhow!("{e} (check the flags)"))?;
+        Ok(s)
+    }
+
+    /// The scenario's whole sea, windowed to its run: one body velocity per step.
+    pub fn sea(&self, scn: &Scenario) -> anyhow::Result<(String, Vec<[f64; 6]>)> {
+        let series = crate::sea_source::load(scn, self.motion.as_deref(), scn.disturbance.seed)?;
+        let window = series.window(scn.timing.start_secs, scn.timing.duration_secs)?;
+        Ok((series.source.clone(), window.to_vec()))
+    }
+
+    /// The flags again, for the recording's metadata.
+    pub fn to_flags(&self) -> Vec<String> {
+        let mut v = Vec::new();
+        let mut push = |flag: &str, val: Option<String>| {
+            if let Some(val) = val {
+                v.push(flag.to_string());
+                v.push(val);
+            }
+        };
+        push(
+            "--config",
+            self.config.as_ref().map(|p| p.display().to_string()),
+        );
+        push(
+            "--motion",
+            self.motion.as_ref().map(|p| p.display().to_string()),
+        );
+        push("--seed", self.seed.map(|x| x.to_string()));
+        push("--start", self.start.map(|x| x.to_string()));
+        push("--duration", self.duration.map(|x| x.to_string()));
+        push("--window", self.window.map(|x| x.to_string()));
+        push(
+            "--station-keeping",
+            self.station_keeping.map(|x| x.to_string()),
+        );
+        v
+    }
+}
+
+/// The scenario of `path`, or the built-in reference.
+pub fn read_config(path: Option<&Path>) -> anyhow::Result<Scenario> {
+    match path {
+        None => Ok(Scenario::reference()),
+        Some(p) => {
+            let text = std::fs::read_to_string(p)
+                .with_context(|| format!("cannot read configuration {}", p.display()))?;
+            Ok(Scenario::from_toml_str(&text, &p.display().to_string())?)
+        }
+    }
+}
+
+/// Every horizon with every predictor, each checked against the scenario.
+pub fn grid(
+    scn: &Scenario,
+    horizons: &[usize],
+    predictors: &[PredictorSpec],
+) -> anyhow::Result<Vec<RunSpec>> {
+    if horizons.is_empty() || predictors.is_empty() {
+        bail!("--horizons and --predictors need at least one value each");
+    }
+    for &n in horizons {
+        scn.mpc_config(n)
+            .validate()
+            .map_err(|e| anyhow::anyhow!("--horizons {n}: {e}"))?;
+    }
+    for p in predictors {
+        p.check_window(scn.predictor.window)
+            .map_err(|e| anyhow::anyhow!("--predictors {p}: {e} (raise --window)"))?;
+    }
+    Ok(horizons
+        .iter()
+        .flat_map(|&horizon| {
+            predictors
+                .iter()
+                .map(move |&predictor| RunSpec { predictor, horizon })
+        })
+        .collect())
+}
+
+/// `--jobs`, or every core.
+pub fn jobs_or_all_cores(jobs: Option<usize>) -> anyhow::Result<usize> {
+    let jobs = jobs.unwrap_or_else(|| {
+        std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1)
+    });
+    if jobs == 0 {
+        bail!("--jobs must be >= 1");
+    }
+    Ok(jobs)
+}
+
+/// A progress bar over `total` items: `{msg} [bar] pos/len <unit> (rate, eta)`.
+pub fn progress_bar(total: u64, what: &str, unit: &str) -> ProgressBar {
+    let pb = ProgressBar::new(total);
+    let template =
+        format!("{{msg}} [{{bar:40.cyan/blue}}] {{pos}}/{{len}} {unit} ({{per_sec}}, eta {{eta}})");
+    if let Ok(style) = ProgressStyle::with_template(&template) {
+        pb.set_style(style.progress_chars("=> "));
+    }
+    pb.set_message(what.to_string());
+    pb
+}
+
+/// Writes `value` as pretty JSON to `path`.
+pub fn write_json(path: &Path, value: &impl serde::Serialize) -> anyhow::Result<()> {
+    std::fs::write(path, serde_json::to_string_pretty(value)? + "\n")
+        .with_context(|| format!("cannot write {}", path.display()))
+}
+
+/// The hidden flag `up` gives its children: end with this parent process.
+#[derive(Args, Debug, Clone)]
+pub struct ChildArgs {
+    /// The pid of the `auvms up` that started this process.
+    #[arg(long, hide = true)]
+    pub parent_pid: Option<u32>,
+}
+
+impl ChildArgs {
+    /// Ends this process with its parent, if it has one.
+    pub fn bind(&self) {
+        if let Some(pid) = self.parent_pid {
+            node_kit::die_with_parent(pid);
+        }
+    }
+}

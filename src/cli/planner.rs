@@ -1,0 +1,78 @@
+//! `auvms planner`: the MPC as a Zenoh process.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use clap::Args;
+use node_kit::{block_on, open_session, shutdown_signal, ClockKind, CommonArgs};
+use planner::node::{self, PlannerNodeOptions};
+
+use super::{write_json, ChildArgs, ScenarioArgs};
+
+/// Run the MPC planner as a Zenoh process.
+#[derive(Args, Debug)]
+pub struct PlannerArgs {
+    #[command(flatten)]
+    scenario: ScenarioArgs,
+    #[command(flatten)]
+    net: CommonArgs,
+    /// MPC horizon N [default: mpc.horizon].
+    #[arg(long)]
+    horizon: Option<usize>,
+    /// The predictor id to start on [default: predictor.model].
+    #[arg(long)]
+    predictor: Option<String>,
+    /// realtime or lockstep.
+    #[arg(long, value_enum, default_value = "realtime")]
+    clock: ClockKind,
+    /// Component id.
+    #[arg(long, default_value = "planner")]
+    id: String,
+    /// Seconds to wait for the selected predictor before starting on the fallback.
+    #[arg(long, default_value_t = 10.0)]
+    startup_timeout: f64,
+    /// Write what the planner did (steps, fallbacks, shifted forecasts, sources used) as JSON to
+    /// this file when it stops.
+    #[arg(long, value_name = "FILE")]
+    report_json: Option<PathBuf>,
+    #[command(flatten)]
+    child: ChildArgs,
+}
+
+/// Runs `auvms planner`.
+pub fn run(a: PlannerArgs) -> anyhow::Result<()> {
+    a.child.bind();
+    let scn = a.scenario.scenario()?;
+    let keys = a.net.keys()?;
+    let horizon = a.horizon.unwrap_or(scn.mpc.horizon);
+    let rt = &scn.runtime;
+    let opts = PlannerNodeOptions {
+        system: scn.system()?,
+        mpc: scn.mpc_config(horizon),
+        id: a.id,
+        clock: a.clock,
+        predictor: a
+            .predictor
+            .unwrap_or_else(|| scn.predictor.model.to_string()),
+        forecast_wait: Duration::from_secs_f64(scn.timing.dt_secs * rt.forecast_wait_periods),
+        stale_periods: rt.stale_forecast_periods,
+        score_window: rt.score_window,
+        score_every: rt.score_every_steps,
+        startup_timeout: Duration::from_secs_f64(a.startup_timeout.max(0.0)),
+    };
+    let cfg = a.net.zenoh_config()?;
+    block_on(async move {
+        let session = open_session(cfg, a.net.listens()).await?;
+        let r = node::run(opts, &session, &keys, shutdown_signal()).await?;
+        tracing::info!(
+            steps = r.steps,
+            fallbacks = r.fallback_ticks,
+            "planner done"
+        );
+        if let Some(path) = &a.report_json {
+            write_json(path, &r)?;
+        }
+        let _ = session.close().await;
+        Ok(())
+    })
+}

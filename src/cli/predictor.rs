@@ -1,0 +1,57 @@
+//! `auvms predictor`: one predictor as a Zenoh process.
+
+use clap::Args;
+use node_kit::{block_on, open_session, shutdown_signal, ClockKind, CommonArgs};
+use predictor::node::{self, PredictorNodeOptions};
+use predictor::PredictorSpec;
+
+use super::{ChildArgs, ScenarioArgs};
+
+/// Run one predictor as a Zenoh process, publishing on forecast/<id>.
+#[derive(Args, Debug)]
+pub struct PredictorArgs {
+    #[command(flatten)]
+    scenario: ScenarioArgs,
+    #[command(flatten)]
+    net: CommonArgs,
+    /// none, last or arP [default: predictor.model].
+    #[arg(long)]
+    model: Option<PredictorSpec>,
+    /// Component id; forecasts go to forecast/<id> [default: the model].
+    #[arg(long)]
+    id: Option<String>,
+    /// Steps per forecast [default: mpc.horizon + 2].
+    #[arg(long)]
+    steps: Option<usize>,
+    /// realtime or lockstep (for stamps).
+    #[arg(long, value_enum, default_value = "realtime")]
+    clock: ClockKind,
+    #[command(flatten)]
+    child: ChildArgs,
+}
+
+/// Runs `auvms predictor`.
+pub fn run(a: PredictorArgs) -> anyhow::Result<()> {
+    a.child.bind();
+    let scn = a.scenario.scenario()?;
+    let keys = a.net.keys()?;
+    let spec = a.model.unwrap_or(scn.predictor.model);
+    spec.check_window(scn.predictor.window)
+        .map_err(|e| anyhow::anyhow!("--model {spec}: {e} (raise --window)"))?;
+    let opts = PredictorNodeOptions {
+        spec,
+        window: scn.predictor.window,
+        steps: a.steps.unwrap_or(scn.mpc.horizon + 2).max(1),
+        id: a.id.unwrap_or_else(|| spec.to_string()),
+        dt_secs: scn.timing.dt_secs,
+        clock: a.clock,
+    };
+    let cfg = a.net.zenoh_config()?;
+    block_on(async move {
+        let session = open_session(cfg, a.net.listens()).await?;
+        let n = node::run(opts, &session, &keys, shutdown_signal()).await?;
+        tracing::info!(forecasts = n, "predictor done");
+        let _ = session.close().await;
+        Ok(())
+    })
+}

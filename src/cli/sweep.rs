@@ -1,0 +1,83 @@
+//! `auvms sweep`: the paper's Table 2 grid in-process.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::Context;
+use clap::Args;
+use predictor::PredictorSpec;
+
+use super::{grid, jobs_or_all_cores, progress_bar, write_json, ScenarioArgs};
+use crate::lab::sweep;
+
+/// Run the paper's Table 2 grid (horizons x predictors) in-process on the reference scenario
+/// and print it beside the paper's values.
+#[derive(Args, Debug)]
+pub struct SweepArgs {
+    #[command(flatten)]
+    scenario: ScenarioArgs,
+    /// MPC horizons N to run, comma-separated.
+    #[arg(long, value_delimiter = ',', default_value = "1,3,5")]
+    horizons: Vec<usize>,
+    /// Predictors to run, comma-separated: none, last, arP (ar2, ar3, ...).
+    #[arg(long, value_delimiter = ',', default_value = "none,last,ar2,ar3,ar4")]
+    predictors: Vec<PredictorSpec>,
+    /// Runs in parallel [default: all cores]. Use 1 for timing figures.
+    #[arg(long, value_name = "N")]
+    jobs: Option<usize>,
+    /// Write the metrics as a JSON array to this file.
+    #[arg(long, value_name = "OUT")]
+    json: Option<PathBuf>,
+    /// Write one CSV time series per run into this directory (columns in the README).
+    #[arg(long = "csv-dir", value_name = "DIR")]
+    csv_dir: Option<PathBuf>,
+}
+
+/// Runs `auvms sweep`.
+pub fn run(a: SweepArgs) -> anyhow::Result<()> {
+    let scn = a.scenario.scenario()?;
+    let specs = grid(&scn, &a.horizons, &a.predictors)?;
+    let (source, window) = a.scenario.sea(&scn)?;
+    let jobs = jobs_or_all_cores(a.jobs)?;
+    tracing::info!(%source, runs = specs.len(), steps_per_run = scn.steps(), jobs, "sweep");
+    let pb = progress_bar((specs.len() * scn.steps()) as u64, "sweep", "steps");
+    let started = Instant::now();
+    let keep = a.csv_dir.is_some();
+    let results = sweep::run_grid(&scn, &window, &specs, jobs, keep, &|n| pb.inc(n))?;
+    pb.finish_and_clear();
+    let elapsed = started.elapsed().as_secs_f64();
+    let metrics: Vec<_> = results.iter().map(|r| r.metrics.clone()).collect();
+    println!(
+        "auvms sweep: {} ({:.1} s from {:.1} s), {} runs x {} steps in {:.2} s on {} jobs\n",
+        source,
+        scn.timing.duration_secs,
+        scn.timing.start_secs,
+        specs.len(),
+        scn.steps(),
+        elapsed,
+        jobs
+    );
+    print!("{}", sweep::markdown_table(&metrics));
+    let fallbacks: u64 = results.iter().map(|r| r.counters.fallbacks).sum();
+    let safe_stops: u64 = results.iter().map(|r| r.counters.safe_stops).sum();
+    println!(
+        "\nsolver: {} fallbacks to Clarabel, {} safe stops over {} steps",
+        fallbacks,
+        safe_stops,
+        specs.len() * scn.steps()
+    );
+    if let Some(path) = &a.json {
+        write_json(path, &metrics)?;
+        println!("wrote {}", path.display());
+    }
+    if let Some(dir) = &a.csv_dir {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        for r in &results {
+            if let Some(rows) = &r.series {
+                sweep::write_series(&dir.join(sweep::series_file_name(&r.spec)), rows)?;
+            }
+        }
+        println!("wrote {} time series into {}", results.len(), dir.display());
+    }
+    Ok(())
+}

@@ -1,0 +1,39 @@
+//! `auvms switch`: the planner's predictor, changed from the next tick on.
+
+use std::time::Duration;
+
+use anyhow::bail;
+use clap::Args;
+use node_kit::{block_on, open_session, CommonArgs};
+
+/// Make the planner use another predictor's forecasts from the next tick on.
+#[derive(Args, Debug)]
+pub struct SwitchArgs {
+    #[command(flatten)]
+    net: CommonArgs,
+    /// The predictor id to use.
+    #[arg(long)]
+    predictor: String,
+    /// How long to wait for the planner's answer, ms.
+    #[arg(long, default_value_t = 3000)]
+    wait_ms: u64,
+}
+
+/// Runs `auvms switch`.
+pub fn run(a: SwitchArgs) -> anyhow::Result<()> {
+    let keys = a.net.keys()?;
+    let cfg = a.net.zenoh_config()?;
+    block_on(async move {
+        let session = open_session(cfg, a.net.listens()).await?;
+        tokio::time::sleep(Duration::from_millis(300)).await;
+        let wait = Duration::from_millis(a.wait_ms);
+        let reply = crate::launch::switch(&session, &keys, &a.predictor, wait).await;
+        let _ = session.close().await;
+        let reply = reply?;
+        if !reply.ok {
+            bail!("{}", reply.message);
+        }
+        println!("{} (selected: {})", reply.message, reply.selected);
+        Ok(())
+    })
+}

@@ -1,0 +1,168 @@
+//! `auvms up`: the whole system as separate processes, with a live summary.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::Context;
+use clap::Args;
+use node_kit::{block_on, open_session, shutdown_signal, ClockKind, CommonArgs, DEFAULT_ENDPOINT};
+
+use super::{write_json, ScenarioArgs};
+use crate::launch::up::{self, PredictorLaunch, UpMetrics, UpOptions};
+use crate::table::Table;
+
+/// Start the whole system: simulator, predictors and planner as separate processes on one
+/// Zenoh session, with a live summary and the metrics at the end.
+#[derive(Args, Debug)]
+pub struct UpArgs {
+    #[command(flatten)]
+    scenario: ScenarioArgs,
+    #[command(flatten)]
+    net: CommonArgs,
+    /// MPC horizon N [default: mpc.horizon, 3].
+    #[arg(long, value_name = "N")]
+    horizon: Option<usize>,
+    /// realtime: 20 Hz of wall time; lockstep: deterministic, as fast as the loop allows.
+    #[arg(long, value_enum, default_value = "realtime")]
+    clock: ClockKind,
+    /// Predictors to start, SPEC or SPEC:ID (e.g. ar2, last, ar3:topside-ar3); repeat the flag
+    /// for several. The planner starts on the first [default: predictor.model, ar2].
+    #[arg(long = "predictor", value_name = "SPEC[:ID]")]
+    predictors: Vec<PredictorLaunch>,
+    /// Write the metrics as one JSON object (the fields of `sweep --json` and the runtime's).
+    #[arg(long, value_name = "OUT")]
+    json: Option<PathBuf>,
+    /// Do not draw the live summary.
+    #[arg(long)]
+    quiet: bool,
+    /// Record the session into this MCAP file [default: recordings/<robot>-<UTC time>.mcap].
+    #[arg(long, value_name = "FILE.mcap")]
+    record: Option<PathBuf>,
+    /// Do not record the session.
+    #[arg(long, conflicts_with = "record")]
+    no_record: bool,
+}
+
+/// Runs `auvms up`.
+pub fn run(a: UpArgs) -> anyhow::Result<()> {
+    let mut scn = a.scenario.scenario()?;
+    let horizon = a.horizon.unwrap_or(scn.mpc.horizon);
+    scn.mpc_config(horizon)
+        .validate()
+        .map_err(|e| anyhow::anyhow!("--horizon {horizon}: {e}"))?;
+    scn.mpc.horizon = horizon;
+    let predictors = if a.predictors.is_empty() {
+        let spec = scn.predictor.model;
+        vec![PredictorLaunch {
+            spec,
+            id: spec.to_string(),
+        }]
+    } else {
+        a.predictors.clone()
+    };
+    for p in &predictors {
+        (p.spec.check_window(scn.predictor.window))
+            .map_err(|e| anyhow::anyhow!("--predictor {}: {e} (raise --window)", p.spec))?;
+    }
+    // Check the sea here, so that a bad file fails before anything starts.
+    a.scenario.sea(&scn)?;
+    // `up` listens (so that any Zenoh client can join) unless it joins a system.
+    let mut net = a.net.clone();
+    if net.listen.is_empty() && net.connect.is_empty() {
+        net.listen.push(DEFAULT_ENDPOINT.to_string());
+    }
+    let keys = net.keys()?;
+    let cfg = net.zenoh_config()?;
+    let child_connect = if net.connect.is_empty() {
+        net.listen.clone()
+    } else {
+        net.connect.clone()
+    };
+    // Every child gets the one resolved scenario.
+    let dir = tempfile::Builder::new()
+        .prefix("auvms-up-")
+        .tempdir()
+        .context("cannot make a temporary directory")?;
+    let config_file = dir.path().join("scenario.toml");
+    std::fs::write(&config_file, toml::to_string(&scn)?)
+        .with_context(|| format!("cannot write {}", config_file.display()))?;
+    let record = (!a.no_record).then(|| {
+        (a.record.clone()).unwrap_or_else(|| recorder::node::record::default_path(&net.robot))
+    });
+    let opts = UpOptions {
+        exe: std::env::current_exe().context("cannot find the auvms executable")?,
+        config_file,
+        motion: a.scenario.motion.clone(),
+        robot: net.robot.clone(),
+        clock: a.clock,
+        horizon,
+        predictors,
+        child_connect,
+        steps: scn.steps() as u64,
+        live: !a.quiet,
+        record,
+    };
+    let listens = net.listens();
+    block_on(async move {
+        let session = open_session(cfg, listens).await?;
+        let started = Instant::now();
+        let result = up::run(opts, &session, &keys, shutdown_signal()).await;
+        let _ = session.close().await;
+        let Some(m) = result? else {
+            println!("auvms up: stopped before the end of the run");
+            return Ok(());
+        };
+        println!(
+            "auvms up: {} clock, N={}, {} steps in {:.2} s\n",
+            a.clock.as_str(),
+            m.metrics.horizon,
+            m.metrics.steps,
+            started.elapsed().as_secs_f64()
+        );
+        print!("{}", table(&m));
+        if let Some(path) = &a.json {
+            write_json(path, &m)?;
+            println!("wrote {}", path.display());
+        }
+        drop(dir);
+        Ok(())
+    })
+}
+
+fn table(m: &UpMetrics) -> Table {
+    let mut t = Table::new([
+        "predictor",
+        "pos mean mm",
+        "pos std mm",
+        "ang mean deg",
+        "ang std deg",
+        "solve p50/p99 us",
+        "latency p50/p99/max us",
+        "ticks/s",
+        "missed",
+        "fallbacks",
+        "safe stops",
+        "dropped",
+        "limit violations",
+    ]);
+    let r = &m.metrics;
+    t.row([
+        r.predictor.clone(),
+        format!("{:.3}", r.pos_mean_mm),
+        format!("{:.3}", r.pos_std_mm),
+        format!("{:.3}", r.ang_mean_deg),
+        format!("{:.3}", r.ang_std_deg),
+        format!("{:.1} / {:.1}", r.solve_p50_us, r.solve_p99_us),
+        format!(
+            "{:.0} / {:.0} / {:.0}",
+            m.latency_p50_us, m.latency_p99_us, m.latency_max_us
+        ),
+        format!("{:.0}", m.ticks_per_sec),
+        m.missed_ticks.to_string(),
+        m.fallback_ticks.to_string(),
+        m.safe_stops.to_string(),
+        m.dropped_messages.to_string(),
+        r.limit_violations.to_string(),
+    ]);
+    t
+}

@@ -1,0 +1,82 @@
+//! `auvms vehicle-sim`: the simulated vehicle and arm as a Zenoh process.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use anyhow::Context;
+use clap::Args;
+use node_kit::{block_on, open_session, shutdown_signal, ClockKind, CommonArgs};
+use vehicle_sim::node::{self, SimNodeOptions};
+
+use super::{ChildArgs, ScenarioArgs};
+
+/// Run the simulated vehicle and arm as a Zenoh process.
+#[derive(Args, Debug)]
+pub struct SimArgs {
+    #[command(flatten)]
+    scenario: ScenarioArgs,
+    #[command(flatten)]
+    net: CommonArgs,
+    /// realtime or lockstep.
+    #[arg(long, value_enum, default_value = "realtime")]
+    clock: ClockKind,
+    /// Component id.
+    #[arg(long, default_value = "sim")]
+    id: String,
+    /// Stop the arm after this many periods without a command [default:
+    /// runtime.command_timeout_periods, 2].
+    #[arg(long)]
+    command_timeout_periods: Option<u32>,
+    /// Seconds to wait for a planner before the first step.
+    #[arg(long, default_value_t = 30.0)]
+    startup_timeout: f64,
+    /// Lockstep: poll for the command this many microseconds before parking the task (lower
+    /// latency and more ticks per second for more CPU); 0 parks at once. Realtime never polls.
+    #[arg(long, default_value_t = 1000)]
+    spin_us: u64,
+    /// Write the run's summary (the sim/summary message) as JSON to this file at the end.
+    #[arg(long, value_name = "FILE")]
+    summary_json: Option<PathBuf>,
+    #[command(flatten)]
+    child: ChildArgs,
+}
+
+/// Runs `auvms vehicle-sim`.
+pub fn run(a: SimArgs) -> anyhow::Result<()> {
+    a.child.bind();
+    let scn = a.scenario.scenario()?;
+    let keys = a.net.keys()?;
+    let (_, disturbance) = a.scenario.sea(&scn)?;
+    let rt = &scn.runtime;
+    let opts = SimNodeOptions {
+        sim: scn.sim_config()?,
+        disturbance,
+        metrics_from_secs: scn.timing.metrics_from_secs,
+        clock: a.clock,
+        id: a.id,
+        command_timeout_periods: a
+            .command_timeout_periods
+            .unwrap_or(rt.command_timeout_periods)
+            .max(1),
+        resend: Duration::from_secs_f64(rt.resend_period_secs),
+        lockstep_timeout: Duration::from_secs_f64(rt.lockstep_timeout_secs),
+        startup_timeout: Duration::from_secs_f64(a.startup_timeout.max(0.0)),
+        spin: Duration::from_micros(a.spin_us),
+    };
+    let cfg = a.net.zenoh_config()?;
+    block_on(async move {
+        let session = open_session(cfg, a.net.listens()).await?;
+        let summary = node::run(opts, &session, &keys, shutdown_signal()).await?;
+        tracing::info!(
+            ticks = summary.ticks,
+            pos_mean_mm = summary.pos_mean_mm,
+            "vehicle-sim done"
+        );
+        if let Some(path) = &a.summary_json {
+            std::fs::write(path, protocol::encode(&summary))
+                .with_context(|| format!("cannot write {}", path.display()))?;
+        }
+        let _ = session.close().await;
+        Ok(())
+    })
+}

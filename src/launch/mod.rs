@@ -1,0 +1,9 @@
+//! The launcher: `up` starts every component as its own process and watches the run; `ps`
+//! lists the live components; `switch` changes the planner's predictor.
+
+pub mod ps;
+pub mod switch;
+pub mod up;
+
+pub use ps::ps;
+pub use switch::switch;
