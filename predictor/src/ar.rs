@@ -1,7 +1,8 @@
 //! Per-channel AR(p) with no intercept, refit on a moving window (the paper's eqs. 2-3).
 
 use crate::lstsq::MinNormLstsq;
-use crate::{check_buffer, check_sample, Predictor, PredictorError, PredictorSpec};
+use crate::model::recurse_channel;
+use crate::{check_buffer, check_sample, LinearModel, Predictor, PredictorError, PredictorSpec};
 
 /// Per-channel AR(p): `y_k = sum_i a_i y_{k-i}`, with `a` the minimum-norm least-squares fit
 /// over the `n - p` regression rows of the newest `n` samples, refit at every observation.
@@ -22,8 +23,6 @@ pub struct ArPredictor {
     solver: MinNormLstsq,
     /// One channel of the window, oldest first.
     series: Vec<f64>,
-    /// Scratch for forecasting: the last `order` values then the predictions.
-    scratch: Vec<f64>,
 }
 
 impl ArPredictor {
@@ -46,7 +45,6 @@ impl ArPredictor {
             coef: vec![0.0; channels * order],
             solver: MinNormLstsq::new(window - order, order),
             series: vec![0.0; window],
-            scratch: Vec::with_capacity(order + 64),
         })
     }
 
@@ -118,27 +116,12 @@ impl Predictor for ArPredictor {
             }
             return Ok(());
         }
+        let (ring, head) = (&self.ring, self.head);
         for c in 0..ch {
-            self.scratch.clear();
-            // The last p samples, oldest first.
-            for i in 0..p {
-                let idx = (self.head + n - p + i) % n;
-                self.scratch.push(self.ring[idx * ch + c]);
-            }
             let coef = &self.coef[c * p..(c + 1) * p];
-            for s in 0..steps {
-                let len = self.scratch.len();
-                let mut y = 0.0;
-                for (i, a) in coef.iter().enumerate() {
-                    y += a * self.scratch[len - 1 - i];
-                }
-                // A diverging fit (possible far out on a long horizon) must stay finite.
-                if !y.is_finite() {
-                    y = self.scratch[len - 1];
-                }
-                self.scratch.push(y);
-                out[s * ch + c] = y;
-            }
+            // The sample m steps before the newest.
+            let back = |m: usize| ring[((head + n - 1 - m) % n) * ch + c];
+            recurse_channel(coef, c, ch, steps, back, out);
         }
         Ok(())
     }
@@ -149,5 +132,22 @@ impl Predictor for ArPredictor {
         self.head = 0;
         self.count = 0;
         self.last_t = None;
+    }
+
+    fn is_fitted(&self) -> bool {
+        self.is_ready()
+    }
+
+    fn model(&self) -> Option<LinearModel> {
+        let mut m = LinearModel::default();
+        self.model_into(&mut m).then_some(m)
+    }
+
+    fn model_into(&self, into: &mut LinearModel) -> bool {
+        if !self.is_ready() {
+            return false;
+        }
+        into.set(self.order, &self.coef);
+        true
     }
 }

@@ -6,17 +6,38 @@
 //! - `arP` (`ar2`, `ar3`, ...): per-channel AR(p) with no intercept, refit by least squares on a
 //!   moving window of the `n` newest samples (the paper's eqs. 2-3); multi-step forecasts feed
 //!   predictions back into the model. Before the window is full it forecasts the last value.
+//! - `rlsP` (`rls8`, `rls16`, ...): per-channel AR(P) with no intercept, fitted by exponentially
+//!   weighted least squares over the whole past (forgetting factor lambda), updated every step
+//!   in square-root (QR) form; see [`RlsPredictor`]. Until a channel's fit is well posed it
+//!   forecasts the last value.
+//!
+//! A fitted AR or RLS predictor exposes its [`LinearModel`]; [`forecast_from_model`] reproduces
+//! its forecast from the model and the newest samples alone (models sent over the tether).
+//! [`ForecastGuard`] bounds a forecast by the recent samples and falls back to the last value.
 //!
 //! One spelling of a predictor everywhere: [`PredictorSpec`] parses and prints it.
 //! No I/O; no allocation after construction on the observe/forecast path.
 
 mod ar;
+pub mod guard;
 mod lstsq;
+mod model;
+mod rls;
 pub mod score;
 
 pub use ar::ArPredictor;
+pub use guard::{ForecastGuard, GuardParams, GuardTrip};
 pub use lstsq::MinNormLstsq;
+pub use model::{forecast_from_model, LinearModel};
+pub use rls::RlsPredictor;
 pub use score::{Score, ShadowScorer};
+
+/// The forgetting factor `rlsP` uses unless told otherwise: an effective memory of about
+/// `1 / (1 - lambda)` = 1000 samples (50 s at 20 Hz).
+pub const DEFAULT_FORGETTING: f64 = 0.999;
+
+/// The AR window `arP` uses unless told otherwise, samples.
+pub const DEFAULT_WINDOW: usize = 12;
 
 use std::fmt;
 use std::str::FromStr;
@@ -24,9 +45,63 @@ use std::str::FromStr;
 /// Errors of the predictor crate.
 #[derive(Debug, thiserror::Error, Clone, PartialEq)]
 pub enum PredictorError {
-    /// A predictor spec that is not `none`, `last` or `arP`.
-    #[error("unknown predictor '{0}': expected none, last or arP with P >= 1 (ar2, ar3, ...)")]
+    /// A predictor spec that is not `none`, `last`, `arP` or `rlsP`.
+    #[error(
+        "unknown predictor '{0}': expected none, last, arP or rlsP with P >= 1 \
+         (ar2, ar3, ..., rls8, rls16, ...)"
+    )]
     UnknownSpec(String),
+    /// A forgetting factor outside (0, 1].
+    #[error("forgetting factor {value} is outside (0, 1]")]
+    Forgetting {
+        /// The value given.
+        value: f64,
+    },
+    /// A linear model whose coefficients do not fill whole channels of its order.
+    #[error(
+        "a linear model of order {order} cannot hold {coefficients} coefficients: the order \
+         must be >= 1 and the coefficients a whole, non-zero number of channels"
+    )]
+    ModelShape {
+        /// The model's order.
+        order: usize,
+        /// The number of coefficients.
+        coefficients: usize,
+    },
+    /// A linear model with a NaN or infinite coefficient.
+    #[error("linear model coefficient {index} of channel {channel} is not finite")]
+    ModelNonFinite {
+        /// The channel.
+        channel: usize,
+        /// The coefficient's index in that channel (it multiplies the sample `index + 1` back).
+        index: usize,
+    },
+    /// Too few newest samples (or not whole samples) for a model's forecast.
+    #[error(
+        "a model of order {order} on {channels} channels needs at least {order} whole samples \
+         ({need} values, a multiple of {channels}), got {got} values"
+    )]
+    HistoryTooShort {
+        /// The model's order.
+        order: usize,
+        /// The model's channels.
+        channels: usize,
+        /// Values needed at least.
+        need: usize,
+        /// Values given.
+        got: usize,
+    },
+    /// A NaN or infinite value among the newest samples given to a model's forecast.
+    #[error("newest sample {sample} (oldest first) has a non-finite value in channel {channel}")]
+    NonFiniteHistory {
+        /// Index of the sample in the slice given, oldest first.
+        sample: usize,
+        /// The first non-finite channel.
+        channel: usize,
+    },
+    /// Guard parameters out of range.
+    #[error("forecast guard: {0}")]
+    GuardParams(&'static str),
     /// The AR window is too short for the order.
     #[error(
         "AR({order}) needs a window of at least {min} samples (n - p >= p), got window {window}"
@@ -79,15 +154,17 @@ pub enum PredictorError {
     },
 }
 
-/// Which predictor: `none`, `last` or `arP`.
+/// Which predictor: `none`, `last`, `arP` or `rlsP`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum PredictorSpec {
     /// Zero forecast.
     None,
     /// Last value held.
     Last,
-    /// Per-channel AR of this order.
+    /// Per-channel AR of this order, refit on a moving window.
     Ar(usize),
+    /// Per-channel AR of this order, fitted by exponentially weighted least squares.
+    Rls(usize),
 }
 
 impl FromStr for PredictorSpec {
@@ -99,12 +176,19 @@ impl FromStr for PredictorSpec {
             "none" => Ok(Self::None),
             "last" => Ok(Self::Last),
             _ => {
-                let order = t
-                    .strip_prefix("ar")
-                    .and_then(|p| p.parse::<usize>().ok())
-                    .filter(|p| *p >= 1)
-                    .ok_or_else(|| PredictorError::UnknownSpec(s.to_string()))?;
-                Ok(Self::Ar(order))
+                let order = |prefix: &str| {
+                    t.strip_prefix(prefix)
+                        .filter(|p| p.bytes().all(|b| b.is_ascii_digit()))
+                        .and_then(|p| p.parse::<usize>().ok())
+                        .filter(|p| *p >= 1)
+                };
+                if let Some(p) = order("ar") {
+                    Ok(Self::Ar(p))
+                } else if let Some(p) = order("rls") {
+                    Ok(Self::Rls(p))
+                } else {
+                    Err(PredictorError::UnknownSpec(s.to_string()))
+                }
             }
         }
     }
@@ -116,6 +200,7 @@ impl fmt::Display for PredictorSpec {
             Self::None => write!(f, "none"),
             Self::Last => write!(f, "last"),
             Self::Ar(p) => write!(f, "ar{p}"),
+            Self::Rls(p) => write!(f, "rls{p}"),
         }
     }
 }
@@ -133,8 +218,54 @@ impl<'de> serde::Deserialize<'de> for PredictorSpec {
     }
 }
 
+/// Construction parameters of a predictor; each predictor reads the ones it uses.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PredictorParams {
+    /// `arP`: samples in the moving fitting window (`n`; `n - p >= p` is required).
+    pub window: usize,
+    /// `rlsP`: forgetting factor lambda in (0, 1]; a row `m` steps old weighs `lambda^m`.
+    pub forgetting: f64,
+}
+
+impl Default for PredictorParams {
+    fn default() -> Self {
+        Self {
+            window: DEFAULT_WINDOW,
+            forgetting: DEFAULT_FORGETTING,
+        }
+    }
+}
+
+/// Checks that a forgetting factor is in (0, 1] (NaN is refused).
+pub fn check_forgetting(forgetting: f64) -> Result<(), PredictorError> {
+    if forgetting > 0.0 && forgetting <= 1.0 {
+        Ok(())
+    } else {
+        Err(PredictorError::Forgetting { value: forgetting })
+    }
+}
+
 impl PredictorSpec {
-    /// Checks the window rule without building: `n - p >= p` for `arP`.
+    /// The model order `p` of `arP` and `rlsP`; `None` for `none` and `last`.
+    pub fn order(&self) -> Option<usize> {
+        match *self {
+            Self::Ar(p) | Self::Rls(p) => Some(p),
+            Self::None | Self::Last => None,
+        }
+    }
+
+    /// Checks the parameters this spec uses without building: the window rule for `arP`, the
+    /// forgetting factor for `rlsP`.
+    pub fn check_params(&self, params: &PredictorParams) -> Result<(), PredictorError> {
+        match *self {
+            Self::Ar(_) => self.check_window(params.window),
+            Self::Rls(_) => check_forgetting(params.forgetting),
+            Self::None | Self::Last => Ok(()),
+        }
+    }
+
+    /// Checks the window rule without building: `n - p >= p` for `arP`. Any window is
+    /// accepted for the other specs (`rlsP` has no window).
     pub fn check_window(&self, window: usize) -> Result<(), PredictorError> {
         if let Self::Ar(order) = *self {
             if window < 2 * order {
@@ -148,23 +279,41 @@ impl PredictorSpec {
         Ok(())
     }
 
-    /// Builds the predictor for `channels` channels; `window` is used by `arP` only.
+    /// Builds the predictor for `channels` channels; `window` is used by `arP` only, `rlsP`
+    /// uses the forgetting factor [`DEFAULT_FORGETTING`].
     pub fn build(
         &self,
         channels: usize,
         window: usize,
     ) -> Result<Box<dyn Predictor>, PredictorError> {
+        self.build_with(
+            channels,
+            &PredictorParams {
+                window,
+                forgetting: DEFAULT_FORGETTING,
+            },
+        )
+    }
+
+    /// Builds the predictor for `channels` channels with `params` (see [`PredictorParams`]
+    /// for which predictor reads which field); only the fields the spec uses are checked.
+    pub fn build_with(
+        &self,
+        channels: usize,
+        params: &PredictorParams,
+    ) -> Result<Box<dyn Predictor>, PredictorError> {
         Ok(match *self {
             Self::None => Box::new(ZeroPredictor::new(channels)),
             Self::Last => Box::new(LastValuePredictor::new(channels)),
-            Self::Ar(order) => Box::new(ArPredictor::new(order, window, channels)?),
+            Self::Ar(order) => Box::new(ArPredictor::new(order, params.window, channels)?),
+            Self::Rls(order) => Box::new(RlsPredictor::new(order, channels, params.forgetting)?),
         })
     }
 }
 
 /// A disturbance predictor.
 pub trait Predictor: Send {
-    /// The predictor's spec (`none`, `last`, `arP`).
+    /// The predictor's spec (`none`, `last`, `arP`, `rlsP`).
     fn spec(&self) -> PredictorSpec;
 
     /// Number of channels per sample.
@@ -180,6 +329,38 @@ pub trait Predictor: Send {
 
     /// Forgets every sample.
     fn reset(&mut self);
+
+    /// Whether the forecast comes from a fitted linear model (then [`model`] is `Some`) rather
+    /// than the last value or zero. `none` and `last` have no model and say `false`.
+    ///
+    /// [`model`]: Predictor::model
+    fn is_fitted(&self) -> bool {
+        false
+    }
+
+    /// The fitted linear model, `None` while the predictor forecasts the last value (and for
+    /// `none` and `last`). [`forecast_from_model`] with this model and the predictor's newest
+    /// `order` samples reproduces [`forecast`] bit for bit. Allocates; see [`model_into`].
+    ///
+    /// [`forecast`]: Predictor::forecast
+    /// [`model_into`]: Predictor::model_into
+    fn model(&self) -> Option<LinearModel> {
+        None
+    }
+
+    /// As [`model`], into `into` (reusing its buffer, so no allocation once it has held a
+    /// model of this size). Returns `false`, leaving `into` unchanged, when there is no model.
+    ///
+    /// [`model`]: Predictor::model
+    fn model_into(&self, into: &mut LinearModel) -> bool {
+        match self.model() {
+            Some(m) => {
+                *into = m;
+                true
+            }
+            None => false,
+        }
+    }
 }
 
 /// Validates a sample against the channel count and the previous time.
@@ -314,11 +495,17 @@ mod tests {
 
     #[test]
     fn specs_round_trip() {
-        for s in ["none", "last", "ar1", "ar2", "ar4", "ar12"] {
+        for s in [
+            "none", "last", "ar1", "ar2", "ar4", "ar12", "rls1", "rls8", "rls16",
+        ] {
             let spec: PredictorSpec = s.parse().expect("valid");
             assert_eq!(spec.to_string(), s);
         }
-        for bad in ["", "ar", "ar0", "arx", "lastt", "ar-1"] {
+        assert_eq!("RLS16".parse::<PredictorSpec>(), Ok(PredictorSpec::Rls(16)));
+        for bad in [
+            "", "ar", "ar0", "arx", "lastt", "ar-1", "ar+2", "rls", "rls0", "rls-1", "rls+4",
+            "rlsx", "rl16",
+        ] {
             assert!(bad.parse::<PredictorSpec>().is_err(), "{bad}");
         }
     }
@@ -336,6 +523,40 @@ mod tests {
         );
         assert!(PredictorSpec::Ar(7).build(6, 12).is_err());
         assert!(PredictorSpec::Last.check_window(0).is_ok());
+        for w in [0, 1, 5, 100] {
+            assert!(PredictorSpec::Rls(16).check_window(w).is_ok(), "{w}");
+        }
+        assert!(PredictorSpec::Rls(16).build(6, 0).is_ok());
+    }
+
+    #[test]
+    fn unknown_spec_lists_every_predictor() {
+        let e = "foo".parse::<PredictorSpec>().expect_err("unknown");
+        let msg = e.to_string();
+        for word in ["none", "last", "arP", "rlsP"] {
+            assert!(msg.contains(word), "{msg}");
+        }
+    }
+
+    #[test]
+    fn params_are_checked_where_used() {
+        let bad = PredictorParams {
+            window: 1,
+            forgetting: 1.5,
+        };
+        assert_eq!(
+            PredictorSpec::Rls(4).check_params(&bad),
+            Err(PredictorError::Forgetting { value: 1.5 })
+        );
+        assert!(PredictorSpec::Ar(2).check_params(&bad).is_err());
+        assert!(PredictorSpec::Last.check_params(&bad).is_ok());
+        assert!(PredictorSpec::Rls(4)
+            .build_with(6, &PredictorParams::default())
+            .is_ok());
+        assert_eq!(
+            PredictorError::Forgetting { value: 0.0 }.to_string(),
+            "forgetting factor 0 is outside (0, 1]"
+        );
     }
 
     #[test]
