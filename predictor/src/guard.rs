@@ -62,6 +62,9 @@ pub struct ForecastGuard {
     /// Samples in `ring`, saturating at `window_samples`.
     count: usize,
     last_t: Option<f64>,
+    /// Per channel, `max |x|` over the samples in `ring`, kept up to date by `observe` (a channel
+    /// is rescanned only when its peak leaves the window).
+    peak: Vec<f64>,
     /// Scratch: the bound per channel.
     bound: Vec<f64>,
     trips: u64,
@@ -87,6 +90,7 @@ impl ForecastGuard {
             head: 0,
             count: 0,
             last_t: None,
+            peak: vec![0.0; channels],
             bound: vec![0.0; channels],
             trips: 0,
         })
@@ -101,21 +105,33 @@ impl ForecastGuard {
     /// sample leaves the guard unchanged).
     pub fn observe(&mut self, t_secs: f64, sample: &[f64]) -> Result<(), PredictorError> {
         check_sample(self.channels, self.last_t, t_secs, sample)?;
-        let ch = self.channels;
-        self.ring[self.head * ch..(self.head + 1) * ch].copy_from_slice(sample);
-        self.head = (self.head + 1) % self.params.window_samples;
-        self.count = (self.count + 1).min(self.params.window_samples);
+        let (ch, w) = (self.channels, self.params.window_samples);
+        let full = self.count == w;
+        let base = self.head * ch;
+        for c in 0..ch {
+            let (old, new) = (self.ring[base + c].abs(), sample[c].abs());
+            self.ring[base + c] = sample[c];
+            if new >= self.peak[c] {
+                self.peak[c] = new;
+            } else if full && old >= self.peak[c] {
+                // The peak leaves the window: rescan this channel (the new sample is in).
+                self.peak[c] = self
+                    .ring
+                    .iter()
+                    .skip(c)
+                    .step_by(ch)
+                    .fold(0.0, |m: f64, v| m.max(v.abs()));
+            }
+        }
+        self.head = (self.head + 1) % w;
+        self.count = (self.count + 1).min(w);
         self.last_t = Some(t_secs);
         Ok(())
     }
 
     /// Channel `c`'s bound now, `gain * peak + floor` (`floor` before any sample).
     pub fn bound(&self, c: usize) -> f64 {
-        let ch = self.channels;
-        let peak = (0..self.count)
-            .map(|k| self.ring[k * ch + c].abs())
-            .fold(0.0, f64::max);
-        self.params.gain * peak + self.params.floor
+        self.params.gain * self.peak.get(c).copied().unwrap_or(0.0) + self.params.floor
     }
 
     /// Checks the forecast `out` (`steps` rows of `channels`, as [`Predictor::forecast`] writes
@@ -131,8 +147,8 @@ impl ForecastGuard {
     ) -> Result<Option<GuardTrip>, PredictorError> {
         let ch = self.channels;
         check_buffer(ch, steps, out)?;
-        for c in 0..ch {
-            self.bound[c] = self.bound(c);
+        for (b, peak) in self.bound.iter_mut().zip(&self.peak) {
+            *b = self.params.gain * peak + self.params.floor;
         }
         let trip = out.iter().enumerate().find_map(|(k, v)| {
             let bound = self.bound[k % ch];
@@ -170,6 +186,7 @@ impl ForecastGuard {
         self.head = 0;
         self.count = 0;
         self.last_t = None;
+        self.peak.fill(0.0);
         self.trips = 0;
     }
 }
@@ -260,6 +277,38 @@ mod tests {
         let mut out = [3.0];
         assert!(g.check(1, &mut out).expect("sized").is_some());
         assert_eq!(out, [1.0]);
+    }
+
+    #[test]
+    fn the_running_peak_equals_a_scan_of_the_window() {
+        let params = GuardParams {
+            window_samples: 7,
+            gain: 1.0,
+            floor: 0.0,
+        };
+        let mut g = ForecastGuard::new(2, params).expect("valid");
+        let mut seen = Vec::new();
+        let mut x: u64 = 12345;
+        for k in 0..300 {
+            // A small deterministic generator with repeated values and runs, so that peaks tie
+            // and leave the window in every way.
+            x = x
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            let a = ((x >> 33) % 9) as f64 - 4.0;
+            let b = if k % 11 < 5 {
+                2.0
+            } else {
+                -(((x >> 40) % 5) as f64)
+            };
+            g.observe(k as f64, &[a, b]).expect("valid");
+            seen.push([a, b]);
+            let from = seen.len().saturating_sub(7);
+            for c in 0..2 {
+                let want = seen[from..].iter().map(|s| s[c].abs()).fold(0.0, f64::max);
+                assert_eq!(g.bound(c), want, "k {k} channel {c}");
+            }
+        }
     }
 
     #[test]

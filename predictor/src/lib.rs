@@ -29,7 +29,7 @@ pub use ar::ArPredictor;
 pub use guard::{ForecastGuard, GuardParams, GuardTrip};
 pub use lstsq::MinNormLstsq;
 pub use model::{forecast_from_model, LinearModel};
-pub use rls::RlsPredictor;
+pub use rls::{RlsPredictor, PIVOT_TOLERANCE};
 pub use score::{Score, ShadowScorer};
 
 /// The forgetting factor `rlsP` uses unless told otherwise: an effective memory of about

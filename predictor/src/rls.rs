@@ -41,27 +41,38 @@ pub struct RlsPredictor {
     channels: usize,
     forgetting: f64,
     sqrt_forgetting: f64,
-    /// Ring of the newest `order` samples, `order x channels`.
+    /// The newest `order` samples, `2 order x channels`: a ring written twice (rows `i` and
+    /// `i + order`), so that rows `head..head + order` are always the newest samples, oldest
+    /// first, without a modulo on the step path.
     past: Vec<f64>,
-    /// Index in `past` (in samples) where the next sample goes.
+    /// Index in `past` (in samples, `< order`) of the oldest of the newest `order` samples,
+    /// where the next sample goes.
     head: usize,
     /// Samples in `past`, saturating at `order`.
     count: usize,
     /// Regression rows taken into the fit (saturating).
     rows: u64,
     last_t: Option<f64>,
-    /// Per channel, the upper-triangular factor `U`, row-major `order x order` (the strictly
-    /// lower part stays zero).
+    /// The upper-triangular factors `U` of every channel, interleaved:
+    /// `factor[(i * order + j) * channels + c]` is `U_ij` of channel `c` (the strictly lower
+    /// part stays zero). All channels are rotated in lockstep, so the innermost loops run over
+    /// channels, which are independent (instruction-level parallelism, SIMD), instead of along
+    /// one dependent chain.
     factor: Vec<f64>,
-    /// Per channel, the rotated right-hand side `z` (`order`).
+    /// The rotated right-hand sides `z`, `rhs[i * channels + c]`.
     rhs: Vec<f64>,
     /// Coefficients, `channels x order`; `coef[c * order + i]` multiplies `y_{k-1-i}`.
     coef: Vec<f64>,
     /// Per channel: whether `coef` is the channel's fit (else it is last value).
     fitted: Vec<bool>,
-    /// Scratch: the regression row being rotated in.
+    /// Scratch, `order x channels`: the regression rows being rotated in.
     row: Vec<f64>,
-    /// Scratch: the back substitution's solution.
+    /// Scratch, `channels`: the targets being rotated in; the back substitution's accumulator.
+    target: Vec<f64>,
+    /// Scratch, `4 x channels`: a rotation's cosines, sines, and both times `sqrt(lambda)`;
+    /// in the refit, the smallest and largest pivots.
+    rotation: Vec<f64>,
+    /// Scratch, `order x channels`: the back substitution's solution.
     solution: Vec<f64>,
 }
 
@@ -75,24 +86,27 @@ impl RlsPredictor {
         check_forgetting(forgetting)?;
         let mut coef = vec![0.0; channels * order];
         for c in 0..channels {
-            coef[c * order] = 1.0;
+            last_value(&mut coef[c * order..(c + 1) * order]);
         }
+        let (p, ch) = (order, channels);
         Ok(Self {
             order,
             channels,
             forgetting,
             sqrt_forgetting: forgetting.sqrt(),
-            past: vec![0.0; order * channels],
+            past: vec![0.0; 2 * p * ch],
             head: 0,
             count: 0,
             rows: 0,
             last_t: None,
-            factor: vec![0.0; channels * order * order],
-            rhs: vec![0.0; channels * order],
+            factor: vec![0.0; p * p * ch],
+            rhs: vec![0.0; p * ch],
             coef,
-            fitted: vec![false; channels],
-            row: vec![0.0; order],
-            solution: vec![0.0; order],
+            fitted: vec![false; ch],
+            row: vec![0.0; p * ch],
+            target: vec![0.0; ch],
+            rotation: vec![0.0; 4 * ch],
+            solution: vec![0.0; p * ch],
         })
     }
 
@@ -122,78 +136,159 @@ impl RlsPredictor {
             .then(|| &self.coef[c * self.order..(c + 1) * self.order])
     }
 
-    /// Rotates the row `self.row` with target `y` into channel `c`'s factor, after forgetting.
-    fn update(&mut self, c: usize, y: f64) {
-        let p = self.order;
-        let u = &mut self.factor[c * p * p..(c + 1) * p * p];
-        let z = &mut self.rhs[c * p..(c + 1) * p];
-        let row = &mut self.row;
-        let s = self.sqrt_forgetting;
-        if s != 1.0 {
-            for i in 0..p {
-                for v in &mut u[i * p + i..(i + 1) * p] {
-                    *v *= s;
-                }
-                z[i] *= s;
-            }
-        }
-        let mut y = y;
+    /// Forgets, then rotates the row of the newest `order` samples with target `sample` into
+    /// every channel's factor.
+    fn update(&mut self, sample: &[f64]) {
+        let (p, ch) = (self.order, self.channels);
+        // x_i = y_{k-1-i}: the sample i steps before the newest held.
+        let newest = self.head + p - 1;
         for i in 0..p {
-            let xi = row[i];
-            if xi == 0.0 {
-                continue;
-            }
-            let uii = u[i * p + i];
-            let r = uii.hypot(xi);
-            let (cs, sn) = (uii / r, xi / r);
-            u[i * p + i] = r;
-            for j in i + 1..p {
-                let (uij, xj) = (u[i * p + j], row[j]);
-                u[i * p + j] = cs * uij + sn * xj;
-                row[j] = cs * xj - sn * uij;
-            }
-            let zi = z[i];
-            z[i] = cs * zi + sn * y;
-            y = cs * y - sn * zi;
+            self.row[i * ch..(i + 1) * ch]
+                .copy_from_slice(&self.past[(newest - i) * ch..(newest - i + 1) * ch]);
+        }
+        self.target.copy_from_slice(sample);
+        // The 6-DOF case gets loops of a constant length (unrolled); the same code otherwise.
+        match ch {
+            6 => self.rotate_in(p, 6),
+            _ => self.rotate_in(p, ch),
         }
     }
 
-    /// Decides whether channel `c` is fitted and, if so, solves `U a = z` into its coefficients.
-    fn refit(&mut self, c: usize) {
-        let p = self.order;
-        let u = &mut self.factor[c * p * p..(c + 1) * p * p];
-        let z = &mut self.rhs[c * p..(c + 1) * p];
-        let (mut lo, mut hi) = (f64::INFINITY, 0.0_f64);
+    /// Rotates `row` (with `target`) into every channel's `sqrt(lambda)`-scaled factor. The
+    /// scaling of factor row `i` is folded into rotation `i`, the first to touch that row.
+    #[inline(always)]
+    fn rotate_in(&mut self, p: usize, ch: usize) {
+        let Self {
+            factor,
+            rhs,
+            row,
+            target,
+            rotation,
+            sqrt_forgetting,
+            ..
+        } = self;
+        let s = *sqrt_forgetting;
+        // rotation = [cos; sin; cos * s; sin * s], each `ch`.
+        let (cos, rest) = rotation.split_at_mut(ch);
+        let (sin, rest) = rest.split_at_mut(ch);
+        let (cos_s, sin_s) = rest.split_at_mut(ch);
         for i in 0..p {
-            let d = u[i * p + i].abs();
-            lo = lo.min(d);
-            hi = hi.max(d);
-        }
-        if hi < FLUSH_BELOW {
-            u.fill(0.0);
-            z.fill(0.0);
-        }
-        let mut ok = self.rows >= 2 * p as u64 && hi.is_finite() && lo > PIVOT_TOLERANCE * hi;
-        if ok {
-            let a = &mut self.solution;
-            for i in (0..p).rev() {
-                let mut acc = z[i];
-                for j in i + 1..p {
-                    acc -= u[i * p + j] * a[j];
+            // Per channel, the rotation of rows (s U_i, x) that zeroes x_i against s U_ii.
+            let diag = &mut factor[(i * p + i) * ch..(i * p + i + 1) * ch];
+            let x = &row[i * ch..(i + 1) * ch];
+            for c in 0..ch {
+                let (uii, xi) = (s * diag[c], x[c]);
+                let mut r = (uii * uii + xi * xi).sqrt();
+                // hypot's care only where squaring may have overflowed or underflowed.
+                if !(r > 1e-150 && r < 1e150) {
+                    r = uii.hypot(xi);
                 }
-                a[i] = acc / u[i * p + i];
+                if r > 0.0 {
+                    let inv = 1.0 / r;
+                    (cos[c], sin[c]) = (uii * inv, xi * inv);
+                } else {
+                    (cos[c], sin[c]) = (1.0, 0.0);
+                }
+                (cos_s[c], sin_s[c]) = (cos[c] * s, sin[c] * s);
+                diag[c] = r;
             }
-            ok = a.iter().all(|v| v.is_finite());
+            for j in i + 1..p {
+                let u = &mut factor[(i * p + j) * ch..(i * p + j + 1) * ch];
+                let x = &mut row[j * ch..(j + 1) * ch];
+                for c in 0..ch {
+                    let (a, b) = (u[c], x[c]);
+                    u[c] = cos_s[c] * a + sin[c] * b;
+                    x[c] = cos[c] * b - sin_s[c] * a;
+                }
+            }
+            let z = &mut rhs[i * ch..(i + 1) * ch];
+            for c in 0..ch {
+                let (a, b) = (z[c], target[c]);
+                z[c] = cos_s[c] * a + sin[c] * b;
+                target[c] = cos[c] * b - sin_s[c] * a;
+            }
         }
-        let coef = &mut self.coef[c * p..(c + 1) * p];
-        if ok {
-            coef.copy_from_slice(&self.solution);
-        } else {
-            coef.fill(0.0);
-            coef[0] = 1.0;
-        }
-        self.fitted[c] = ok;
     }
+
+    /// Decides per channel whether it is fitted and, if so, solves `U a = z` into its
+    /// coefficients; a channel that is not gets last value, `[1, 0, ..., 0]`.
+    fn refit(&mut self) {
+        let (p, ch) = (self.order, self.channels);
+        let enough_rows = self.rows >= 2 * p as u64;
+        let Self {
+            factor,
+            rhs,
+            coef,
+            fitted,
+            target: acc,
+            rotation,
+            solution,
+            ..
+        } = self;
+        let (lo, rest) = rotation.split_at_mut(ch);
+        let hi = &mut rest[..ch];
+        lo.fill(f64::INFINITY);
+        hi.fill(0.0);
+        for i in 0..p {
+            let diag = &factor[(i * p + i) * ch..(i * p + i + 1) * ch];
+            for c in 0..ch {
+                let d = diag[c].abs();
+                lo[c] = lo[c].min(d);
+                hi[c] = hi[c].max(d);
+            }
+        }
+        for c in 0..ch {
+            if hi[c] < FLUSH_BELOW && hi[c] > 0.0 {
+                for v in factor.iter_mut().skip(c).step_by(ch) {
+                    *v = 0.0;
+                }
+                for v in rhs.iter_mut().skip(c).step_by(ch) {
+                    *v = 0.0;
+                }
+                hi[c] = 0.0;
+            }
+            fitted[c] = enough_rows && hi[c].is_finite() && lo[c] > PIVOT_TOLERANCE * hi[c];
+        }
+        if !fitted.iter().any(|f| *f) {
+            for c in 0..ch {
+                last_value(&mut coef[c * p..(c + 1) * p]);
+            }
+            return;
+        }
+        for i in (0..p).rev() {
+            acc.copy_from_slice(&rhs[i * ch..(i + 1) * ch]);
+            for j in i + 1..p {
+                let u = &factor[(i * p + j) * ch..(i * p + j + 1) * ch];
+                let a = &solution[j * ch..(j + 1) * ch];
+                for c in 0..ch {
+                    acc[c] -= u[c] * a[c];
+                }
+            }
+            let diag = &factor[(i * p + i) * ch..(i * p + i + 1) * ch];
+            for c in 0..ch {
+                // A channel not fitted may have zero pivots: it is solved as zero and not used.
+                solution[i * ch + c] = if fitted[c] { acc[c] / diag[c] } else { 0.0 };
+            }
+        }
+        for c in 0..ch {
+            let out = &mut coef[c * p..(c + 1) * p];
+            if fitted[c] {
+                for i in 0..p {
+                    out[i] = solution[i * ch + c];
+                }
+                fitted[c] = out.iter().all(|v| v.is_finite());
+            }
+            if !fitted[c] {
+                last_value(out);
+            }
+        }
+    }
+}
+
+/// The coefficients of last value: `[1, 0, ..., 0]`.
+fn last_value(coef: &mut [f64]) {
+    coef.fill(0.0);
+    coef[0] = 1.0;
 }
 
 impl Predictor for RlsPredictor {
@@ -209,20 +304,14 @@ impl Predictor for RlsPredictor {
         check_sample(self.channels, self.last_t, t_secs, sample)?;
         let (p, ch) = (self.order, self.channels);
         if self.count >= p {
-            for c in 0..ch {
-                // x_i = y_{k-1-i}: the sample i steps before the newest held.
-                for i in 0..p {
-                    self.row[i] = self.past[((self.head + p - 1 - i) % p) * ch + c];
-                }
-                self.update(c, sample[c]);
-            }
+            self.update(sample);
             self.rows = self.rows.saturating_add(1);
-            for c in 0..ch {
-                self.refit(c);
-            }
+            self.refit();
         }
-        self.past[self.head * ch..(self.head + 1) * ch].copy_from_slice(sample);
-        self.head = (self.head + 1) % p;
+        let h = self.head;
+        self.past[h * ch..(h + 1) * ch].copy_from_slice(sample);
+        self.past[(h + p) * ch..(h + p + 1) * ch].copy_from_slice(sample);
+        self.head = (h + 1) % p;
         self.count = (self.count + 1).min(p);
         self.last_t = Some(t_secs);
         Ok(())
@@ -235,18 +324,18 @@ impl Predictor for RlsPredictor {
             out.fill(0.0);
             return Ok(());
         }
-        let (past, head) = (&self.past, self.head);
+        // The newest p samples, oldest first.
+        let window = &self.past[self.head * ch..(self.head + p) * ch];
         if !self.is_fitted() {
-            let newest = (head + p - 1) % p;
             for row in out.chunks_exact_mut(ch) {
-                row.copy_from_slice(&past[newest * ch..(newest + 1) * ch]);
+                row.copy_from_slice(&window[(p - 1) * ch..]);
             }
             return Ok(());
         }
         for c in 0..ch {
             let coef = &self.coef[c * p..(c + 1) * p];
             // The sample m steps before the newest.
-            let back = |m: usize| past[((head + p - 1 - m) % p) * ch + c];
+            let back = |m: usize| window[(p - 1 - m) * ch + c];
             recurse_channel(coef, c, ch, steps, back, out);
         }
         Ok(())
@@ -262,8 +351,7 @@ impl Predictor for RlsPredictor {
         self.factor.fill(0.0);
         self.rhs.fill(0.0);
         for c in 0..self.channels {
-            self.coef[c * p..(c + 1) * p].fill(0.0);
-            self.coef[c * p] = 1.0;
+            last_value(&mut self.coef[c * p..(c + 1) * p]);
         }
         self.fitted.fill(false);
     }
