@@ -8,16 +8,26 @@
 //!   that nothing received is lost and the typed channels stay valid.
 //! - Log time is the receive time; publish time is the header's stamp when the payload decodes.
 //! - zstd-compressed chunks, closed at least once every `chunk_interval_ns` of log time, so a
-//!   process killed with -9 loses at most that much.
+//!   process killed with -9 loses at most that much; [`recover`] rewrites such a cut-off file
+//!   as a complete one.
 
 use std::collections::{BTreeMap, HashMap};
 use std::io::{Seek, Write};
 
 mod play;
 mod read;
+mod recover;
 pub use play::{plan, PlayItem, PlayWindow, Remap};
 pub use protocol::foxglove::{FrameTransform, FRAME_TRANSFORM as FRAMES_SCHEMA};
-pub use read::{read_recording, ReadError, RecordedMessage, Recording};
+pub use read::{
+    read_recording, ReadError, RecordedMessage, Recording, MAX_CHUNK_UNCOMPRESSED_BYTES,
+    MAX_READ_UNCOMPRESSED_BYTES,
+};
+pub use recover::{recover, RecoverReport};
+
+/// The bytes of a message record besides its payload: opcode and length (9), channel ID (2),
+/// sequence (4), log and publish times (16).
+pub const MESSAGE_RECORD_OVERHEAD_BYTES: u64 = 31;
 
 /// Errors of the recorder.
 #[derive(Debug, thiserror::Error)]
