@@ -7,9 +7,10 @@
 //!   too, on a schemaless channel of its own for that key (metadata `auvms.raw = true`), so
 //!   that nothing received is lost and the typed channels stay valid.
 //! - Log time is the receive time; publish time is the header's stamp when the payload decodes.
-//! - zstd-compressed chunks, closed at least once every `chunk_interval_ns` of log time, so a
-//!   process killed with -9 loses at most that much; [`recover`] rewrites such a cut-off file
-//!   as a complete one.
+//! - zstd-compressed chunks, closed when their messages reach `chunk_max_bytes` (1 MiB by
+//!   default) and at least once every `chunk_interval_ns` of log time, so a process killed
+//!   with -9 loses at most that much; [`recover`] rewrites such a cut-off file as a complete
+//!   one.
 
 use std::collections::{BTreeMap, HashMap};
 use std::io::{Seek, Write};
@@ -29,12 +30,35 @@ pub use recover::{recover, RecoverReport};
 /// sequence (4), log and publish times (16).
 pub const MESSAGE_RECORD_OVERHEAD_BYTES: u64 = 31;
 
+/// The default of [`RecorderOptions::chunk_max_bytes`]: 1 MiB.
+pub const DEFAULT_CHUNK_MAX_BYTES: u64 = 1 << 20;
+
+/// The most [`RecorderOptions::chunk_max_bytes`] can be: 128 MiB (a larger value is taken as
+/// this), so that a chunk, at most this plus one message, stays within
+/// [`MAX_CHUNK_UNCOMPRESSED_BYTES`] and every recording can be read back.
+pub const MAX_CHUNK_MAX_BYTES: u64 = MAX_CHUNK_UNCOMPRESSED_BYTES / 2;
+
+/// The largest payload recorded: 64 MiB ([`RecorderError::MessageTooLarge`] above it).
+pub const MAX_MESSAGE_BYTES: u64 = MAX_CHUNK_UNCOMPRESSED_BYTES / 4;
+
 /// Errors of the recorder.
 #[derive(Debug, thiserror::Error)]
 pub enum RecorderError {
     /// The MCAP writer failed (I/O or format).
     #[error("writing MCAP: {0}")]
     Mcap(#[from] mcap::McapError),
+    /// A payload larger than [`MAX_MESSAGE_BYTES`]: not recorded.
+    #[error(
+        "a payload of {bytes} bytes on {key} is over the {max_bytes} bytes a message may have"
+    )]
+    MessageTooLarge {
+        /// The key (or topic) it came on.
+        key: String,
+        /// Its size, bytes.
+        bytes: u64,
+        /// [`MAX_MESSAGE_BYTES`].
+        max_bytes: u64,
+    },
 }
 
 /// Options of a recording.
@@ -44,6 +68,10 @@ pub struct RecorderOptions {
     pub metadata: BTreeMap<String, String>,
     /// Close the open chunk once this much log time has passed since the last close, ns.
     pub chunk_interval_ns: u64,
+    /// Close the open chunk once its messages reach this many uncompressed bytes (payloads
+    /// plus [`MESSAGE_RECORD_OVERHEAD_BYTES`] each), bytes; default
+    /// [`DEFAULT_CHUNK_MAX_BYTES`] (1 MiB), at most [`MAX_CHUNK_MAX_BYTES`] (128 MiB).
+    pub chunk_max_bytes: u64,
 }
 
 impl Default for RecorderOptions {
@@ -51,6 +79,7 @@ impl Default for RecorderOptions {
         Self {
             metadata: BTreeMap::new(),
             chunk_interval_ns: 1_000_000_000,
+            chunk_max_bytes: DEFAULT_CHUNK_MAX_BYTES,
         }
     }
 }
@@ -66,7 +95,7 @@ pub struct RecordStats {
     pub bytes: u64,
     /// Channels created.
     pub channels: u64,
-    /// Chunks closed before the end.
+    /// Chunks closed before the end (by size or by time).
     pub chunks_closed: u64,
     /// Of the messages, derived frame transforms.
     pub frames: u64,
@@ -84,6 +113,9 @@ pub struct Recorder<W: Write + Seek> {
     sequence: u32,
     chunk_started_ns: Option<u64>,
     chunk_interval_ns: u64,
+    /// Uncompressed bytes of the messages in the open chunk.
+    chunk_bytes: u64,
+    chunk_max_bytes: u64,
     stats: RecordStats,
 }
 
@@ -102,8 +134,8 @@ impl<W: Write + Seek> Recorder<W> {
             .profile("auvms")
             .library(format!("auvms {}", env!("CARGO_PKG_VERSION")))
             .compression(Some(mcap::Compression::Zstd))
-            // Chunks are closed by time (below), not only by size.
-            .chunk_size(Some(4 * 1024 * 1024))
+            // Chunks are closed here, by size and by time, and nowhere else.
+            .chunk_size(None)
             .create(w)?;
         writer.write_metadata(&mcap::records::Metadata {
             name: "auvms".into(),
@@ -120,6 +152,8 @@ impl<W: Write + Seek> Recorder<W> {
             sequence: 0,
             chunk_started_ns: None,
             chunk_interval_ns: opts.chunk_interval_ns.max(1),
+            chunk_bytes: 0,
+            chunk_max_bytes: opts.chunk_max_bytes.clamp(1, MAX_CHUNK_MAX_BYTES),
             stats: RecordStats::default(),
         })
     }
@@ -158,6 +192,18 @@ impl<W: Write + Seek> Recorder<W> {
         Ok(id)
     }
 
+    /// Refuses a payload over [`MAX_MESSAGE_BYTES`].
+    fn admit(&self, key: &str, payload: &[u8]) -> Result<(), RecorderError> {
+        if payload.len() as u64 > MAX_MESSAGE_BYTES {
+            return Err(RecorderError::MessageTooLarge {
+                key: key.to_string(),
+                bytes: payload.len() as u64,
+                max_bytes: MAX_MESSAGE_BYTES,
+            });
+        }
+        Ok(())
+    }
+
     /// Records one sample received on `key` at `log_time_ns`: on its key's typed channel if
     /// it decodes as the key's type, else on the key's raw channel.
     pub fn record(
@@ -166,6 +212,7 @@ impl<W: Write + Seek> Recorder<W> {
         payload: &[u8],
         log_time_ns: u64,
     ) -> Result<(), RecorderError> {
+        self.admit(key, payload)?;
         let typed = protocol::type_of_key(key).and_then(|t| {
             protocol::check_payload(t, payload)
                 .ok()
@@ -176,9 +223,10 @@ impl<W: Write + Seek> Recorder<W> {
                 self.record_valid(key, type_name, stamp_ns, payload, log_time_ns)
             }
             None => {
-                self.stats.raw_messages += 1;
                 let channel_id = self.raw_channel(key)?;
-                self.write(channel_id, log_time_ns, payload, log_time_ns)
+                self.write(channel_id, log_time_ns, payload, log_time_ns)?;
+                self.stats.raw_messages += 1;
+                Ok(())
             }
         }
     }
@@ -193,11 +241,13 @@ impl<W: Write + Seek> Recorder<W> {
         payload: &[u8],
         log_time_ns: u64,
     ) -> Result<(), RecorderError> {
+        self.admit(key, payload)?;
         let channel_id = self.typed_channel(key, type_name)?;
         self.write(channel_id, stamp_ns, payload, log_time_ns)
     }
 
-    /// Writes one message and closes the chunk when it has been open for the interval.
+    /// Writes one message and closes the chunk when its messages reach the chunk size or it
+    /// has been open for the interval.
     fn write(
         &mut self,
         channel_id: u16,
@@ -215,9 +265,12 @@ impl<W: Write + Seek> Recorder<W> {
         self.writer.write_to_known_channel(&header, payload)?;
         self.stats.messages += 1;
         self.stats.bytes += payload.len() as u64;
+        self.chunk_bytes += payload.len() as u64 + MESSAGE_RECORD_OVERHEAD_BYTES;
         let started = *self.chunk_started_ns.get_or_insert(log_time_ns);
-        if log_time_ns.saturating_sub(started) >= self.chunk_interval_ns {
-            self.close_chunk(log_time_ns)?;
+        if self.chunk_bytes >= self.chunk_max_bytes
+            || log_time_ns.saturating_sub(started) >= self.chunk_interval_ns
+        {
+            self.close_chunk()?;
         }
         Ok(())
     }
@@ -263,7 +316,9 @@ impl<W: Write + Seek> Recorder<W> {
             if serde_json::to_writer(&mut buf, f).is_err() {
                 continue; // plain numbers and strings: cannot fail
             }
-            result = self.write(channel_id, publish_time_ns, &buf, log_time_ns);
+            result = self
+                .admit(topic, &buf)
+                .and_then(|()| self.write(channel_id, publish_time_ns, &buf, log_time_ns));
             if result.is_err() {
                 break;
             }
@@ -278,16 +333,17 @@ impl<W: Write + Seek> Recorder<W> {
     pub fn tick(&mut self, now_ns: u64) -> Result<(), RecorderError> {
         if let Some(started) = self.chunk_started_ns {
             if now_ns.saturating_sub(started) >= self.chunk_interval_ns {
-                self.close_chunk(now_ns)?;
+                self.close_chunk()?;
             }
         }
         Ok(())
     }
 
-    fn close_chunk(&mut self, _now_ns: u64) -> Result<(), RecorderError> {
+    fn close_chunk(&mut self) -> Result<(), RecorderError> {
         self.writer.flush()?;
         self.stats.chunks_closed += 1;
         self.chunk_started_ns = None;
+        self.chunk_bytes = 0;
         Ok(())
     }
 

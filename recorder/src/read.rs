@@ -117,7 +117,7 @@ const CHUNK_UNCOMPRESSED_SIZE_AT: usize = RECORD_PREFIX_BYTES + 16;
 
 /// The largest uncompressed size a chunk may declare, bytes: 256 MiB, whatever its compressed
 /// size. A chunk declaring more is corrupt (checked before anything is decompressed). The
-/// recorder's chunks (closed once a second, or at 4 MiB) stay far below it. See the
+/// recorder's chunks stay far below it (see `RecorderOptions::chunk_max_bytes`). See the
 /// module's memory budget.
 pub const MAX_CHUNK_UNCOMPRESSED_BYTES: u64 = 256 << 20;
 

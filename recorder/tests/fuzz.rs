@@ -47,6 +47,7 @@ fn seed(n: u64, chunk_interval_ns: u64) -> Vec<u8> {
         RecorderOptions {
             metadata: meta,
             chunk_interval_ns,
+            ..RecorderOptions::default()
         },
     )
     .unwrap();

@@ -17,6 +17,7 @@ fn recording(n: u64) -> Vec<u8> {
         RecorderOptions {
             metadata: meta,
             chunk_interval_ns: 500_000_000,
+            ..RecorderOptions::default()
         },
     )
     .unwrap();

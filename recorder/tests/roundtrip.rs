@@ -32,6 +32,7 @@ fn record(n: u64) -> (Vec<u8>, Vec<u64>) {
         RecorderOptions {
             metadata: meta,
             chunk_interval_ns: 1_000_000_000,
+            ..RecorderOptions::default()
         },
     )
     .unwrap();

@@ -26,6 +26,7 @@ pub fn session_options() -> RecorderOptions {
     RecorderOptions {
         metadata,
         chunk_interval_ns: 200_000_000,
+        ..RecorderOptions::default()
     }
 }
 
