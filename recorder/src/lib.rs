@@ -9,12 +9,15 @@
 //! - Log time is the receive time; publish time is the header's stamp when the payload decodes.
 //! - zstd-compressed chunks, closed when their messages reach `chunk_max_bytes` (1 MiB by
 //!   default) and at least once every `chunk_interval_ns` of log time, so a process killed
-//!   with -9 loses at most that much; [`recover`] rewrites such a cut-off file as a complete
-//!   one.
+//!   with -9 loses at most that much.
+//! - After the first failed write (a full disk), nothing more is written: the file stays
+//!   readable to its last closed chunk, and [`recover`] rewrites it as a complete file.
 
 use std::collections::{BTreeMap, HashMap};
 use std::io::{Seek, Write};
+use std::sync::Arc;
 
+mod output;
 mod play;
 mod read;
 mod recover;
@@ -25,10 +28,6 @@ pub use read::{
     MAX_READ_UNCOMPRESSED_BYTES,
 };
 pub use recover::{recover, RecoverReport};
-
-/// The bytes of a message record besides its payload: opcode and length (9), channel ID (2),
-/// sequence (4), log and publish times (16).
-pub const MESSAGE_RECORD_OVERHEAD_BYTES: u64 = 31;
 
 /// The default of [`RecorderOptions::chunk_max_bytes`]: 1 MiB.
 pub const DEFAULT_CHUNK_MAX_BYTES: u64 = 1 << 20;
@@ -41,12 +40,35 @@ pub const MAX_CHUNK_MAX_BYTES: u64 = MAX_CHUNK_UNCOMPRESSED_BYTES / 2;
 /// The largest payload recorded: 64 MiB ([`RecorderError::MessageTooLarge`] above it).
 pub const MAX_MESSAGE_BYTES: u64 = MAX_CHUNK_UNCOMPRESSED_BYTES / 4;
 
+/// The bytes of a message record besides its payload: opcode and length (9), channel ID (2),
+/// sequence (4), log and publish times (16).
+pub const MESSAGE_RECORD_OVERHEAD_BYTES: u64 = 31;
+
 /// Errors of the recorder.
 #[derive(Debug, thiserror::Error)]
 pub enum RecorderError {
-    /// The MCAP writer failed (I/O or format).
+    /// The MCAP writer failed (format; I/O failures are [`RecorderError::WriteFailed`]).
     #[error("writing MCAP: {0}")]
     Mcap(#[from] mcap::McapError),
+    /// Writing to the output failed: the disk is full, or another I/O error. Nothing was
+    /// written after it, and every later call returns this error again: the output holds
+    /// every chunk closed before the failure, then at most one partial record, so that it is
+    /// read to its last closed chunk ([`read_recording`]) and [`recover`] makes it complete.
+    #[error(
+        "writing the recording failed after {bytes_written} bytes{}: {message}; nothing more is \
+         written, and the file is readable to its last closed chunk",
+        if *.disk_full { " (the disk is full)" } else { "" }
+    )]
+    WriteFailed {
+        /// The recording's bytes on the output when the write failed.
+        bytes_written: u64,
+        /// Whether the disk (or the quota) is full.
+        disk_full: bool,
+        /// The I/O error's kind.
+        kind: std::io::ErrorKind,
+        /// The I/O error's message.
+        message: String,
+    },
     /// A payload larger than [`MAX_MESSAGE_BYTES`]: not recorded.
     #[error(
         "a payload of {bytes} bytes on {key} is over the {max_bytes} bytes a message may have"
@@ -59,6 +81,17 @@ pub enum RecorderError {
         /// [`MAX_MESSAGE_BYTES`].
         max_bytes: u64,
     },
+}
+
+impl RecorderError {
+    fn write_failed(f: &output::Failure) -> Self {
+        Self::WriteFailed {
+            bytes_written: f.bytes_written,
+            disk_full: f.disk_full(),
+            kind: f.kind,
+            message: f.message.clone(),
+        }
+    }
 }
 
 /// Options of a recording.
@@ -103,7 +136,8 @@ pub struct RecordStats {
 
 /// A recording in progress.
 pub struct Recorder<W: Write + Seek> {
-    writer: mcap::Writer<W>,
+    writer: mcap::Writer<output::Guarded<W>>,
+    output: Arc<output::Status>,
     schemas: HashMap<&'static str, u16>,
     typed: HashMap<String, (u16, &'static str)>,
     raw: HashMap<String, u16>,
@@ -127,22 +161,40 @@ impl<W: Write + Seek> std::fmt::Debug for Recorder<W> {
     }
 }
 
+/// The error of a writer call: [`RecorderError::WriteFailed`] once the output has failed.
+fn writer_error(output: &output::Status, e: mcap::McapError) -> RecorderError {
+    match output.failure() {
+        Some(f) => RecorderError::write_failed(f),
+        None => RecorderError::Mcap(e),
+    }
+}
+
 impl<W: Write + Seek> Recorder<W> {
-    /// Starts a recording on `w`.
+    /// Starts a recording on `w`, from where `w` is.
     pub fn new(w: W, opts: RecorderOptions) -> Result<Self, RecorderError> {
+        let (w, output) = output::Guarded::new(w).map_err(|e| RecorderError::WriteFailed {
+            bytes_written: 0,
+            disk_full: false,
+            kind: e.kind(),
+            message: e.to_string(),
+        })?;
         let mut writer = mcap::WriteOptions::new()
             .profile("auvms")
             .library(format!("auvms {}", env!("CARGO_PKG_VERSION")))
             .compression(Some(mcap::Compression::Zstd))
             // Chunks are closed here, by size and by time, and nowhere else.
             .chunk_size(None)
-            .create(w)?;
-        writer.write_metadata(&mcap::records::Metadata {
-            name: "auvms".into(),
-            metadata: opts.metadata,
-        })?;
+            .create(w)
+            .map_err(|e| writer_error(&output, e))?;
+        writer
+            .write_metadata(&mcap::records::Metadata {
+                name: "auvms".into(),
+                metadata: opts.metadata,
+            })
+            .map_err(|e| writer_error(&output, e))?;
         Ok(Self {
             writer,
+            output,
             schemas: HashMap::new(),
             typed: HashMap::new(),
             raw: HashMap::new(),
@@ -158,6 +210,14 @@ impl<W: Write + Seek> Recorder<W> {
         })
     }
 
+    /// [`RecorderError::WriteFailed`] if the output has failed: nothing more is written.
+    fn check_output(&self) -> Result<(), RecorderError> {
+        match self.output.failure() {
+            Some(f) => Err(RecorderError::write_failed(f)),
+            None => Ok(()),
+        }
+    }
+
     fn typed_channel(&mut self, key: &str, type_name: &'static str) -> Result<u16, RecorderError> {
         if let Some((id, _)) = self.typed.get(key) {
             return Ok(*id);
@@ -167,14 +227,20 @@ impl<W: Write + Seek> Recorder<W> {
             None => {
                 let schema = protocol::schema_of(type_name).unwrap_or(serde_json::Value::Null);
                 let bytes = serde_json::to_vec(&schema).unwrap_or_default();
-                let id = self.writer.add_schema(type_name, "jsonschema", &bytes)?;
+                let id = self
+                    .writer
+                    .add_schema(type_name, "jsonschema", &bytes)
+                    .map_err(|e| writer_error(&self.output, e))?;
                 self.schemas.insert(type_name, id);
                 id
             }
         };
         let mut meta = BTreeMap::new();
         meta.insert("auvms.type".to_string(), type_name.to_string());
-        let id = self.writer.add_channel(schema_id, key, "json", &meta)?;
+        let id = self
+            .writer
+            .add_channel(schema_id, key, "json", &meta)
+            .map_err(|e| writer_error(&self.output, e))?;
         self.typed.insert(key.to_string(), (id, type_name));
         self.stats.channels += 1;
         Ok(id)
@@ -186,14 +252,18 @@ impl<W: Write + Seek> Recorder<W> {
         }
         let mut meta = BTreeMap::new();
         meta.insert("auvms.raw".to_string(), "true".to_string());
-        let id = self.writer.add_channel(0, key, "", &meta)?;
+        let id = self
+            .writer
+            .add_channel(0, key, "", &meta)
+            .map_err(|e| writer_error(&self.output, e))?;
         self.raw.insert(key.to_string(), id);
         self.stats.channels += 1;
         Ok(id)
     }
 
-    /// Refuses a payload over [`MAX_MESSAGE_BYTES`].
+    /// Refuses a payload over [`MAX_MESSAGE_BYTES`], and anything once the output has failed.
     fn admit(&self, key: &str, payload: &[u8]) -> Result<(), RecorderError> {
+        self.check_output()?;
         if payload.len() as u64 > MAX_MESSAGE_BYTES {
             return Err(RecorderError::MessageTooLarge {
                 key: key.to_string(),
@@ -262,7 +332,9 @@ impl<W: Write + Seek> Recorder<W> {
             publish_time,
         };
         self.sequence = self.sequence.wrapping_add(1);
-        self.writer.write_to_known_channel(&header, payload)?;
+        self.writer
+            .write_to_known_channel(&header, payload)
+            .map_err(|e| writer_error(&self.output, e))?;
         self.stats.messages += 1;
         self.stats.bytes += payload.len() as u64;
         self.chunk_bytes += payload.len() as u64 + MESSAGE_RECORD_OVERHEAD_BYTES;
@@ -286,14 +358,18 @@ impl<W: Write + Seek> Recorder<W> {
                     .unwrap_or_default();
                 let id = self
                     .writer
-                    .add_schema(FRAMES_SCHEMA, "jsonschema", &bytes)?;
+                    .add_schema(FRAMES_SCHEMA, "jsonschema", &bytes)
+                    .map_err(|e| writer_error(&self.output, e))?;
                 self.frames_schema = Some(id);
                 id
             }
         };
         let mut meta = BTreeMap::new();
         meta.insert("auvms.derived".to_string(), "true".to_string());
-        let id = self.writer.add_channel(schema_id, topic, "json", &meta)?;
+        let id = self
+            .writer
+            .add_channel(schema_id, topic, "json", &meta)
+            .map_err(|e| writer_error(&self.output, e))?;
         self.frames.insert(topic.to_string(), id);
         self.stats.channels += 1;
         Ok(id)
@@ -308,6 +384,7 @@ impl<W: Write + Seek> Recorder<W> {
         publish_time_ns: u64,
         log_time_ns: u64,
     ) -> Result<(), RecorderError> {
+        self.check_output()?;
         let channel_id = self.frames_channel(topic)?;
         let mut buf = std::mem::take(&mut self.scratch);
         let mut result = Ok(());
@@ -331,6 +408,7 @@ impl<W: Write + Seek> Recorder<W> {
     /// Closes the open chunk if it has been open for the chunk interval by `now_ns` (call it
     /// when idle, so that a quiet recording still reaches the disk).
     pub fn tick(&mut self, now_ns: u64) -> Result<(), RecorderError> {
+        self.check_output()?;
         if let Some(started) = self.chunk_started_ns {
             if now_ns.saturating_sub(started) >= self.chunk_interval_ns {
                 self.close_chunk()?;
@@ -340,7 +418,9 @@ impl<W: Write + Seek> Recorder<W> {
     }
 
     fn close_chunk(&mut self) -> Result<(), RecorderError> {
-        self.writer.flush()?;
+        self.writer
+            .flush()
+            .map_err(|e| writer_error(&self.output, e))?;
         self.stats.chunks_closed += 1;
         self.chunk_started_ns = None;
         self.chunk_bytes = 0;
@@ -352,9 +432,17 @@ impl<W: Write + Seek> Recorder<W> {
         self.stats
     }
 
+    /// The recording's bytes on the output so far (the furthest byte written).
+    pub fn bytes_written(&self) -> u64 {
+        self.output.bytes_written()
+    }
+
     /// Writes the summary and index and returns the output.
     pub fn finish(mut self) -> Result<(RecordStats, W), RecorderError> {
-        self.writer.finish()?;
-        Ok((self.stats, self.writer.into_inner()))
+        self.check_output()?;
+        self.writer
+            .finish()
+            .map_err(|e| writer_error(&self.output, e))?;
+        Ok((self.stats, self.writer.into_inner().into_inner()))
     }
 }
