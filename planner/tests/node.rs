@@ -1,0 +1,245 @@
+//! The planner process's own entry, `planner::node::run`, driven in-process against a
+//! scripted session over loopback: the script plays the simulator and a predictor, and reads
+//! back the commands and statuses the node publishes.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::time::Duration;
+
+use kinematics::{Arm, Auvms, DhRow, Mount, Transform};
+use node_kit::{ClockKind, CommonArgs, Mode, Source};
+use planner::node::{run, PlannerNodeOptions};
+use planner::{ActiveSetSettings, Backend, ClarabelSettings, MpcConfig};
+use protocol::{encode, ArmCommand, Disturbance, Forecast, Keys, PlannerStatus, Target, VehicleState};
+use zenoh::handlers::FifoChannelHandler;
+use zenoh::pubsub::Subscriber;
+use zenoh::sample::Sample;
+
+const WAIT: Duration = Duration::from_secs(10);
+
+fn system() -> Auvms {
+    let h = std::f64::consts::FRAC_PI_2;
+    let dh = [
+        [0.0, h, 0.089159, 0.0],
+        [-0.425, 0.0, 0.0, 0.0],
+        [-0.39225, 0.0, 0.0, 0.0],
+        [0.0, h, 0.10915, 0.0],
+        [0.0, -h, 0.09465, 0.0],
+        [0.0, 0.0, 0.0823, 0.0],
+    ];
+    let rows = dh.map(|r| DhRow { a_m: r[0], alpha_rad: r[1], d_m: r[2], theta_offset_rad: r[3] });
+    Auvms {
+        arm: Arm::new(rows).unwrap(),
+        mount: Mount {
+            body_to_base: Transform {
+                rotation: kinematics::so3::rotation_from_euler(&nalgebra::Vector3::new(0.0, h, 0.0)),
+                translation: nalgebra::Vector3::new(0.4, 0.0, 0.2),
+            },
+        },
+    }
+}
+
+fn options(clock: ClockKind) -> PlannerNodeOptions {
+    PlannerNodeOptions {
+        system: system(),
+        mpc: MpcConfig {
+            horizon: 3,
+            dt_secs: 0.05,
+            w_position_per_mm2: 1.0,
+            w_attitude_per_deg2: 200.0,
+            w_acceleration_per_rad2_s4: 1.0,
+            qdot_max_rad_s: [1.2; 6],
+            q_min_rad: [-std::f64::consts::PI; 6],
+            q_max_rad: [std::f64::consts::PI; 6],
+            backend: Backend::ActiveSet,
+            active_set: ActiveSetSettings::default(),
+            clarabel: ClarabelSettings::default(),
+        },
+        id: "planner".into(),
+        clock,
+        predictor: "ar2".into(),
+        forecast_wait: Duration::from_millis(25),
+        stale_periods: 2,
+        score_window: 200,
+        score_every: 20,
+        startup_timeout: Duration::from_secs(5),
+    }
+}
+
+fn net(listen: Vec<String>, connect: Vec<String>) -> zenoh::Config {
+    CommonArgs { robot: "node-test".into(), connect, listen, mode: Mode::Peer, zenoh_config: None }
+        .zenoh_config()
+        .unwrap()
+}
+
+const Q0: [f64; 6] = [0.0, -1.2, 1.6, -0.4, 1.5708, 0.0];
+
+/// The simulator's and a predictor's side of the bus.
+struct Script {
+    session: zenoh::Session,
+    keys: Keys,
+    sim: Source,
+    pred: Source,
+    commands: Subscriber<FifoChannelHandler<Sample>>,
+    statuses: Subscriber<FifoChannelHandler<Sample>>,
+}
+
+impl Script {
+    async fn put<M: protocol::Message>(&self, key: String, m: &M) {
+        self.session.put(key, encode(m)).await.unwrap();
+    }
+
+    fn state(&self, k: u64) -> VehicleState {
+        let vehicle = Transform::identity();
+        let (vehicle_position_m, vehicle_rotation) = vehicle.to_arrays();
+        VehicleState {
+            header: self.sim.header(k, k),
+            t_secs: k as f64 * 0.05,
+            q_rad: Q0,
+            vehicle_position_m,
+            vehicle_rotation,
+            vehicle_eta: [0.0; 6],
+            arm_stopped: false,
+        }
+    }
+
+    async fn target(&self) {
+        let ee = system().ee_transform(&Transform::identity(), &Q0);
+        let (mut position_m, rotation) = ee.to_arrays();
+        position_m[2] += 0.01; // 10 mm off: the plan must move the arm
+        self.put(self.keys.target(), &Target { header: self.sim.header(0, 0), position_m, rotation }).await;
+    }
+
+    async fn sample(&self, k: u64, nu: [f64; 6]) {
+        let d = Disturbance {
+            header: self.sim.header(k, k),
+            sample_step: k.checked_sub(1),
+            sample_t_secs: k.checked_sub(1).map(|s| s as f64 * 0.05),
+            nu: k.checked_sub(1).map(|_| nu),
+        };
+        self.put(self.keys.disturbance(), &d).await;
+    }
+
+    async fn forecast(&self, start_step: u64, rows: usize, nu: [f64; 6]) {
+        let f = Forecast {
+            header: self.pred.header(start_step, start_step),
+            model: "ar2".into(),
+            start_step,
+            dt_secs: 0.05,
+            steps: vec![nu; rows],
+        };
+        self.put(self.keys.forecast("ar2"), &f).await;
+    }
+
+    async fn next<M: protocol::Message>(sub: &Subscriber<FifoChannelHandler<Sample>>) -> M {
+        let s = tokio::time::timeout(WAIT, sub.recv_async()).await.expect("timely").unwrap();
+        protocol::decode(&s.payload().to_bytes()).unwrap()
+    }
+
+    async fn status(&self) -> PlannerStatus {
+        Self::next(&self.statuses).await
+    }
+
+    async fn command(&self) -> ArmCommand {
+        Self::next(&self.commands).await
+    }
+}
+
+/// Starts a planner node on its own session and the script on another, connected over a
+/// free loopback port; returns the script, the predictor's liveliness token and the stop.
+async fn start(clock: ClockKind) -> (Script, zenoh::liveliness::LivelinessToken, tokio::sync::oneshot::Sender<()>, tokio::task::JoinHandle<planner::node::PlannerReport>) {
+    let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let node_session = zenoh::open(net(vec![endpoint.clone()], vec![])).await.unwrap();
+    let session = zenoh::open(net(vec![], vec![endpoint])).await.unwrap();
+    let keys = Keys::new("node-test").unwrap();
+    let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+    let node_keys = keys.clone();
+    let node = tokio::spawn(async move {
+        let r = run(options(clock), &node_session, &node_keys, async { let _ = stopped.await; }).await;
+        r.unwrap()
+    });
+    let token = session.liveliness().declare_token(keys.alive("predictor", "ar2")).await.unwrap();
+    let commands = session.declare_subscriber(keys.arm_command()).await.unwrap();
+    let statuses = session.declare_subscriber(keys.planner_status()).await.unwrap();
+    // The planner announces itself once its selected predictor is alive.
+    let alive = session.liveliness().declare_subscriber(keys.alive("planner", "*")).history(true).await.unwrap();
+    tokio::time::timeout(WAIT, alive.recv_async()).await.expect("the planner comes up").unwrap();
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    let script = Script { session, keys, sim: Source::new("sim").unwrap(), pred: Source::new("ar2").unwrap(), commands, statuses };
+    (script, token, stop, node)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn lockstep_plans_on_the_forecast_falls_back_when_it_goes_and_resends_without_solving() {
+    let (s, token, stop, node) = start(ClockKind::Lockstep).await;
+    let nu = [0.01, 0.0, 0.02, 0.0, 0.01, 0.0];
+    s.target().await;
+    // Step 0: the state alone is not planned (lockstep waits for the forecast).
+    s.sample(0, nu).await;
+    s.put(s.keys.vehicle_state(), &s.state(0)).await;
+    tokio::time::sleep(Duration::from_millis(100)).await;
+    assert!(s.statuses.try_recv().unwrap().is_none(), "lockstep waits for the forecast");
+    s.forecast(0, 5, nu).await;
+    let st = s.status().await;
+    assert_eq!((st.header.k, st.used_source.as_str(), st.fallback), (0, "ar2", false));
+    let c0 = s.command().await;
+    assert_eq!(c0.header.k, 0);
+    assert!(c0.qdot_rad_s.iter().any(|q| q.abs() > 1e-6), "a 10 mm error moves the arm");
+    // A resent state of step 0: the same command again, no second solve (no status).
+    s.put(s.keys.vehicle_state(), &s.state(0)).await;
+    let again = s.command().await;
+    assert_eq!((again.header.k, again.qdot_rad_s), (0, c0.qdot_rad_s));
+    assert!(again.header.seq > c0.header.seq);
+    // The predictor goes: step 1 is planned at once on the fallback.
+    drop(token);
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    s.sample(1, nu).await;
+    s.put(s.keys.vehicle_state(), &s.state(1)).await;
+    let st = s.status().await;
+    assert_eq!((st.header.k, st.used_source.as_str(), st.fallback), (1, "fallback-last", true));
+    assert_eq!(st.fallback_ticks, 1);
+    assert_eq!(s.command().await.header.k, 1);
+    // It returns: step 2 waits for its forecast and uses it.
+    let token = s.session.liveliness().declare_token(s.keys.alive("predictor", "ar2")).await.unwrap();
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    s.sample(2, nu).await;
+    s.put(s.keys.vehicle_state(), &s.state(2)).await;
+    s.forecast(2, 5, nu).await;
+    let st = s.status().await;
+    assert_eq!((st.header.k, st.used_source.as_str(), st.fallback), (2, "ar2", false));
+    // A malformed forecast is counted, not used.
+    s.session.put(s.keys.forecast("ar2"), b"{not json".to_vec()).await.unwrap();
+    s.sample(3, nu).await;
+    s.put(s.keys.vehicle_state(), &s.state(3)).await;
+    s.forecast(3, 5, nu).await;
+    let st = s.status().await;
+    assert_eq!((st.header.k, st.dropped.malformed), (3, 1));
+    drop(token);
+    stop.send(()).unwrap();
+    let report = tokio::time::timeout(WAIT, node).await.unwrap().unwrap();
+    assert_eq!((report.steps, report.fallback_ticks, report.shifted_ticks), (4, 1, 0));
+    assert_eq!(report.used_sources.get("ar2"), Some(&3));
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn realtime_shifts_a_late_forecast_and_falls_back_on_a_stale_one() {
+    let (s, _token, stop, node) = start(ClockKind::Realtime).await;
+    let nu = [0.01, 0.0, 0.02, 0.0, 0.01, 0.0];
+    s.target().await;
+    s.forecast(4, 5, nu).await;
+    tokio::time::sleep(Duration::from_millis(100)).await;
+    // Step 5 has no forecast of its own: after the wait, step 4's is shifted by one.
+    s.sample(5, nu).await;
+    s.put(s.keys.vehicle_state(), &s.state(5)).await;
+    let st = s.status().await;
+    assert_eq!((st.header.k, st.forecast_shift_steps, st.fallback), (5, 1, false));
+    // Step 9: step 4's forecast is 5 periods old, beyond stale_periods = 2.
+    s.sample(9, nu).await;
+    s.put(s.keys.vehicle_state(), &s.state(9)).await;
+    let st = s.status().await;
+    assert_eq!((st.header.k, st.used_source.as_str()), (9, "fallback-last"));
+    stop.send(()).unwrap();
+    let report = tokio::time::timeout(WAIT, node).await.unwrap().unwrap();
+    assert_eq!((report.steps, report.shifted_ticks, report.fallback_ticks), (2, 1, 1));
+}
