@@ -90,3 +90,20 @@ pub async fn shutdown_signal() {
         let _ = tokio::signal::ctrl_c().await;
     }
 }
+
+/// The start-up sequence of every component: opens the session the flags describe on a
+/// component runtime, runs `f` on it, and closes it however `f` ends.
+pub fn with_session<T, F, Fut>(net: &crate::CommonArgs, f: F) -> anyhow::Result<T>
+where
+    F: FnOnce(zenoh::Session) -> Fut,
+    Fut: std::future::Future<Output = anyhow::Result<T>>,
+{
+    let cfg = net.zenoh_config()?;
+    let listens = net.listens();
+    block_on(async move {
+        let session = open_session(cfg, listens).await?;
+        let result = f(session.clone()).await;
+        let _ = session.close().await;
+        result
+    })
+}

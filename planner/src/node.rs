@@ -81,6 +81,58 @@ async fn subscribe(
         .map_err(|e| anyhow::anyhow!("subscribe {key}: {e}"))
 }
 
+/// A predictor's liveliness token came or went.
+fn on_alive(st: &Mutex<NodeState>, out: &Outputs, keys: &Keys, s: &zenoh::sample::Sample) {
+    let (Some((_, id)), Ok(mut p)) = (keys.parse_alive(s.key_expr().as_str()), st.lock()) else {
+        return;
+    };
+    match s.kind() {
+        SampleKind::Put => p.sup.alive(id),
+        SampleKind::Delete => {
+            if p.sup.gone(id) {
+                tracing::warn!(
+                    predictor = id,
+                    "selected predictor gone: planning on the fallback"
+                );
+            }
+        }
+    }
+    p.plan_and_publish(out);
+}
+
+/// The shadow scores' publishers, one per stream.
+struct Scores<'a> {
+    session: &'a zenoh::Session,
+    keys: &'a Keys,
+    publishers: HashMap<String, zenoh::pubsub::Publisher<'static>>,
+}
+
+impl Scores<'_> {
+    async fn publish(
+        &mut self,
+        src: &Source,
+        due: Vec<(u64, String, predictor::Score)>,
+    ) -> anyhow::Result<()> {
+        for (k, id, score) in due {
+            if !self.publishers.contains_key(&id) {
+                let p = data_publisher(self.session, self.keys.forecast_score(&id)).await?;
+                self.publishers.insert(id.clone(), p);
+            }
+            if let Some(publisher) = self.publishers.get(&id) {
+                let header = src.header(k, epoch_ns());
+                let msg = ForecastScore {
+                    header,
+                    predictor_id: id,
+                    samples: score.samples,
+                    rmse: score.rmse,
+                };
+                put(publisher, &msg).await;
+            }
+        }
+        Ok(())
+    }
+}
+
 /// Answers one switch request.
 fn switch_reply(st: &mut NodeState, src: &Source, request: &[u8]) -> SwitchReply {
     let (ok, message) = match decode::<SwitchRequest>(request) {
@@ -135,7 +187,7 @@ pub async fn run(
     let ks = keys.clone();
     let _forecasts = subscribe(session, keys.forecast_all(), shared(), move |s, k, b, o| {
         if let Some(id) = ks.forecast_id(k) {
-            s.on_forecast(&id.to_string(), k, b, o);
+            s.on_forecast(id, k, b, o);
         }
     })
     .await?;
@@ -151,7 +203,11 @@ pub async fn run(
         .map_err(|e| anyhow::anyhow!("liveliness subscriber: {e}"))?;
     let switch = (session.declare_queryable(keys.planner_switch()).await)
         .map_err(|e| anyhow::anyhow!("queryable {}: {e}", keys.planner_switch()))?;
-    let mut score_pubs: HashMap<String, zenoh::pubsub::Publisher<'static>> = HashMap::new();
+    let mut scores = Scores {
+        session,
+        keys,
+        publishers: HashMap::new(),
+    };
     // The planner's own token is declared once its selected predictor is alive (or after
     // `startup_timeout`): a simulator that waits for a planner then also has a forecast source,
     // and a lockstep run starts the same way every time.
@@ -163,14 +219,7 @@ pub async fn run(
             _ = &mut shutdown => break,
             s = alive.recv_async() => {
                 let Ok(s) = s else { break };
-                let (Some((_, id)), Ok(mut p)) = (keys.parse_alive(s.key_expr().as_str()), st.lock()) else { continue };
-                match s.kind() {
-                    SampleKind::Put => p.sup.alive(id),
-                    SampleKind::Delete => if p.sup.gone(id) {
-                        tracing::warn!(predictor = id, "selected predictor gone: planning on the fallback");
-                    },
-                }
-                p.plan_and_publish(&out);
+                on_alive(&st, &out, keys, &s);
             }
             q = switch.recv_async() => {
                 let Ok(q) = q else { break };
@@ -182,7 +231,7 @@ pub async fn run(
             }
             _ = tick.tick() => {}
         }
-        let Ok((scores, ready)) = st.lock().map(|mut p| {
+        let Ok((due, ready)) = st.lock().map(|mut p| {
             p.plan_and_publish(&out); // the realtime deadline of a pending state
             (std::mem::take(&mut p.scores_due), p.sup.selected_alive())
         }) else {
@@ -195,22 +244,7 @@ pub async fn run(
             let t = session.liveliness().declare_token(token_key.clone()).await;
             token = Some(t.map_err(|e| anyhow::anyhow!("liveliness token: {e}"))?);
         }
-        for (k, id, score) in scores {
-            if !score_pubs.contains_key(&id) {
-                let p = data_publisher(session, keys.forecast_score(&id)).await?;
-                score_pubs.insert(id.clone(), p);
-            }
-            if let Some(publisher) = score_pubs.get(&id) {
-                let header = out.src.header(k, epoch_ns());
-                let msg = ForecastScore {
-                    header,
-                    predictor_id: id,
-                    samples: score.samples,
-                    rmse: score.rmse,
-                };
-                put(publisher, &msg).await;
-            }
-        }
+        scores.publish(&out.src, due).await?;
     }
     let report = st.lock().map(|p| p.report.clone()).unwrap_or_default();
     Ok(report)

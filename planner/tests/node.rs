@@ -10,7 +10,9 @@ use kinematics::{Arm, Auvms, DhRow, Mount, Transform};
 use node_kit::{ClockKind, CommonArgs, Mode, Source};
 use planner::node::{run, PlannerNodeOptions};
 use planner::{ActiveSetSettings, Backend, ClarabelSettings, MpcConfig};
-use protocol::{encode, ArmCommand, Disturbance, Forecast, Keys, PlannerStatus, Target, VehicleState};
+use protocol::{
+    encode, ArmCommand, Disturbance, Forecast, Keys, PlannerStatus, Target, VehicleState,
+};
 use zenoh::handlers::FifoChannelHandler;
 use zenoh::pubsub::Subscriber;
 use zenoh::sample::Sample;
@@ -27,12 +29,19 @@ fn system() -> Auvms {
         [0.0, -h, 0.09465, 0.0],
         [0.0, 0.0, 0.0823, 0.0],
     ];
-    let rows = dh.map(|r| DhRow { a_m: r[0], alpha_rad: r[1], d_m: r[2], theta_offset_rad: r[3] });
+    let rows = dh.map(|r| DhRow {
+        a_m: r[0],
+        alpha_rad: r[1],
+        d_m: r[2],
+        theta_offset_rad: r[3],
+    });
     Auvms {
         arm: Arm::new(rows).unwrap(),
         mount: Mount {
             body_to_base: Transform {
-                rotation: kinematics::so3::rotation_from_euler(&nalgebra::Vector3::new(0.0, h, 0.0)),
+                rotation: kinematics::so3::rotation_from_euler(&nalgebra::Vector3::new(
+                    0.0, h, 0.0,
+                )),
                 translation: nalgebra::Vector3::new(0.4, 0.0, 0.2),
             },
         },
@@ -67,11 +76,19 @@ fn options(clock: ClockKind) -> PlannerNodeOptions {
 }
 
 fn net(listen: Vec<String>, connect: Vec<String>) -> zenoh::Config {
-    CommonArgs { robot: "node-test".into(), connect, listen, mode: Mode::Peer, zenoh_config: None }
-        .zenoh_config()
-        .unwrap()
+    CommonArgs {
+        robot: "node-test".into(),
+        connect,
+        listen,
+        mode: Mode::Peer,
+        zenoh_config: None,
+    }
+    .zenoh_config()
+    .unwrap()
 }
 
+/// The reference scenario's q0 (1.5708 is its literal value, not pi/2).
+#[allow(clippy::approx_constant)]
 const Q0: [f64; 6] = [0.0, -1.2, 1.6, -0.4, 1.5708, 0.0];
 
 /// The simulator's and a predictor's side of the bus.
@@ -107,7 +124,15 @@ impl Script {
         let ee = system().ee_transform(&Transform::identity(), &Q0);
         let (mut position_m, rotation) = ee.to_arrays();
         position_m[2] += 0.01; // 10 mm off: the plan must move the arm
-        self.put(self.keys.target(), &Target { header: self.sim.header(0, 0), position_m, rotation }).await;
+        self.put(
+            self.keys.target(),
+            &Target {
+                header: self.sim.header(0, 0),
+                position_m,
+                rotation,
+            },
+        )
+        .await;
     }
 
     async fn sample(&self, k: u64, nu: [f64; 6]) {
@@ -132,7 +157,10 @@ impl Script {
     }
 
     async fn next<M: protocol::Message>(sub: &Subscriber<FifoChannelHandler<Sample>>) -> M {
-        let s = tokio::time::timeout(WAIT, sub.recv_async()).await.expect("timely").unwrap();
+        let s = tokio::time::timeout(WAIT, sub.recv_async())
+            .await
+            .expect("timely")
+            .unwrap();
         protocol::decode(&s.payload().to_bytes()).unwrap()
     }
 
@@ -147,26 +175,67 @@ impl Script {
 
 /// Starts a planner node on its own session and the script on another, connected over a
 /// free loopback port; returns the script, the predictor's liveliness token and the stop.
-async fn start(clock: ClockKind) -> (Script, zenoh::liveliness::LivelinessToken, tokio::sync::oneshot::Sender<()>, tokio::task::JoinHandle<planner::node::PlannerReport>) {
-    let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+async fn start(
+    clock: ClockKind,
+) -> (
+    Script,
+    zenoh::liveliness::LivelinessToken,
+    tokio::sync::oneshot::Sender<()>,
+    tokio::task::JoinHandle<planner::node::PlannerReport>,
+) {
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
     let endpoint = format!("tcp/127.0.0.1:{port}");
-    let node_session = zenoh::open(net(vec![endpoint.clone()], vec![])).await.unwrap();
+    let node_session = zenoh::open(net(vec![endpoint.clone()], vec![]))
+        .await
+        .unwrap();
     let session = zenoh::open(net(vec![], vec![endpoint])).await.unwrap();
     let keys = Keys::new("node-test").unwrap();
     let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
     let node_keys = keys.clone();
     let node = tokio::spawn(async move {
-        let r = run(options(clock), &node_session, &node_keys, async { let _ = stopped.await; }).await;
+        let r = run(options(clock), &node_session, &node_keys, async {
+            let _ = stopped.await;
+        })
+        .await;
         r.unwrap()
     });
-    let token = session.liveliness().declare_token(keys.alive("predictor", "ar2")).await.unwrap();
-    let commands = session.declare_subscriber(keys.arm_command()).await.unwrap();
-    let statuses = session.declare_subscriber(keys.planner_status()).await.unwrap();
+    let token = session
+        .liveliness()
+        .declare_token(keys.alive("predictor", "ar2"))
+        .await
+        .unwrap();
+    let commands = session
+        .declare_subscriber(keys.arm_command())
+        .await
+        .unwrap();
+    let statuses = session
+        .declare_subscriber(keys.planner_status())
+        .await
+        .unwrap();
     // The planner announces itself once its selected predictor is alive.
-    let alive = session.liveliness().declare_subscriber(keys.alive("planner", "*")).history(true).await.unwrap();
-    tokio::time::timeout(WAIT, alive.recv_async()).await.expect("the planner comes up").unwrap();
+    let alive = session
+        .liveliness()
+        .declare_subscriber(keys.alive("planner", "*"))
+        .history(true)
+        .await
+        .unwrap();
+    tokio::time::timeout(WAIT, alive.recv_async())
+        .await
+        .expect("the planner comes up")
+        .unwrap();
     tokio::time::sleep(Duration::from_millis(200)).await;
-    let script = Script { session, keys, sim: Source::new("sim").unwrap(), pred: Source::new("ar2").unwrap(), commands, statuses };
+    let script = Script {
+        session,
+        keys,
+        sim: Source::new("sim").unwrap(),
+        pred: Source::new("ar2").unwrap(),
+        commands,
+        statuses,
+    };
     (script, token, stop, node)
 }
 
@@ -179,13 +248,22 @@ async fn lockstep_plans_on_the_forecast_falls_back_when_it_goes_and_resends_with
     s.sample(0, nu).await;
     s.put(s.keys.vehicle_state(), &s.state(0)).await;
     tokio::time::sleep(Duration::from_millis(100)).await;
-    assert!(s.statuses.try_recv().unwrap().is_none(), "lockstep waits for the forecast");
+    assert!(
+        s.statuses.try_recv().unwrap().is_none(),
+        "lockstep waits for the forecast"
+    );
     s.forecast(0, 5, nu).await;
     let st = s.status().await;
-    assert_eq!((st.header.k, st.used_source.as_str(), st.fallback), (0, "ar2", false));
+    assert_eq!(
+        (st.header.k, st.used_source.as_str(), st.fallback),
+        (0, "ar2", false)
+    );
     let c0 = s.command().await;
     assert_eq!(c0.header.k, 0);
-    assert!(c0.qdot_rad_s.iter().any(|q| q.abs() > 1e-6), "a 10 mm error moves the arm");
+    assert!(
+        c0.qdot_rad_s.iter().any(|q| q.abs() > 1e-6),
+        "a 10 mm error moves the arm"
+    );
     // A resent state of step 0: the same command again, no second solve (no status).
     s.put(s.keys.vehicle_state(), &s.state(0)).await;
     let again = s.command().await;
@@ -197,19 +275,33 @@ async fn lockstep_plans_on_the_forecast_falls_back_when_it_goes_and_resends_with
     s.sample(1, nu).await;
     s.put(s.keys.vehicle_state(), &s.state(1)).await;
     let st = s.status().await;
-    assert_eq!((st.header.k, st.used_source.as_str(), st.fallback), (1, "fallback-last", true));
+    assert_eq!(
+        (st.header.k, st.used_source.as_str(), st.fallback),
+        (1, "fallback-last", true)
+    );
     assert_eq!(st.fallback_ticks, 1);
     assert_eq!(s.command().await.header.k, 1);
     // It returns: step 2 waits for its forecast and uses it.
-    let token = s.session.liveliness().declare_token(s.keys.alive("predictor", "ar2")).await.unwrap();
+    let token = s
+        .session
+        .liveliness()
+        .declare_token(s.keys.alive("predictor", "ar2"))
+        .await
+        .unwrap();
     tokio::time::sleep(Duration::from_millis(300)).await;
     s.sample(2, nu).await;
     s.put(s.keys.vehicle_state(), &s.state(2)).await;
     s.forecast(2, 5, nu).await;
     let st = s.status().await;
-    assert_eq!((st.header.k, st.used_source.as_str(), st.fallback), (2, "ar2", false));
+    assert_eq!(
+        (st.header.k, st.used_source.as_str(), st.fallback),
+        (2, "ar2", false)
+    );
     // A malformed forecast is counted, not used.
-    s.session.put(s.keys.forecast("ar2"), b"{not json".to_vec()).await.unwrap();
+    s.session
+        .put(s.keys.forecast("ar2"), b"{not json".to_vec())
+        .await
+        .unwrap();
     s.sample(3, nu).await;
     s.put(s.keys.vehicle_state(), &s.state(3)).await;
     s.forecast(3, 5, nu).await;
@@ -218,7 +310,10 @@ async fn lockstep_plans_on_the_forecast_falls_back_when_it_goes_and_resends_with
     drop(token);
     stop.send(()).unwrap();
     let report = tokio::time::timeout(WAIT, node).await.unwrap().unwrap();
-    assert_eq!((report.steps, report.fallback_ticks, report.shifted_ticks), (4, 1, 0));
+    assert_eq!(
+        (report.steps, report.fallback_ticks, report.shifted_ticks),
+        (4, 1, 0)
+    );
     assert_eq!(report.used_sources.get("ar2"), Some(&3));
 }
 
@@ -233,7 +328,10 @@ async fn realtime_shifts_a_late_forecast_and_falls_back_on_a_stale_one() {
     s.sample(5, nu).await;
     s.put(s.keys.vehicle_state(), &s.state(5)).await;
     let st = s.status().await;
-    assert_eq!((st.header.k, st.forecast_shift_steps, st.fallback), (5, 1, false));
+    assert_eq!(
+        (st.header.k, st.forecast_shift_steps, st.fallback),
+        (5, 1, false)
+    );
     // Step 9: step 4's forecast is 5 periods old, beyond stale_periods = 2.
     s.sample(9, nu).await;
     s.put(s.keys.vehicle_state(), &s.state(9)).await;
@@ -241,5 +339,8 @@ async fn realtime_shifts_a_late_forecast_and_falls_back_on_a_stale_one() {
     assert_eq!((st.header.k, st.used_source.as_str()), (9, "fallback-last"));
     stop.send(()).unwrap();
     let report = tokio::time::timeout(WAIT, node).await.unwrap().unwrap();
-    assert_eq!((report.steps, report.shifted_ticks, report.fallback_ticks), (2, 1, 1));
+    assert_eq!(
+        (report.steps, report.shifted_ticks, report.fallback_ticks),
+        (2, 1, 1)
+    );
 }

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use clap::Args;
-use node_kit::{block_on, open_session, shutdown_signal, ClockKind, CommonArgs};
+use node_kit::{shutdown_signal, with_session, ClockKind, CommonArgs};
 use planner::node::{self, PlannerNodeOptions};
 
 use super::{write_json, ChildArgs, ScenarioArgs};
@@ -60,9 +60,7 @@ pub fn run(a: PlannerArgs) -> anyhow::Result<()> {
         score_every: rt.score_every_steps,
         startup_timeout: Duration::from_secs_f64(a.startup_timeout.max(0.0)),
     };
-    let cfg = a.net.zenoh_config()?;
-    block_on(async move {
-        let session = open_session(cfg, a.net.listens()).await?;
+    with_session(&a.net.clone(), |session| async move {
         let r = node::run(opts, &session, &keys, shutdown_signal()).await?;
         tracing::info!(
             steps = r.steps,
@@ -72,7 +70,6 @@ pub fn run(a: PlannerArgs) -> anyhow::Result<()> {
         if let Some(path) = &a.report_json {
             write_json(path, &r)?;
         }
-        let _ = session.close().await;
         Ok(())
     })
 }

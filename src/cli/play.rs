@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::bail;
 use clap::Args;
-use node_kit::{block_on, open_session, shutdown_signal, CommonArgs};
+use node_kit::{shutdown_signal, with_session, CommonArgs};
 use recorder::node::play::{self, PlayOptions};
 
 use super::progress_bar;
@@ -76,13 +76,10 @@ pub fn run(a: PlayArgs) -> anyhow::Result<()> {
         a.speed
     );
     let pb = progress_bar(items.len() as u64, "play", "messages");
-    let cfg = a.net.zenoh_config()?;
-    block_on(async move {
-        let session = open_session(cfg, a.net.listens()).await?;
+    with_session(&a.net.clone(), |session| async move {
         let progress = |n| pb.set_position(n);
         let r = play::run(&rec, &items, &opts, &session, shutdown_signal(), progress).await;
         pb.finish_and_clear();
-        let _ = session.close().await;
         let r = r?;
         eprintln!(
             "played {} messages in {} pass{}{}",

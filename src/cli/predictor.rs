@@ -1,7 +1,7 @@
 //! `auvms predictor`: one predictor as a Zenoh process.
 
 use clap::Args;
-use node_kit::{block_on, open_session, shutdown_signal, ClockKind, CommonArgs};
+use node_kit::{shutdown_signal, with_session, ClockKind, CommonArgs};
 use predictor::node::{self, PredictorNodeOptions};
 use predictor::PredictorSpec;
 
@@ -46,12 +46,9 @@ pub fn run(a: PredictorArgs) -> anyhow::Result<()> {
         dt_secs: scn.timing.dt_secs,
         clock: a.clock,
     };
-    let cfg = a.net.zenoh_config()?;
-    block_on(async move {
-        let session = open_session(cfg, a.net.listens()).await?;
+    with_session(&a.net.clone(), |session| async move {
         let n = node::run(opts, &session, &keys, shutdown_signal()).await?;
         tracing::info!(forecasts = n, "predictor done");
-        let _ = session.close().await;
         Ok(())
     })
 }

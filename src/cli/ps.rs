@@ -3,7 +3,7 @@
 use std::time::Duration;
 
 use clap::Args;
-use node_kit::{block_on, open_session, CommonArgs};
+use node_kit::{with_session, CommonArgs};
 
 use crate::table::Table;
 
@@ -20,9 +20,7 @@ pub struct PsArgs {
 /// Runs `auvms ps`.
 pub fn run(a: PsArgs) -> anyhow::Result<()> {
     let keys = a.net.keys()?;
-    let cfg = a.net.zenoh_config()?;
-    block_on(async move {
-        let session = open_session(cfg, a.net.listens()).await?;
+    with_session(&a.net.clone(), |session| async move {
         // Give the session a moment to reach its peers.
         tokio::time::sleep(Duration::from_millis(300)).await;
         let live = crate::launch::ps(&session, &keys, Duration::from_millis(a.wait_ms)).await?;
@@ -38,7 +36,6 @@ pub fn run(a: PsArgs) -> anyhow::Result<()> {
             }
             print!("{t}");
         }
-        let _ = session.close().await;
         Ok(())
     })
 }

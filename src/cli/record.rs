@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 use clap::Args;
-use node_kit::{block_on, open_session, shutdown_signal, CommonArgs};
+use node_kit::{shutdown_signal, with_session, CommonArgs};
 use recorder::node::record::{self, RecordOptions};
 
 use super::{ChildArgs, ScenarioArgs};
@@ -56,11 +56,8 @@ pub fn run(a: RecordArgs) -> anyhow::Result<()> {
         id: a.id.clone(),
         frames: Some(scn.system()?),
     };
-    let cfg = a.net.zenoh_config()?;
-    block_on(async move {
-        let session = open_session(cfg, a.net.listens()).await?;
+    with_session(&a.net.clone(), |session| async move {
         let r = record::run(opts, &session, &keys, shutdown_signal()).await?;
-        let _ = session.close().await;
         let s = r.stats;
         eprintln!(
             "recorded {} messages ({} raw, {} derived frames, {} bytes, {} channels) into {}; {} dropped",

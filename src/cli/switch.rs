@@ -4,7 +4,7 @@ use std::time::Duration;
 
 use anyhow::bail;
 use clap::Args;
-use node_kit::{block_on, open_session, CommonArgs};
+use node_kit::{with_session, CommonArgs};
 
 /// Make the planner use another predictor's forecasts from the next tick on.
 #[derive(Args, Debug)]
@@ -22,13 +22,10 @@ pub struct SwitchArgs {
 /// Runs `auvms switch`.
 pub fn run(a: SwitchArgs) -> anyhow::Result<()> {
     let keys = a.net.keys()?;
-    let cfg = a.net.zenoh_config()?;
-    block_on(async move {
-        let session = open_session(cfg, a.net.listens()).await?;
+    with_session(&a.net.clone(), |session| async move {
         tokio::time::sleep(Duration::from_millis(300)).await;
         let wait = Duration::from_millis(a.wait_ms);
         let reply = crate::launch::switch(&session, &keys, &a.predictor, wait).await;
-        let _ = session.close().await;
         let reply = reply?;
         if !reply.ok {
             bail!("{}", reply.message);

@@ -5,7 +5,7 @@ use std::time::Instant;
 
 use anyhow::Context;
 use clap::Args;
-use node_kit::{block_on, open_session, shutdown_signal, ClockKind, CommonArgs, DEFAULT_ENDPOINT};
+use node_kit::{shutdown_signal, with_session, ClockKind, CommonArgs, DEFAULT_ENDPOINT};
 
 use super::{write_json, ScenarioArgs};
 use crate::launch::up::{self, PredictorLaunch, UpMetrics, UpOptions};
@@ -72,7 +72,6 @@ pub fn run(a: UpArgs) -> anyhow::Result<()> {
         net.listen.push(DEFAULT_ENDPOINT.to_string());
     }
     let keys = net.keys()?;
-    let cfg = net.zenoh_config()?;
     let child_connect = if net.connect.is_empty() {
         net.listen.clone()
     } else {
@@ -102,12 +101,9 @@ pub fn run(a: UpArgs) -> anyhow::Result<()> {
         live: !a.quiet,
         record,
     };
-    let listens = net.listens();
-    block_on(async move {
-        let session = open_session(cfg, listens).await?;
+    with_session(&net, |session| async move {
         let started = Instant::now();
         let result = up::run(opts, &session, &keys, shutdown_signal()).await;
-        let _ = session.close().await;
         let Some(m) = result? else {
             println!("auvms up: stopped before the end of the run");
             return Ok(());

@@ -5,7 +5,7 @@ use std::time::Duration;
 
 use anyhow::Context;
 use clap::Args;
-use node_kit::{block_on, open_session, shutdown_signal, ClockKind, CommonArgs};
+use node_kit::{shutdown_signal, with_session, ClockKind, CommonArgs};
 use vehicle_sim::node::{self, SimNodeOptions};
 
 use super::{ChildArgs, ScenarioArgs};
@@ -63,9 +63,7 @@ pub fn run(a: SimArgs) -> anyhow::Result<()> {
         startup_timeout: Duration::from_secs_f64(a.startup_timeout.max(0.0)),
         spin: Duration::from_micros(a.spin_us),
     };
-    let cfg = a.net.zenoh_config()?;
-    block_on(async move {
-        let session = open_session(cfg, a.net.listens()).await?;
+    with_session(&a.net.clone(), |session| async move {
         let summary = node::run(opts, &session, &keys, shutdown_signal()).await?;
         tracing::info!(
             ticks = summary.ticks,
@@ -76,7 +74,6 @@ pub fn run(a: SimArgs) -> anyhow::Result<()> {
             std::fs::write(path, protocol::encode(&summary))
                 .with_context(|| format!("cannot write {}", path.display()))?;
         }
-        let _ = session.close().await;
         Ok(())
     })
 }

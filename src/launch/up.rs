@@ -151,34 +151,13 @@ async fn stop_all(procs: &mut [Proc], grace: Duration) {
     }
 }
 
-/// Runs the whole system until the simulator's summary, Ctrl-C or a child's failure.
-pub async fn run(
-    opts: UpOptions,
+/// Starts every child: the recorder first (and waits for its token, so that nothing of the
+/// run is missed), the predictors, the planner, the simulator.
+async fn start_children(
+    opts: &UpOptions,
     session: &zenoh::Session,
     keys: &Keys,
-    shutdown: impl std::future::Future<Output = ()>,
-) -> anyhow::Result<Option<UpMetrics>> {
-    tokio::pin!(shutdown);
-    if opts.predictors.is_empty() {
-        bail!("--predictor needs at least one predictor");
-    }
-    let statuses = session
-        .declare_subscriber(keys.planner_status())
-        .await
-        .map_err(anyhow::Error::msg)?;
-    let truths = session
-        .declare_subscriber(keys.sim_truth())
-        .await
-        .map_err(anyhow::Error::msg)?;
-    let summaries = session
-        .declare_subscriber(keys.sim_summary())
-        .await
-        .map_err(anyhow::Error::msg)?;
-    let scores = session
-        .declare_subscriber(keys.forecast_score_all())
-        .await
-        .map_err(anyhow::Error::msg)?;
-
+) -> anyhow::Result<Vec<Proc>> {
     let clock = opts.clock.as_str().to_string();
     let mut procs = Vec::new();
     if let Some(out) = &opts.record {
@@ -187,8 +166,7 @@ pub async fn run(
             "--out".into(),
             out.display().to_string(),
         ];
-        procs.push(spawn(&opts, "recorder", args).await?);
-        // Everything the run publishes must be recorded: wait for the recorder's token.
+        procs.push(spawn(opts, "recorder", args).await?);
         let deadline = Instant::now() + Duration::from_secs(15);
         loop {
             let live = ps(session, keys, Duration::from_millis(200)).await?;
@@ -204,32 +182,172 @@ pub async fn run(
     }
     let predictor_steps = (opts.horizon + 2).to_string();
     for p in &opts.predictors {
-        let args = vec![
-            "predictor".to_string(),
-            "--model".into(),
-            p.spec.to_string(),
-            "--id".into(),
-            p.id.clone(),
-            "--steps".into(),
-            predictor_steps.clone(),
-            "--clock".into(),
-            clock.clone(),
+        let args = [
+            "predictor",
+            "--model",
+            &p.spec.to_string(),
+            "--id",
+            &p.id,
+            "--steps",
+            &predictor_steps,
+            "--clock",
+            &clock,
         ];
-        procs.push(spawn(&opts, &format!("predictor {}", p.id), args).await?);
+        let args = args.iter().map(|a| a.to_string()).collect();
+        procs.push(spawn(opts, &format!("predictor {}", p.id), args).await?);
     }
-    let args = vec![
-        "planner".to_string(),
-        "--horizon".into(),
-        opts.horizon.to_string(),
-        "--predictor".into(),
-        opts.predictors[0].id.clone(),
-        "--clock".into(),
-        clock.clone(),
+    let horizon = opts.horizon.to_string();
+    let args = [
+        "planner",
+        "--horizon",
+        &horizon,
+        "--predictor",
+        &opts.predictors[0].id,
+        "--clock",
+        &clock,
     ];
-    procs.push(spawn(&opts, "planner", args).await?);
-    let args = vec!["vehicle-sim".to_string(), "--clock".into(), clock.clone()];
-    procs.push(spawn(&opts, "vehicle-sim", args).await?);
+    procs.push(
+        spawn(
+            opts,
+            "planner",
+            args.iter().map(|a| a.to_string()).collect(),
+        )
+        .await?,
+    );
+    let args = ["vehicle-sim", "--clock", &clock];
+    procs.push(
+        spawn(
+            opts,
+            "vehicle-sim",
+            args.iter().map(|a| a.to_string()).collect(),
+        )
+        .await?,
+    );
+    Ok(procs)
+}
 
+/// What `up` sees of the run.
+#[derive(Default)]
+struct Monitor {
+    solve_us: Vec<f64>,
+    step_us: Vec<f64>,
+    last_status: Option<PlannerStatus>,
+    last_truth: Option<SimTruth>,
+    missed: u64,
+    score_line: BTreeMap<String, f64>,
+}
+
+impl Monitor {
+    fn status(&mut self, bytes: &[u8]) -> bool {
+        let Ok(st) = decode::<PlannerStatus>(bytes) else {
+            return false;
+        };
+        self.solve_us.push(st.solve_time_us);
+        self.step_us.push(st.step_time_us);
+        self.last_status = Some(st);
+        true
+    }
+
+    fn truth(&mut self, bytes: &[u8], bar: &ProgressBar) {
+        if let Ok(t) = decode::<SimTruth>(bytes) {
+            bar.set_position(t.header.k + 1);
+            self.missed += u64::from(t.missed_tick);
+            self.last_truth = Some(t);
+        }
+    }
+
+    fn score(&mut self, bytes: &[u8]) {
+        if let Ok(sc) = decode::<ForecastScore>(bytes) {
+            if let Some(first) = sc.rmse.first() {
+                self.score_line
+                    .insert(sc.predictor_id.clone(), first.iter().sum::<f64>() / 6.0);
+            }
+        }
+    }
+
+    /// The live summary line.
+    fn line(&self) -> String {
+        let p99 = percentile(&mut self.solve_us.clone(), 99.0);
+        let (pos, ang) = self
+            .last_truth
+            .as_ref()
+            .map_or((f64::NAN, f64::NAN), |t| (t.pos_error_mm, t.ang_error_deg));
+        let (src, fb) = self.last_status.as_ref().map_or(("-".to_string(), 0), |s| {
+            (s.used_source.clone(), s.fallback_ticks)
+        });
+        let scores: Vec<String> = self
+            .score_line
+            .iter()
+            .map(|(id, v)| format!("{id} {v:.4}"))
+            .collect();
+        let scores = if scores.is_empty() {
+            "-".into()
+        } else {
+            scores.join(", ")
+        };
+        format!(
+            "err {pos:.3} mm {ang:.4} deg | solve p99 {p99:.1} us | source {src} | missed {} | fallbacks {fb} | 1-step forecast RMSE {scores}",
+            self.missed
+        )
+    }
+
+    /// The metrics of the run that ended with `sm`.
+    fn metrics(mut self, opts: &UpOptions, sm: SimSummary) -> UpMetrics {
+        let (fallback_ticks, safe_stops, planner_drops) =
+            self.last_status.as_ref().map_or((0, 0, 0), |s| {
+                (s.fallback_ticks, s.safe_stops, s.dropped.total())
+            });
+        UpMetrics {
+            metrics: RunMetrics {
+                horizon: opts.horizon,
+                predictor: opts.predictors[0].id.clone(),
+                pos_mean_mm: sm.pos_mean_mm,
+                pos_std_mm: sm.pos_std_mm,
+                ang_mean_deg: sm.ang_mean_deg,
+                ang_std_deg: sm.ang_std_deg,
+                steps: sm.steps as usize,
+                solve_p50_us: percentile(&mut self.solve_us, 50.0),
+                solve_p99_us: percentile(&mut self.solve_us, 99.0),
+                step_p50_us: percentile(&mut self.step_us, 50.0),
+                step_p99_us: percentile(&mut self.step_us, 99.0),
+                limit_violations: sm.limit_violations as usize,
+            },
+            missed_ticks: sm.missed_ticks,
+            fallback_ticks,
+            safe_stops,
+            dropped_messages: sm.dropped.total() + planner_drops,
+            latency_p50_us: sm.latency_p50_us,
+            latency_p99_us: sm.latency_p99_us,
+            latency_max_us: sm.latency_max_us,
+            ticks_per_sec: sm.ticks as f64 / sm.wall_secs,
+        }
+    }
+}
+
+type Inbound =
+    zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>;
+
+async fn subscribe(session: &zenoh::Session, key: String) -> anyhow::Result<Inbound> {
+    (session.declare_subscriber(key.clone()).await)
+        .map_err(|e| anyhow::anyhow!("subscribe {key}: {e}"))
+}
+
+/// Runs the whole system until the simulator's summary, Ctrl-C or a child's failure.
+pub async fn run(
+    opts: UpOptions,
+    session: &zenoh::Session,
+    keys: &Keys,
+    shutdown: impl std::future::Future<Output = ()>,
+) -> anyhow::Result<Option<UpMetrics>> {
+    tokio::pin!(shutdown);
+    if opts.predictors.is_empty() {
+        bail!("--predictor needs at least one predictor");
+    }
+    let statuses = subscribe(session, keys.planner_status()).await?;
+    let truths = subscribe(session, keys.sim_truth()).await?;
+    let summaries = subscribe(session, keys.sim_summary()).await?;
+    let scores = subscribe(session, keys.forecast_score_all()).await?;
+    let mut procs = start_children(&opts, session, keys).await?;
     let bar = if opts.live {
         let b = ProgressBar::new(opts.steps);
         if let Ok(style) = ProgressStyle::with_template("{bar:25.cyan/blue} {pos}/{len} {msg}") {
@@ -239,56 +357,27 @@ pub async fn run(
     } else {
         ProgressBar::hidden()
     };
-    let mut solve_us: Vec<f64> = Vec::new();
-    let mut step_us: Vec<f64> = Vec::new();
-    let mut last_status: Option<PlannerStatus> = None;
-    let mut last_truth: Option<SimTruth> = None;
-    let mut missed = 0u64;
-    let mut score_line: BTreeMap<String, f64> = BTreeMap::new();
+    let mut mon = Monitor::default();
     let mut summary: Option<SimSummary> = None;
     let mut redraw = tokio::time::interval(Duration::from_millis(250));
     let mut failure: Option<String> = None;
     loop {
         tokio::select! {
             _ = &mut shutdown => break,
-            s = statuses.recv_async() => if let Ok(s) = s {
-                if let Ok(st) = decode::<PlannerStatus>(&s.payload().to_bytes()) {
-                    solve_us.push(st.solve_time_us);
-                    step_us.push(st.step_time_us);
-                    last_status = Some(st);
-                }
-            },
-            s = truths.recv_async() => if let Ok(s) = s {
-                if let Ok(t) = decode::<SimTruth>(&s.payload().to_bytes()) {
-                    bar.set_position(t.header.k + 1);
-                    if t.missed_tick {
-                        missed += 1;
-                    }
-                    last_truth = Some(t);
-                }
-            },
-            s = scores.recv_async() => if let Ok(s) = s {
-                if let Ok(sc) = decode::<ForecastScore>(&s.payload().to_bytes()) {
-                    if let Some(first) = sc.rmse.first() {
-                        score_line.insert(sc.predictor_id.clone(), first.iter().sum::<f64>() / 6.0);
-                    }
-                }
-            },
+            s = statuses.recv_async() => if let Ok(s) = s { mon.status(&s.payload().to_bytes()); },
+            s = truths.recv_async() => if let Ok(s) = s { mon.truth(&s.payload().to_bytes(), &bar) },
+            s = scores.recv_async() => if let Ok(s) = s { mon.score(&s.payload().to_bytes()) },
             s = summaries.recv_async() => if let Ok(s) = s {
                 if let Ok(sm) = decode::<SimSummary>(&s.payload().to_bytes()) {
                     // The planner's last statuses may still be on their way.
                     let last = sm.ticks.saturating_sub(1);
                     let grace = tokio::time::Instant::now() + Duration::from_secs(1);
-                    while last_status.as_ref().is_none_or(|x| x.header.k < last) {
+                    while mon.last_status.as_ref().is_none_or(|x| x.header.k < last) {
                         tokio::select! {
-                            s = statuses.recv_async() => match s.ok().and_then(|s| decode::<PlannerStatus>(&s.payload().to_bytes()).ok()) {
-                                Some(st) => {
-                                    solve_us.push(st.solve_time_us);
-                                    step_us.push(st.step_time_us);
-                                    last_status = Some(st);
-                                }
-                                None => break,
-                            },
+                            s = statuses.recv_async() => {
+                                let Ok(s) = s else { break };
+                                if !mon.status(&s.payload().to_bytes()) { break }
+                            }
                             _ = tokio::time::sleep_until(grace) => break,
                         }
                     }
@@ -305,15 +394,7 @@ pub async fn run(
                 if failure.is_some() {
                     break;
                 }
-                let mut s = solve_us.clone();
-                let p99 = percentile(&mut s, 99.0);
-                let (pos, ang) = last_truth.as_ref().map_or((f64::NAN, f64::NAN), |t| (t.pos_error_mm, t.ang_error_deg));
-                let (src, fb) = last_status.as_ref().map_or(("-".to_string(), 0), |s| (s.used_source.clone(), s.fallback_ticks));
-                let scores: Vec<String> = score_line.iter().map(|(id, v)| format!("{id} {v:.4}")).collect();
-                bar.set_message(format!(
-                    "err {pos:.3} mm {ang:.4} deg | solve p99 {p99:.1} us | source {src} | missed {missed} | fallbacks {fb} | 1-step forecast RMSE {}",
-                    if scores.is_empty() { "-".into() } else { scores.join(", ") }
-                ));
+                bar.set_message(mon.line());
             }
         }
     }
@@ -329,34 +410,5 @@ pub async fn run(
     if let Some(f) = failure {
         bail!("{f}");
     }
-    let Some(sm) = summary else {
-        return Ok(None);
-    };
-    let (fallback_ticks, safe_stops, planner_drops) = last_status.as_ref().map_or((0, 0, 0), |s| {
-        (s.fallback_ticks, s.safe_stops, s.dropped.total())
-    });
-    Ok(Some(UpMetrics {
-        metrics: RunMetrics {
-            horizon: opts.horizon,
-            predictor: opts.predictors[0].id.clone(),
-            pos_mean_mm: sm.pos_mean_mm,
-            pos_std_mm: sm.pos_std_mm,
-            ang_mean_deg: sm.ang_mean_deg,
-            ang_std_deg: sm.ang_std_deg,
-            steps: sm.steps as usize,
-            solve_p50_us: percentile(&mut solve_us, 50.0),
-            solve_p99_us: percentile(&mut solve_us, 99.0),
-            step_p50_us: percentile(&mut step_us, 50.0),
-            step_p99_us: percentile(&mut step_us, 99.0),
-            limit_violations: sm.limit_violations as usize,
-        },
-        missed_ticks: sm.missed_ticks,
-        fallback_ticks,
-        safe_stops,
-        dropped_messages: sm.dropped.total() + planner_drops,
-        latency_p50_us: sm.latency_p50_us,
-        latency_p99_us: sm.latency_p99_us,
-        latency_max_us: sm.latency_max_us,
-        ticks_per_sec: sm.ticks as f64 / sm.wall_secs,
-    }))
+    Ok(summary.map(|sm| mon.metrics(&opts, sm)))
 }

@@ -7,20 +7,17 @@
 //! alive the arm is stopped at once); in realtime until the next tick of wall time (a command
 //! that has not arrived is a missed tick and the last command is held).
 
-use std::collections::HashSet;
+mod io;
+
 use std::time::{Duration, Instant};
 
-use kinematics::{eta_from_transform, Transform};
 use nalgebra::Vector6;
-use node_kit::{control_publisher, data_publisher, put, Clock, ClockKind, Inbox, Pacing, Source};
-use protocol::{ArmCommand, DropKind, Keys, SimSummary, SimTruth, Target, VehicleState};
-use zenoh::pubsub::{Publisher, Subscriber};
-use zenoh::sample::{Sample, SampleKind};
+use node_kit::{put, Clock, ClockKind, Inbox, Pacing, Source};
+use protocol::{Keys, SimSummary, SimTruth};
 
 use crate::metrics::{percentile, sample_known_at, ErrorMetrics};
-use crate::{ArmWatchdog, SimConfig, VehicleSim};
-
-type Inbound = Subscriber<zenoh::handlers::FifoChannelHandler<Sample>>;
+use crate::{ArmWatchdog, JointLimits, SimConfig, VehicleSim};
+use io::{await_command, disturbance, Arrived, Io, Outgoing};
 
 /// Options of the simulator process: the simulator's own configuration, not the scenario.
 #[derive(Debug, Clone)]
@@ -47,155 +44,88 @@ pub struct SimNodeOptions {
     pub spin: Duration,
 }
 
-struct Io {
-    commands: Inbound,
-    alive: Subscriber<zenoh::handlers::FifoChannelHandler<Sample>>,
-    state: Publisher<'static>,
-    dist: Publisher<'static>,
-    target: Publisher<'static>,
-    truth: Publisher<'static>,
-    summary: Publisher<'static>,
-    planners: HashSet<String>,
-    keys: Keys,
+/// What a run keeps from step to step.
+struct Run {
+    sim: VehicleSim,
+    target: kinematics::Transform,
+    limits: JointLimits,
+    metrics: ErrorMetrics,
+    watchdog: ArmWatchdog,
+    inbox: Inbox<1>,
+    latencies_us: Vec<f64>,
+    violations: u64,
+    prev_nu: Option<[f64; 6]>,
 }
 
-impl Io {
-    async fn declare(session: &zenoh::Session, keys: &Keys) -> anyhow::Result<Self> {
-        let sub = |e: zenoh::Error, k: &str| anyhow::anyhow!("subscribe {k}: {e}");
-        Ok(Self {
-            commands: (session.declare_subscriber(keys.arm_command()).await)
-                .map_err(|e| sub(e, &keys.arm_command()))?,
-            alive: (session.liveliness())
-                .declare_subscriber(keys.alive("planner", "*"))
-                .history(true)
-                .await
-                .map_err(|e| sub(e, &keys.alive("planner", "*")))?,
-            state: control_publisher(session, keys.vehicle_state()).await?,
-            dist: control_publisher(session, keys.disturbance()).await?,
-            target: data_publisher(session, keys.target()).await?,
-            truth: data_publisher(session, keys.sim_truth()).await?,
-            summary: data_publisher(session, keys.sim_summary()).await?,
-            planners: HashSet::new(),
-            keys: keys.clone(),
-        })
-    }
-
-    fn track(&mut self, sample: &Sample) {
-        if let Some((_, id)) = self.keys.parse_alive(sample.key_expr().as_str()) {
-            match sample.kind() {
-                SampleKind::Put => self.planners.insert(id.to_string()),
-                SampleKind::Delete => self.planners.remove(id),
-            };
-        }
-    }
-}
-
-/// The messages of one step: sent once, and again on a lockstep resend.
-struct Outgoing<'a> {
-    src: &'a Source,
-    k: u64,
-    stamp: u64,
-    state: &'a crate::SimState,
-    sample: Option<(u64, f64, [f64; 6])>,
-}
-
-impl Outgoing<'_> {
-    async fn send(&self, io: &Io, target: Option<&Transform>, arm_stopped: bool) {
-        let (src, k, stamp) = (self.src, self.k, self.stamp);
-        if let Some(t) = target {
-            let (position_m, rotation) = t.to_arrays();
-            let msg = Target {
-                header: src.header(k, stamp),
-                position_m,
-                rotation,
-            };
-            put(&io.target, &msg).await;
-        }
-        put(&io.dist, &disturbance(src, k, stamp, self.sample)).await;
-        let (vehicle_position_m, vehicle_rotation) = self.state.vehicle.to_arrays();
-        let msg = VehicleState {
-            header: src.header(k, stamp),
-            t_secs: self.state.t_secs,
-            q_rad: self.state.q_rad,
-            vehicle_position_m,
-            vehicle_rotation,
-            vehicle_eta: eta_from_transform(&self.state.vehicle).into(),
-            arm_stopped,
-        };
-        put(&io.state, &msg).await;
-    }
-}
-
-fn disturbance(
-    src: &Source,
-    k: u64,
-    stamp: u64,
-    s: Option<(u64, f64, [f64; 6])>,
-) -> protocol::Disturbance {
-    protocol::Disturbance {
-        header: src.header(k, stamp),
-        sample_step: s.map(|x| x.0),
-        sample_t_secs: s.map(|x| x.1),
-        nu: s.map(|x| x.2),
-    }
-}
-
-/// A command and its latency from the state's publication.
-type Arrived = Option<([f64; 6], Duration)>;
-
-/// Waits for the command of step `out.k` as the pacing says; `None`: stopped by a signal.
-async fn await_command(
-    io: &mut Io,
-    inbox: &mut Inbox<1>,
-    out: &Outgoing<'_>,
-    (pacing, tick_end, published): (&Pacing, Instant, Instant),
-    target: &Transform,
-    arm_stopped: bool,
-    shutdown: &mut (impl std::future::Future<Output = ()> + Unpin),
-) -> Option<Arrived> {
-    let deadline = pacing.command_timeout.map_or(tick_end, |t| published + t);
-    let mut next_resend = pacing.resend.map(|r| published + r);
-    // The command usually comes back within a few hundred microseconds: poll briefly before
-    // parking the task, which costs a thread wake-up on this path.
-    let mut early = None;
-    let spin_until = published + pacing.spin;
-    while early.is_none() && Instant::now() < spin_until {
-        early = io.commands.try_recv().ok().flatten();
-        std::hint::spin_loop();
-    }
-    let mut command = None;
-    loop {
-        if pacing.stops_without_planner && io.planners.is_empty() {
-            return Some(command);
-        }
-        let wake = next_resend.map_or(deadline, |r| r.min(deadline));
-        tokio::select! {
-            biased;
-            _ = &mut *shutdown => return None,
-            sample = async { match early.take() { Some(s) => Ok(s), None => io.commands.recv_async().await } } => {
-                let Ok(sample) = sample else { return Some(command) };
-                let key = sample.key_expr().as_str();
-                let Some(cmd) = inbox.take::<ArmCommand>(0, key, &sample.payload().to_bytes()) else { continue };
-                if cmd.header.k > out.k {
-                    inbox.drop(DropKind::Invalid, key, &format!("command for future step {} at step {}", cmd.header.k, out.k));
-                } else if cmd.header.k == out.k && command.is_none() {
-                    command = Some((cmd.qdot_rad_s, published.elapsed()));
-                    if pacing.ends_on_command {
-                        return Some(command);
-                    }
-                } // An older step's command (a resend answered late) is ignored.
+impl Run {
+    /// Applies the command of step `k` (or its absence) and steps the world under `nu_k`.
+    fn apply(
+        &mut self,
+        k: usize,
+        q_rad: &[f64; 6],
+        arrived: Arrived,
+        planner_gone: bool,
+        nu_k: &[f64; 6],
+    ) {
+        let qdot = match arrived {
+            Some((c, latency)) => {
+                self.latencies_us.push(latency.as_secs_f64() * 1e6);
+                self.violations += u64::from(self.limits.violated_by(q_rad, &c));
+                self.watchdog.command(c)
             }
-            s = io.alive.recv_async() => if let Ok(s) = s { io.track(&s) },
-            _ = tokio::time::sleep_until(wake.into()) => {
-                if Instant::now() >= deadline {
-                    return Some(command);
+            None => {
+                let m = self.watchdog.missed(planner_gone);
+                if m.just_stopped {
+                    tracing::warn!(step = k, "no command: stopping the arm");
                 }
-                // Lockstep resend: the same state and sample again, with new sequence numbers.
-                out.send(io, Some(target), arm_stopped).await;
-                next_resend = pacing.resend.map(|r| Instant::now() + r);
+                m.qdot_rad_s
             }
+        };
+        self.prev_nu = Some(self.sim.step(&qdot, &Vector6::from(*nu_k)).nu_total.into());
+    }
+
+    /// The run's summary after `ticks` steps of `wall_secs`.
+    fn summary(&mut self, src: &Source, stamp: u64, ticks: u64, wall_secs: f64) -> SimSummary {
+        let m = self.metrics.finish();
+        let lat = &mut self.latencies_us;
+        SimSummary {
+            header: src.header(ticks, stamp),
+            pos_mean_mm: m.pos_mean_mm,
+            pos_std_mm: m.pos_std_mm,
+            ang_mean_deg: m.ang_mean_deg,
+            ang_std_deg: m.ang_std_deg,
+            steps: m.steps as u64,
+            ticks,
+            missed_ticks: self.watchdog.missed_ticks(),
+            stopped_ticks: self.watchdog.stopped_ticks(),
+            limit_violations: self.violations,
+            dropped: self.inbox.counts(),
+            latency_p50_us: percentile(lat, 50.0),
+            latency_p99_us: percentile(lat, 99.0),
+            latency_max_us: lat.last().copied().unwrap_or(f64::NAN),
+            wall_secs,
         }
     }
+}
+
+/// Waits up to `timeout` for a planner's token; `false`: stopped by a signal.
+async fn wait_for_planner(
+    io: &mut Io,
+    timeout: Duration,
+    shutdown: &mut (impl std::future::Future<Output = ()> + Unpin),
+) -> bool {
+    let wait_until = Instant::now() + timeout;
+    while io.planners.is_empty() && Instant::now() < wait_until {
+        tokio::select! {
+            s = io.alive.recv_async() => if let Ok(s) = s { io.track(&s) },
+            _ = tokio::time::sleep(Duration::from_millis(50)) => {}
+            _ = &mut *shutdown => return false,
+        }
+    }
+    if io.planners.is_empty() {
+        tracing::warn!("no planner alive after {timeout:?}: starting with the arm stopped");
+    }
+    true
 }
 
 /// Runs the simulator until the end of its disturbance or `shutdown`; returns the summary it
@@ -208,11 +138,9 @@ pub async fn run(
 ) -> anyhow::Result<SimSummary> {
     tokio::pin!(shutdown);
     let dt = opts.sim.dt_secs;
-    let limits = opts.sim.limits();
     let steps = opts.disturbance.len();
     let src = Source::new(&opts.id)?;
-    let mut sim = VehicleSim::new(opts.sim.clone())?;
-    let target = sim.ee();
+    let sim = VehicleSim::new(opts.sim.clone())?;
     let clock = Clock::start(opts.clock, dt);
     let pacing = Pacing::of(opts.clock, opts.resend, opts.lockstep_timeout, opts.spin);
     let mut io = Io::declare(session, keys).await?;
@@ -220,29 +148,22 @@ pub async fn run(
         .declare_token(keys.alive("vehicle-sim", &opts.id))
         .await
         .map_err(|e| anyhow::anyhow!("liveliness token: {e}"))?;
-    // Wait for a planner before the first step.
-    let wait_until = Instant::now() + opts.startup_timeout;
-    while io.planners.is_empty() && Instant::now() < wait_until {
-        tokio::select! {
-            s = io.alive.recv_async() => if let Ok(s) = s { io.track(&s) },
-            _ = tokio::time::sleep(Duration::from_millis(50)) => {}
-            _ = &mut shutdown => anyhow::bail!("stopped before the run started"),
-        }
-    }
-    if io.planners.is_empty() {
-        tracing::warn!(
-            "no planner alive after {:?}: starting with the arm stopped",
-            opts.startup_timeout
-        );
+    if !wait_for_planner(&mut io, opts.startup_timeout, &mut shutdown).await {
+        anyhow::bail!("stopped before the run started");
     }
     // Let the planner's subscriptions settle before the first state.
     tokio::time::sleep(Duration::from_millis(100)).await;
-    let mut metrics = ErrorMetrics::new(opts.metrics_from_secs, dt, steps);
-    let mut inbox = Inbox::<1>::default();
-    let mut latencies_us: Vec<f64> = Vec::with_capacity(steps);
-    let mut watchdog = ArmWatchdog::new(opts.command_timeout_periods, io.planners.is_empty());
-    let mut violations = 0u64;
-    let mut prev_nu: Option<[f64; 6]> = None;
+    let mut run = Run {
+        target: sim.ee(),
+        sim,
+        limits: opts.sim.limits(),
+        metrics: ErrorMetrics::new(opts.metrics_from_secs, dt, steps),
+        watchdog: ArmWatchdog::new(opts.command_timeout_periods, io.planners.is_empty()),
+        inbox: Inbox::default(),
+        latencies_us: Vec::with_capacity(steps),
+        violations: 0,
+        prev_nu: None,
+    };
     let (started, mut interrupted) = (Instant::now(), false);
     for (k, nu_k) in opts.disturbance.iter().enumerate() {
         let ku = k as u64;
@@ -253,11 +174,11 @@ pub async fn run(
                 _ = &mut shutdown => { interrupted = true; break; }
             }
         }
-        let state = sim.measure();
-        let ee = sim.ee();
-        let (pos_error_mm, ang_error_deg) = metrics.record(k, &ee, &target);
+        let state = run.sim.measure();
+        let ee = run.sim.ee();
+        let (pos_error_mm, ang_error_deg) = run.metrics.record(k, &ee, &run.target);
         let sample = sample_known_at(ku, dt)
-            .zip(prev_nu)
+            .zip(run.prev_nu)
             .map(|((s, t), nu)| (s, t, nu));
         let out = Outgoing {
             src: &src,
@@ -266,7 +187,8 @@ pub async fn run(
             state: &state,
             sample,
         };
-        out.send(&io, (k % 20 == 0).then_some(&target), watchdog.stopped())
+        let arm_stopped = run.watchdog.stopped();
+        out.send(&io, (k % 20 == 0).then_some(&run.target), arm_stopped)
             .await;
         let published = Instant::now();
         let (ee_position_m, ee_rotation) = ee.to_arrays();
@@ -276,71 +198,38 @@ pub async fn run(
             ang_error_deg,
             ee_position_m,
             ee_rotation,
-            missed_tick: watchdog.missing(),
-            arm_stopped: watchdog.stopped(),
+            missed_tick: run.watchdog.missing(),
+            arm_stopped,
         };
         put(&io.truth, &truth).await;
         let timing = (&pacing, tick_start + Duration::from_secs_f64(dt), published);
-        let arm_stopped = watchdog.stopped();
-        let Some(arrived) = await_command(
+        let waited = await_command(
             &mut io,
-            &mut inbox,
+            &mut run.inbox,
             &out,
             timing,
-            &target,
+            &run.target,
             arm_stopped,
             &mut shutdown,
-        )
-        .await
-        else {
+        );
+        let Some(arrived) = waited.await else {
             interrupted = true;
             break;
         };
-        let qdot = match arrived {
-            Some((c, latency)) => {
-                latencies_us.push(latency.as_secs_f64() * 1e6);
-                violations += u64::from(limits.violated_by(&state.q_rad, &c));
-                watchdog.command(c)
-            }
-            None => {
-                let m = watchdog.missed(pacing.stops_without_planner && io.planners.is_empty());
-                if m.just_stopped {
-                    tracing::warn!(step = k, "no command: stopping the arm");
-                }
-                m.qdot_rad_s
-            }
-        };
-        prev_nu = Some(sim.step(&qdot, &Vector6::from(*nu_k)).nu_total.into());
+        let planner_gone = pacing.stops_without_planner && io.planners.is_empty();
+        run.apply(k, &state.q_rad, arrived, planner_gone, nu_k);
     }
     // The sample of the last step too, so that a recording holds the whole disturbance of the
     // run (`--motion FILE.mcap` replays it); predictors may forecast from it, nobody plans on it.
     let end = steps as u64;
-    if let (Some(nu), Some((s, t)), false) = (prev_nu, sample_known_at(end, dt), interrupted) {
+    if let (Some(nu), Some((s, t)), false) = (run.prev_nu, sample_known_at(end, dt), interrupted) {
         put(
             &io.dist,
             &disturbance(&src, end, clock.stamp(end), Some((s, t, nu))),
         )
         .await;
     }
-    let m = metrics.finish();
-    let mut lat = latencies_us;
-    let summary = SimSummary {
-        header: src.header(end, clock.stamp(end)),
-        pos_mean_mm: m.pos_mean_mm,
-        pos_std_mm: m.pos_std_mm,
-        ang_mean_deg: m.ang_mean_deg,
-        ang_std_deg: m.ang_std_deg,
-        steps: m.steps as u64,
-        ticks: end,
-        missed_ticks: watchdog.missed_ticks(),
-        stopped_ticks: watchdog.stopped_ticks(),
-        limit_violations: violations,
-        dropped: inbox.counts(),
-        latency_p50_us: percentile(&mut lat, 50.0),
-        latency_p99_us: percentile(&mut lat, 99.0),
-        latency_max_us: lat.last().copied().unwrap_or(f64::NAN),
-        wall_secs: started.elapsed().as_secs_f64(),
-    };
+    let summary = run.summary(&src, clock.stamp(end), end, started.elapsed().as_secs_f64());
     put(&io.summary, &summary).await;
     if interrupted {
         tracing::info!("vehicle-sim stopped by signal");

@@ -4,12 +4,14 @@
 //! writes the summary and index when the process is told to stop (SIGINT, SIGTERM).
 
 use std::collections::BTreeMap;
+use std::collections::HashMap;
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::mpsc::{sync_channel, RecvTimeoutError};
+use std::sync::mpsc::{sync_channel, Receiver, RecvTimeoutError, SyncSender};
 use std::sync::Arc;
+use std::thread::JoinHandle;
 use std::time::Duration;
 
 use crate::{RecordStats, Recorder, RecorderOptions};
@@ -60,6 +62,103 @@ fn frames_key(robot: &str) -> String {
     format!("auvms/{robot}/{}", Topic::Frames.path())
 }
 
+type Item = (Arc<str>, zenoh::bytes::ZBytes, u64);
+type FileRecorder = Recorder<BufWriter<File>>;
+
+/// The writer thread's side: the recorder, and the frames derived from each state.
+struct Writer {
+    rec: FileRecorder,
+    system: Option<kinematics::Auvms>,
+    /// The frames topic of each state key, made once (for a bounded number of keys).
+    frames_topics: HashMap<Arc<str>, String>,
+}
+
+impl Writer {
+    fn write(&mut self, key: &Arc<str>, payload: &[u8], log_ns: u64) -> anyhow::Result<()> {
+        let (Some(system), Some((robot, Topic::VehicleState))) = (&self.system, Topic::parse(key))
+        else {
+            self.rec.record(key, payload, log_ns)?;
+            return Ok(());
+        };
+        // A state: decoded once, for its channel and for its frames.
+        let Ok(state) = protocol::decode::<VehicleState>(payload) else {
+            self.rec.record(key, payload, log_ns)?; // its raw channel
+            return Ok(());
+        };
+        let stamp = state.header.stamp_ns;
+        self.rec
+            .record_valid(key, VehicleState::NAME, stamp, payload, log_ns)?;
+        let frames = frames_of(system, &state);
+        if self.frames_topics.len() < 64 && !self.frames_topics.contains_key(key) {
+            self.frames_topics.insert(key.clone(), frames_key(robot));
+        }
+        match self.frames_topics.get(key) {
+            Some(t) => self.rec.record_frames(t, &frames, stamp, log_ns)?,
+            None => self
+                .rec
+                .record_frames(&frames_key(robot), &frames, stamp, log_ns)?,
+        }
+        Ok(())
+    }
+
+    /// Writes what arrives on `rx` until `stop` (and what was queued before it), closing a
+    /// chunk when one has been open long enough; then the summary and index.
+    fn spawn(
+        mut self,
+        rx: Receiver<Item>,
+        stop: Arc<AtomicBool>,
+    ) -> anyhow::Result<JoinHandle<anyhow::Result<RecordStats>>> {
+        let body = move || -> anyhow::Result<RecordStats> {
+            loop {
+                match rx.recv_timeout(Duration::from_millis(100)) {
+                    Ok((key, payload, log_ns)) => self.write(&key, &payload.to_bytes(), log_ns)?,
+                    Err(RecvTimeoutError::Timeout) if stop.load(Ordering::Acquire) => break,
+                    Err(RecvTimeoutError::Timeout) => self.rec.tick(epoch_ns())?,
+                    Err(RecvTimeoutError::Disconnected) => break,
+                }
+            }
+            while let Ok((key, payload, log_ns)) = rx.try_recv() {
+                self.write(&key, &payload.to_bytes(), log_ns)?;
+            }
+            let (stats, mut w) = self.rec.finish()?;
+            std::io::Write::flush(&mut w)?;
+            Ok(stats)
+        };
+        let thread = std::thread::Builder::new().name("mcap-writer".into());
+        thread.spawn(body).context("cannot start the writer thread")
+    }
+}
+
+/// The subscriber's callback: hands over the key (shared through a bounded cache) and the
+/// payload as received (reference-counted, not copied); a full queue is a counted drop.
+fn hand_over(
+    tx: SyncSender<Item>,
+    dropped: Arc<AtomicU64>,
+) -> impl FnMut(zenoh::sample::Sample) + Send + Sync + 'static {
+    // Keys seen so far, shared: a key is allocated once, not once per message.
+    let mut known: HashMap<String, Arc<str>> = HashMap::new();
+    move |sample| {
+        let key = sample.key_expr().as_str();
+        let shared = match known.get(key) {
+            Some(k) => k.clone(),
+            None => {
+                let k: Arc<str> = Arc::from(key);
+                // Bounded: a flood of distinct keys is recorded, not cached.
+                if known.len() < 4096 {
+                    known.insert(key.to_string(), k.clone());
+                }
+                k
+            }
+        };
+        if tx
+            .try_send((shared, sample.payload().clone(), epoch_ns()))
+            .is_err()
+        {
+            dropped.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+}
+
 /// Records until `shutdown`.
 pub async fn run(
     opts: RecordOptions,
@@ -72,106 +171,23 @@ pub async fn run(
     }
     let file =
         File::create(&opts.out).with_context(|| format!("cannot create {}", opts.out.display()))?;
-    let mut rec = Recorder::new(
-        BufWriter::new(file),
-        RecorderOptions {
-            metadata: opts.metadata.clone(),
-            ..RecorderOptions::default()
-        },
-    )?;
-    // The callback hands over the key (shared through a bounded cache) and the payload as
-    // received (reference-counted, not copied); the writer thread does the rest.
-    let (tx, rx) = sync_channel::<(Arc<str>, zenoh::bytes::ZBytes, u64)>(opts.queue.max(1));
+    let options = RecorderOptions {
+        metadata: opts.metadata.clone(),
+        ..RecorderOptions::default()
+    };
+    let rec = Recorder::new(BufWriter::new(file), options)?;
+    let (tx, rx) = sync_channel::<Item>(opts.queue.max(1));
     let dropped = Arc::new(AtomicU64::new(0));
     let stop = Arc::new(AtomicBool::new(false));
-    let stop_writer = stop.clone();
-    let system = opts.frames.clone();
-    // The frames topic of each state key, made once (for a bounded number of keys).
-    let mut frames_topics: std::collections::HashMap<Arc<str>, String> =
-        std::collections::HashMap::new();
-    let mut write = move |rec: &mut Recorder<_>, key: &Arc<str>, payload: &[u8], log_ns: u64| {
-        let (Some(system), Some((robot, Topic::VehicleState))) = (&system, Topic::parse(key))
-        else {
-            rec.record(key, payload, log_ns)?;
-            return anyhow::Ok(());
-        };
-        // A state: decoded once, for its channel and for its frames.
-        match protocol::decode::<VehicleState>(payload) {
-            Err(_) => rec.record(key, payload, log_ns)?, // its raw channel
-            Ok(state) => {
-                rec.record_valid(
-                    key,
-                    VehicleState::NAME,
-                    state.header.stamp_ns,
-                    payload,
-                    log_ns,
-                )?;
-                let frames = frames_of(system, &state);
-                if frames_topics.len() < 64 && !frames_topics.contains_key(key) {
-                    frames_topics.insert(key.clone(), frames_key(robot));
-                }
-                let uncached;
-                let topic = match frames_topics.get(key) {
-                    Some(t) => t.as_str(),
-                    None => {
-                        uncached = frames_key(robot);
-                        uncached.as_str()
-                    }
-                };
-                rec.record_frames(topic, &frames, state.header.stamp_ns, log_ns)?;
-            }
-        }
-        anyhow::Ok(())
+    let writer = Writer {
+        rec,
+        system: opts.frames.clone(),
+        frames_topics: HashMap::new(),
     };
-    let writer = std::thread::Builder::new()
-        .name("mcap-writer".into())
-        .spawn(move || -> anyhow::Result<RecordStats> {
-            loop {
-                match rx.recv_timeout(Duration::from_millis(100)) {
-                    Ok((key, payload, log_ns)) => {
-                        write(&mut rec, &key, &payload.to_bytes(), log_ns)?
-                    }
-                    Err(RecvTimeoutError::Timeout) => {
-                        if stop_writer.load(Ordering::Acquire) {
-                            break;
-                        }
-                        rec.tick(epoch_ns())?;
-                    }
-                    Err(RecvTimeoutError::Disconnected) => break,
-                }
-            }
-            // Whatever was queued before the stop is written too.
-            while let Ok((key, payload, log_ns)) = rx.try_recv() {
-                write(&mut rec, &key, &payload.to_bytes(), log_ns)?;
-            }
-            let (stats, mut w) = rec.finish()?;
-            std::io::Write::flush(&mut w)?;
-            Ok(stats)
-        })
-        .context("cannot start the writer thread")?;
-    let d = dropped.clone();
-    // Keys seen so far, shared: a key is allocated once, not once per message.
-    let mut known: std::collections::HashMap<String, Arc<str>> = std::collections::HashMap::new();
+    let writer = writer.spawn(rx, stop.clone())?;
     let subscriber = session
         .declare_subscriber(opts.keys.clone())
-        .callback_mut(move |sample| {
-            let key = sample.key_expr().as_str();
-            let shared = match known.get(key) {
-                Some(k) => k.clone(),
-                None => {
-                    let k: Arc<str> = Arc::from(key);
-                    // Bounded: a flood of distinct keys is recorded, not cached.
-                    if known.len() < 4096 {
-                        known.insert(key.to_string(), k.clone());
-                    }
-                    k
-                }
-            };
-            let item = (shared, sample.payload().clone(), epoch_ns());
-            if tx.try_send(item).is_err() {
-                d.fetch_add(1, Ordering::Relaxed);
-            }
-        })
+        .callback_mut(hand_over(tx, dropped.clone()))
         .await
         .map_err(|e| anyhow::anyhow!("cannot subscribe to {}: {e}", opts.keys))?;
     let _token = session
@@ -184,11 +200,11 @@ pub async fn run(
         tracing::warn!("undeclaring the subscriber: {e}");
     }
     stop.store(true, Ordering::Release);
-    let stats = writer
+    let joined = writer
         .join()
-        .map_err(|_| anyhow::anyhow!("the writer thread panicked"))??;
+        .map_err(|_| anyhow::anyhow!("the writer thread panicked"))?;
     let report = RecordReport {
-        stats,
+        stats: joined?,
         dropped: dropped.load(Ordering::Relaxed),
     };
     if report.dropped > 0 {

@@ -1,0 +1,164 @@
+//! The simulator process's side of the bus: its subscriptions and publishers, the messages
+//! of one step, and the wait for a step's command as the clock's pacing says.
+
+use std::collections::HashSet;
+use std::time::{Duration, Instant};
+
+use kinematics::{eta_from_transform, Transform};
+use node_kit::{control_publisher, data_publisher, put, Inbox, Pacing, Source};
+use protocol::{ArmCommand, DropKind, Keys, Target, VehicleState};
+use zenoh::pubsub::{Publisher, Subscriber};
+use zenoh::sample::{Sample, SampleKind};
+
+type Inbound = Subscriber<zenoh::handlers::FifoChannelHandler<Sample>>;
+
+pub(super) struct Io {
+    pub commands: Inbound,
+    pub alive: Subscriber<zenoh::handlers::FifoChannelHandler<Sample>>,
+    pub state: Publisher<'static>,
+    pub dist: Publisher<'static>,
+    pub target: Publisher<'static>,
+    pub truth: Publisher<'static>,
+    pub summary: Publisher<'static>,
+    pub planners: HashSet<String>,
+    keys: Keys,
+}
+
+impl Io {
+    pub async fn declare(session: &zenoh::Session, keys: &Keys) -> anyhow::Result<Self> {
+        let sub = |e: zenoh::Error, k: &str| anyhow::anyhow!("subscribe {k}: {e}");
+        Ok(Self {
+            commands: (session.declare_subscriber(keys.arm_command()).await)
+                .map_err(|e| sub(e, &keys.arm_command()))?,
+            alive: (session.liveliness())
+                .declare_subscriber(keys.alive("planner", "*"))
+                .history(true)
+                .await
+                .map_err(|e| sub(e, &keys.alive("planner", "*")))?,
+            state: control_publisher(session, keys.vehicle_state()).await?,
+            dist: control_publisher(session, keys.disturbance()).await?,
+            target: data_publisher(session, keys.target()).await?,
+            truth: data_publisher(session, keys.sim_truth()).await?,
+            summary: data_publisher(session, keys.sim_summary()).await?,
+            planners: HashSet::new(),
+            keys: keys.clone(),
+        })
+    }
+
+    pub fn track(&mut self, sample: &Sample) {
+        if let Some((_, id)) = self.keys.parse_alive(sample.key_expr().as_str()) {
+            match sample.kind() {
+                SampleKind::Put => self.planners.insert(id.to_string()),
+                SampleKind::Delete => self.planners.remove(id),
+            };
+        }
+    }
+}
+
+/// The messages of one step: sent once, and again on a lockstep resend.
+pub(super) struct Outgoing<'a> {
+    pub src: &'a Source,
+    pub k: u64,
+    pub stamp: u64,
+    pub state: &'a crate::SimState,
+    pub sample: Option<(u64, f64, [f64; 6])>,
+}
+
+impl Outgoing<'_> {
+    pub async fn send(&self, io: &Io, target: Option<&Transform>, arm_stopped: bool) {
+        let (src, k, stamp) = (self.src, self.k, self.stamp);
+        if let Some(t) = target {
+            let (position_m, rotation) = t.to_arrays();
+            let msg = Target {
+                header: src.header(k, stamp),
+                position_m,
+                rotation,
+            };
+            put(&io.target, &msg).await;
+        }
+        put(&io.dist, &disturbance(src, k, stamp, self.sample)).await;
+        let (vehicle_position_m, vehicle_rotation) = self.state.vehicle.to_arrays();
+        let msg = VehicleState {
+            header: src.header(k, stamp),
+            t_secs: self.state.t_secs,
+            q_rad: self.state.q_rad,
+            vehicle_position_m,
+            vehicle_rotation,
+            vehicle_eta: eta_from_transform(&self.state.vehicle).into(),
+            arm_stopped,
+        };
+        put(&io.state, &msg).await;
+    }
+}
+
+pub(super) fn disturbance(
+    src: &Source,
+    k: u64,
+    stamp: u64,
+    s: Option<(u64, f64, [f64; 6])>,
+) -> protocol::Disturbance {
+    protocol::Disturbance {
+        header: src.header(k, stamp),
+        sample_step: s.map(|x| x.0),
+        sample_t_secs: s.map(|x| x.1),
+        nu: s.map(|x| x.2),
+    }
+}
+
+/// A command and its latency from the state's publication.
+pub(super) type Arrived = Option<([f64; 6], Duration)>;
+
+/// Waits for the command of step `out.k` as the pacing says; `None`: stopped by a signal.
+pub(super) async fn await_command(
+    io: &mut Io,
+    inbox: &mut Inbox<1>,
+    out: &Outgoing<'_>,
+    (pacing, tick_end, published): (&Pacing, Instant, Instant),
+    target: &Transform,
+    arm_stopped: bool,
+    shutdown: &mut (impl std::future::Future<Output = ()> + Unpin),
+) -> Option<Arrived> {
+    let deadline = pacing.command_timeout.map_or(tick_end, |t| published + t);
+    let mut next_resend = pacing.resend.map(|r| published + r);
+    // The command usually comes back within a few hundred microseconds: poll briefly before
+    // parking the task, which costs a thread wake-up on this path.
+    let mut early = None;
+    let spin_until = published + pacing.spin;
+    while early.is_none() && Instant::now() < spin_until {
+        early = io.commands.try_recv().ok().flatten();
+        std::hint::spin_loop();
+    }
+    let mut command = None;
+    loop {
+        if pacing.stops_without_planner && io.planners.is_empty() {
+            return Some(command);
+        }
+        let wake = next_resend.map_or(deadline, |r| r.min(deadline));
+        tokio::select! {
+            biased;
+            _ = &mut *shutdown => return None,
+            sample = async { match early.take() { Some(s) => Ok(s), None => io.commands.recv_async().await } } => {
+                let Ok(sample) = sample else { return Some(command) };
+                let key = sample.key_expr().as_str();
+                let Some(cmd) = inbox.take::<ArmCommand>(0, key, &sample.payload().to_bytes()) else { continue };
+                if cmd.header.k > out.k {
+                    inbox.drop(DropKind::Invalid, key, &format!("command for future step {} at step {}", cmd.header.k, out.k));
+                } else if cmd.header.k == out.k && command.is_none() {
+                    command = Some((cmd.qdot_rad_s, published.elapsed()));
+                    if pacing.ends_on_command {
+                        return Some(command);
+                    }
+                } // An older step's command (a resend answered late) is ignored.
+            }
+            s = io.alive.recv_async() => if let Ok(s) = s { io.track(&s) },
+            _ = tokio::time::sleep_until(wake.into()) => {
+                if Instant::now() >= deadline {
+                    return Some(command);
+                }
+                // Lockstep resend: the same state and sample again, with new sequence numbers.
+                out.send(io, Some(target), arm_stopped).await;
+                next_resend = pacing.resend.map(|r| Instant::now() + r);
+            }
+        }
+    }
+}
