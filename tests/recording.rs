@@ -200,27 +200,6 @@ fn an_up_session_is_recorded_and_read_by_independent_readers() {
     assert_eq!(counts["SimSummary"], 1);
 }
 
-/// A lockstep `up` of `secs` on robot `robot`, recorded into `rec`; extra flags appended.
-fn up_recorded(robot: &str, rec: &std::path::Path, secs: &str, extra: &[&str]) {
-    let listen = format!("tcp/127.0.0.1:{}", common::free_port());
-    let mut args = vec![
-        "up",
-        "--clock",
-        "lockstep",
-        "--quiet",
-        "--duration",
-        secs,
-        "--robot",
-        robot,
-        "--listen",
-        &listen,
-        "--record",
-        rec.to_str().unwrap(),
-    ];
-    args.extend_from_slice(extra);
-    let out = common::auvms(&args);
-    assert!(out.status.success(), "{}", common::stderr(&out));
-}
 
 /// The recorded arm commands, by step: the joint rates' exact bytes as published.
 fn commands(rec: &std::path::Path) -> Vec<(u64, Vec<u8>)> {
@@ -253,9 +232,9 @@ fn a_lockstep_recording_replayed_as_the_sea_gives_the_same_commands() {
     let b = dir.path().join("b.mcap");
     let c = dir.path().join("c.mcap");
     let a_json = dir.path().join("a.json");
-    up_recorded("replay-a", &a, "10", &["--json", a_json.to_str().unwrap()]);
+    common::up_recorded("replay-a", &a, "10", &["--json", a_json.to_str().unwrap()]);
     // The same configuration, the recorded sea instead of the built-in one.
-    up_recorded("replay-b", &b, "10", &["--motion", a.to_str().unwrap()]);
+    common::up_recorded("replay-b", &b, "10", &["--motion", a.to_str().unwrap()]);
     let (ca, cb) = (commands(&a), commands(&b));
     assert_eq!(ca.len(), 200);
     assert_eq!(
@@ -274,7 +253,7 @@ fn a_lockstep_recording_replayed_as_the_sea_gives_the_same_commands() {
     // A substituted predictor on the recorded sea: other commands, and the figures of the
     // in-process sweep on the same recorded sea, bit for bit.
     let up_json = dir.path().join("c.json");
-    up_recorded(
+    common::up_recorded(
         "replay-c",
         &c,
         "10",
@@ -322,7 +301,7 @@ fn a_lockstep_recording_replayed_as_the_sea_gives_the_same_commands() {
 fn a_recorded_sea_with_station_keeping_or_another_period_is_refused() {
     let dir = tempfile::tempdir().unwrap();
     let a = dir.path().join("a.mcap");
-    up_recorded("replay-d", &a, "2", &[]);
+    common::up_recorded("replay-d", &a, "2", &[]);
     let out = common::auvms(&[
         "sweep",
         "--motion",
@@ -352,7 +331,7 @@ fn evaluate_ranks_predictors_on_a_recorded_sea() {
     let dir = tempfile::tempdir().unwrap();
     let a = dir.path().join("a.mcap");
     let a_json = dir.path().join("a.json");
-    up_recorded("evaluate", &a, "10", &["--json", a_json.to_str().unwrap()]);
+    common::up_recorded("evaluate", &a, "10", &["--json", a_json.to_str().unwrap()]);
     let json = dir.path().join("board.json");
     let out = common::auvms(&[
         "evaluate",
@@ -410,295 +389,4 @@ fn evaluate_ranks_predictors_on_a_recorded_sea() {
         "{}",
         common::stderr(&out)
     );
-}
-
-/// Plays `file` with `flags` into a listening session in this process, subscribed to
-/// `listen_to`; returns every (key, payload) received, in arrival order.
-/// Waits for `want` messages (at most 30 s), then 300 ms more for any beyond them.
-fn play_into(
-    file: &std::path::Path,
-    listen_to: &str,
-    want: usize,
-    flags: &[&str],
-) -> Vec<(String, Vec<u8>)> {
-    let bus = common::TestSession::listen();
-    let endpoint = bus.endpoint.clone();
-    let sub = bus.subscribe(listen_to);
-    let mut args = vec!["play", file.to_str().unwrap(), "--connect", &endpoint];
-    args.extend_from_slice(flags);
-    let child = std::process::Command::new(env!("CARGO_BIN_EXE_auvms"))
-        .args(&args)
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    let out = common::wait_output(child, std::time::Duration::from_secs(60));
-    assert!(out.status.success(), "{}", common::stderr(&out));
-    let mut got = Vec::new();
-    collect(&sub, want, |s| {
-        got.push((
-            s.key_expr().as_str().to_string(),
-            s.payload().to_bytes().into_owned(),
-        ))
-    });
-    bus.close();
-    got
-}
-
-#[test]
-fn play_sends_the_recorded_messages_again_selected_windowed_and_remapped() {
-    let dir = tempfile::tempdir().unwrap();
-    let a = dir.path().join("a.mcap");
-    up_recorded("play-src", &a, "2", &[]);
-    let bytes = std::fs::read(&a).unwrap();
-    let recorded: Vec<(u64, Vec<u8>)> = mcap::MessageStream::new(&bytes)
-        .unwrap()
-        .map(Result::unwrap)
-        .filter(|m| m.channel.topic == "auvms/play-src/arm/command")
-        .map(|m| (m.publish_time, m.data.into_owned()))
-        .collect();
-    assert_eq!(recorded.len(), 40);
-    // Every command, in order, byte for byte, on the remapped key.
-    let got = play_into(
-        &a,
-        "auvms/replayed/**",
-        40,
-        &[
-            "--speed",
-            "10",
-            "--keys",
-            "auvms/*/arm/command",
-            "--remap",
-            "auvms/play-src=auvms/replayed",
-        ],
-    );
-    assert_eq!(
-        got.len(),
-        40,
-        "{:?}",
-        got.iter().map(|g| &g.0).collect::<Vec<_>>()
-    );
-    for ((key, data), (_, want)) in got.iter().zip(&recorded) {
-        assert_eq!(key, "auvms/replayed/arm/command");
-        assert_eq!(data, want);
-    }
-    // A window by publish time: steps 20..30 (1.0 s to 1.5 s of a 20 Hz run).
-    let got = play_into(
-        &a,
-        "auvms/play-src/arm/command",
-        10,
-        &["--speed", "10", "--start", "1", "--end", "1.5"],
-    );
-    let ks: Vec<u64> = got
-        .iter()
-        .map(|(_, d)| {
-            protocol::decode::<protocol::ArmCommand>(d)
-                .unwrap()
-                .header
-                .k
-        })
-        .collect();
-    assert_eq!(ks, (20..30).collect::<Vec<_>>());
-    // --loop: the window again and again until SIGINT, then a clean exit.
-    let got = play_looped(&a, "auvms/play-src/arm/command", 30);
-    let ks: Vec<u64> = got
-        .iter()
-        .map(|d| {
-            protocol::decode::<protocol::ArmCommand>(d)
-                .unwrap()
-                .header
-                .k
-        })
-        .collect();
-    assert!(ks.len() >= 30);
-    for (i, k) in ks.iter().enumerate() {
-        assert_eq!(*k, (i % 5) as u64, "pass {} of the 5-message window", i / 5);
-    }
-    // Bad flags: clear errors, no panic.
-    for (flags, want) in [
-        (vec!["--speed", "0"], "--speed 0: must be > 0"),
-        (vec!["--remap", "nonsense"], "is not FROM=TO"),
-        (vec!["--keys", "auvms/nothing/here"], "nothing to play"),
-        (vec!["--start", "2", "--end", "1"], "must be after --start"),
-    ] {
-        let mut args = vec!["play", a.to_str().unwrap()];
-        args.extend_from_slice(&flags);
-        let out = common::auvms(&args);
-        assert!(!out.status.success(), "{flags:?}");
-        assert!(
-            common::stderr(&out).contains(want),
-            "{flags:?}: {}",
-            common::stderr(&out)
-        );
-    }
-}
-
-/// Plays steps 0..5 of `file` in a loop into this process until at least `want` messages on
-/// `key` have arrived, then stops the player with SIGINT; returns the payloads in order.
-fn play_looped(file: &std::path::Path, key: &str, want: usize) -> Vec<Vec<u8>> {
-    let bus = common::TestSession::listen();
-    let endpoint = bus.endpoint.clone();
-    let sub = bus.subscribe(key);
-    let child = std::process::Command::new(env!("CARGO_BIN_EXE_auvms"))
-        .args([
-            "play",
-            file.to_str().unwrap(),
-            "--connect",
-            &endpoint,
-            "--keys",
-            key,
-            "--end",
-            "0.25",
-            "--speed",
-            "5",
-            "--loop",
-        ])
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut got = Vec::new();
-    let until = std::time::Instant::now() + std::time::Duration::from_secs(60);
-    while got.len() < want && std::time::Instant::now() < until {
-        match sub.try_recv() {
-            Ok(Some(s)) => got.push(s.payload().to_bytes().into_owned()),
-            _ => std::thread::sleep(std::time::Duration::from_millis(5)),
-        }
-    }
-    let pid = child.id().to_string();
-    std::process::Command::new("kill")
-        .args(["-INT", &pid])
-        .status()
-        .unwrap();
-    let out = common::wait_output(child, std::time::Duration::from_secs(30));
-    assert!(out.status.success(), "{}", common::stderr(&out));
-    assert!(
-        common::stderr(&out).contains("(stopped)"),
-        "{}",
-        common::stderr(&out)
-    );
-    bus.close();
-    got
-}
-
-#[test]
-fn a_recorded_sea_played_into_a_new_predictor_gives_the_in_process_forecasts() {
-    use predictor::PredictorSpec;
-    let dir = tempfile::tempdir().unwrap();
-    let a = dir.path().join("a.mcap");
-    up_recorded("feed-src", &a, "2", &[]);
-    // The recorded samples, in step order.
-    let bytes = std::fs::read(&a).unwrap();
-    let mut samples: Vec<protocol::Disturbance> = mcap::MessageStream::new(&bytes)
-        .unwrap()
-        .map(Result::unwrap)
-        .filter(|m| m.channel.topic == "auvms/feed-src/disturbance")
-        .map(|m| protocol::decode(&m.data).unwrap())
-        .collect();
-    samples.sort_by_key(|d| d.header.k);
-    samples.dedup_by_key(|d| d.header.k);
-    assert_eq!(samples.len(), 41);
-
-    // A listening session here; a new AR(3) predictor on robot "feed" joins it, and the
-    // recording's disturbance stream is played to it under that robot's keys.
-    let bus = common::TestSession::listen();
-    let endpoint = bus.endpoint.clone();
-    let keys = protocol::Keys::new("feed").unwrap();
-    let sub = bus.subscribe(&keys.forecast("ar3"));
-    let mut predictor = std::process::Command::new(env!("CARGO_BIN_EXE_auvms"))
-        .args([
-            "predictor",
-            "--model",
-            "ar3",
-            "--robot",
-            "feed",
-            "--clock",
-            "lockstep",
-            "--connect",
-            &endpoint,
-        ])
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
-    let up = bus.wait_alive(
-        &keys.alive("predictor", "ar3"),
-        std::time::Duration::from_secs(30),
-    );
-    assert!(up, "the predictor came up");
-    let out = common::auvms(&[
-        "play",
-        a.to_str().unwrap(),
-        "--connect",
-        &endpoint,
-        "--keys",
-        "auvms/feed-src/disturbance",
-        "--remap",
-        "auvms/feed-src=auvms/feed",
-        "--speed",
-        "5",
-    ]);
-    assert!(out.status.success(), "{}", common::stderr(&out));
-    let mut got: std::collections::BTreeMap<u64, protocol::Forecast> = Default::default();
-    collect(&sub, samples.len(), |s| {
-        let f: protocol::Forecast = protocol::decode(&s.payload().to_bytes()).unwrap();
-        got.insert(f.start_step, f);
-    });
-    let _ = predictor.kill();
-    let _ = predictor.wait();
-    bus.close();
-
-    // The same predictor in this process over the same samples: the same forecasts, bit for
-    // bit, for every step (window 12 and N + 2 = 5 steps: the reference scenario's).
-    let mut p = PredictorSpec::Ar(3).build(6, 12).unwrap();
-    let mut buf = vec![0.0; 5 * 6];
-    assert_eq!(
-        got.len(),
-        samples.len(),
-        "a forecast for every played sample"
-    );
-    for d in &samples {
-        if let (Some(nu), Some(t)) = (d.nu, d.sample_t_secs) {
-            p.observe(t, &nu).unwrap();
-        }
-        p.forecast(5, &mut buf).unwrap();
-        let f = &got[&d.header.k];
-        let flat: Vec<u64> = f.steps.iter().flatten().map(|x| x.to_bits()).collect();
-        assert_eq!(
-            flat,
-            buf.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
-            "step {}",
-            d.header.k
-        );
-    }
-}
-
-/// Hands `sub`'s samples to `take` until `want` have come (at most 30 s), then for 300 ms more
-/// (so that a test sees any beyond the expected).
-fn collect(
-    sub: &zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
-    want: usize,
-    mut take: impl FnMut(zenoh::sample::Sample),
-) {
-    let start = std::time::Instant::now();
-    let mut n = 0;
-    let mut enough_at: Option<std::time::Instant> = None;
-    loop {
-        if let Some(t) = enough_at {
-            if t.elapsed() > std::time::Duration::from_millis(300) {
-                break;
-            }
-        } else if start.elapsed() > std::time::Duration::from_secs(30) {
-            break;
-        }
-        match sub.try_recv() {
-            Ok(Some(s)) => {
-                take(s);
-                n += 1;
-                if n >= want && enough_at.is_none() {
-                    enough_at = Some(std::time::Instant::now());
-                }
-            }
-            _ => std::thread::sleep(std::time::Duration::from_millis(5)),
-        }
-    }
 }

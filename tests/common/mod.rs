@@ -2,6 +2,8 @@
 #![allow(dead_code)]
 #![allow(clippy::expect_used, clippy::unwrap_used)]
 
+pub mod bus;
+
 use std::path::PathBuf;
 use std::process::{Command, Output};
 
@@ -148,4 +150,26 @@ impl TestSession {
             false
         })
     }
+}
+
+/// A lockstep `up` of `secs` on robot `robot`, recorded into `rec`; extra flags appended.
+pub fn up_recorded(robot: &str, rec: &std::path::Path, secs: &str, extra: &[&str]) {
+    let listen = format!("tcp/127.0.0.1:{}", free_port());
+    let mut args = vec![
+        "up",
+        "--clock",
+        "lockstep",
+        "--quiet",
+        "--duration",
+        secs,
+        "--robot",
+        robot,
+        "--listen",
+        &listen,
+        "--record",
+        rec.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    let out = auvms(&args);
+    assert!(out.status.success(), "{}", stderr(&out));
 }

@@ -1,0 +1,155 @@
+//! The multi-process test kit: a test's own bus, children killed when dropped, a run's
+//! messages collected, the in-process figures to compare with.
+
+use std::process::{Child, Command, Stdio};
+use std::sync::Mutex;
+use std::time::Duration;
+
+use auvms::lab::closed_loop::{self, RunSpec};
+use auvms::scenario::Scenario;
+use protocol::{decode, Keys, PlannerStatus, SimSummary, SimTruth};
+
+/// Serialises the multi-process tests of this file.
+pub static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
+
+/// A child process killed when dropped.
+pub struct Proc(pub Child);
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+pub fn spawn(args: &[&str]) -> Proc {
+    Proc(
+        Command::new(env!("CARGO_BIN_EXE_auvms"))
+            .args(args)
+            .current_dir(super::workspace_root())
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("spawn auvms"),
+    )
+}
+
+/// A test's own Zenoh session, listening on a free loopback port that the components join.
+pub struct Bus {
+    pub rt: tokio::runtime::Runtime,
+    pub session: zenoh::Session,
+    pub endpoint: String,
+    pub robot: String,
+    /// Declared before any component starts, so that no early message is missed.
+    subs:
+        [zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>; 4],
+}
+
+impl Bus {
+    pub fn new(robot: &str) -> Self {
+        let super::TestSession {
+            rt,
+            session,
+            endpoint,
+        } = super::TestSession::listen();
+        let keys = Keys::new(robot).unwrap();
+        let subs = rt.block_on(async {
+            let sub = |k: String| {
+                session
+                    .declare_subscriber(k)
+                    .with(zenoh::handlers::FifoChannel::new(100_000))
+            };
+            [
+                sub(keys.planner_status()).await.unwrap(),
+                sub(keys.sim_truth()).await.unwrap(),
+                sub(keys.sim_summary()).await.unwrap(),
+                sub(keys.forecast_score_all()).await.unwrap(),
+            ]
+        });
+        Self {
+            rt,
+            session,
+            endpoint,
+            robot: robot.to_string(),
+            subs,
+        }
+    }
+
+    pub fn keys(&self) -> Keys {
+        Keys::new(&self.robot).unwrap()
+    }
+
+    /// Starts a component joined to this bus.
+    pub fn component(&self, args: &[&str]) -> Proc {
+        let mut all: Vec<&str> = args.to_vec();
+        all.extend(["--robot", &self.robot, "--connect", &self.endpoint]);
+        spawn(&all)
+    }
+}
+
+/// Collects planner statuses and sim truths until the sim's summary (or the timeout).
+pub struct Run {
+    pub scores: Vec<protocol::ForecastScore>,
+    pub statuses: Vec<PlannerStatus>,
+    pub truths: Vec<SimTruth>,
+    pub summary: Option<SimSummary>,
+}
+
+pub fn collect(bus: &Bus, timeout: Duration, mut on_status: impl FnMut(&PlannerStatus)) -> Run {
+    bus.rt.block_on(async {
+        let [st, tr, sm, sc] = &bus.subs;
+        let mut run = Run { scores: Vec::new(), statuses: Vec::new(), truths: Vec::new(), summary: None };
+        let deadline = tokio::time::Instant::now() + timeout;
+        loop {
+            tokio::select! {
+                s = st.recv_async() => if let Ok(s) = s {
+                    let s: PlannerStatus = decode(&s.payload().to_bytes()).unwrap();
+                    on_status(&s);
+                    run.statuses.push(s);
+                },
+                s = tr.recv_async() => if let Ok(s) = s { run.truths.push(decode(&s.payload().to_bytes()).unwrap()); },
+                s = sc.recv_async() => if let Ok(s) = s { run.scores.push(decode(&s.payload().to_bytes()).unwrap()); },
+                s = sm.recv_async() => if let Ok(s) = s {
+                    let summary: SimSummary = decode(&s.payload().to_bytes()).unwrap();
+                    // The planner's last statuses may still be on their way from another process.
+                    let last = summary.ticks.saturating_sub(1);
+                    let grace = tokio::time::Instant::now() + Duration::from_secs(2);
+                    while run.statuses.last().is_none_or(|x| x.header.k < last) {
+                        tokio::select! {
+                            s = st.recv_async() => if let Ok(s) = s {
+                                let s: PlannerStatus = decode(&s.payload().to_bytes()).unwrap();
+                                on_status(&s);
+                                run.statuses.push(s);
+                            },
+                            _ = tokio::time::sleep_until(grace) => break,
+                        }
+                    }
+                    run.summary = Some(summary);
+                    break;
+                },
+                _ = tokio::time::sleep_until(deadline) => break,
+            }
+        }
+        run
+    })
+}
+
+pub fn sweep_metrics(spec: &str, horizon: usize, duration: f64) -> auvms::lab::closed_loop::RunMetrics {
+    let mut scn = Scenario::reference();
+    scn.timing.duration_secs = duration;
+    let series = auvms::sea_source::load(&scn, None, scn.disturbance.seed).unwrap();
+    let window = series.window(0.0, duration).unwrap();
+    closed_loop::run(
+        &scn,
+        window,
+        RunSpec {
+            predictor: spec.parse().unwrap(),
+            horizon,
+        },
+        false,
+        |_| {},
+    )
+    .unwrap()
+    .metrics
+}

@@ -1,0 +1,306 @@
+//! The launcher and the tools around a running system, with real processes on loopback: no
+//! orphans, a port in use, `ps`, a Python predictor swapped in, a recorder killed with -9.
+//! One multi-process test at a time; a timeout around every wait.
+
+#![allow(clippy::expect_used, clippy::unwrap_used)]
+
+mod common;
+
+
+use std::process::{Command, Stdio};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+use common::bus::*;
+
+fn children_of(pid: u32) -> Vec<u32> {
+    let mut out = Vec::new();
+    if let Ok(entries) = std::fs::read_dir("/proc") {
+        for e in entries.flatten() {
+            let Ok(p) = e.file_name().to_string_lossy().parse::<u32>() else {
+                continue;
+            };
+            if let Ok(stat) = std::fs::read_to_string(format!("/proc/{p}/stat")) {
+                // ppid is the 4th field, after the ")" that closes the command name.
+                if let Some(rest) = stat.rsplit_once(')').map(|(_, r)| r) {
+                    let fields: Vec<&str> = rest.split_whitespace().collect();
+                    if fields.get(1).and_then(|f| f.parse::<u32>().ok()) == Some(pid) {
+                        out.push(p);
+                    }
+                }
+            }
+        }
+    }
+    out
+}
+
+fn alive(pid: u32) -> bool {
+    std::fs::read_to_string(format!("/proc/{pid}/stat"))
+        .map(|s| {
+            !s.rsplit_once(')')
+                .map(|(_, r)| r.trim_start().starts_with('Z'))
+                .unwrap_or(true)
+        })
+        .unwrap_or(false)
+}
+
+#[test]
+fn up_leaves_no_orphans_when_stopped_or_killed() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    for signal in [libc::SIGINT, libc::SIGKILL] {
+        let listen = format!("tcp/127.0.0.1:{}", common::free_port());
+        let dir = tempfile::tempdir().unwrap();
+        let rec = dir.path().join("orphans.mcap");
+        let mut up = spawn(&[
+            "up",
+            "--quiet",
+            "--duration",
+            "600",
+            "--listen",
+            &listen,
+            "--robot",
+            "orphans",
+            "--record",
+            rec.to_str().unwrap(),
+        ]);
+        let pid = up.0.id();
+        let deadline = Instant::now() + Duration::from_secs(20);
+        let mut kids = Vec::new();
+        while Instant::now() < deadline {
+            kids = children_of(pid);
+            if kids.len() >= 4 {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        assert_eq!(
+            kids.len(),
+            4,
+            "recorder, predictor, planner and vehicle-sim started"
+        );
+        std::thread::sleep(Duration::from_millis(500));
+        // SAFETY: kill(2) on our own child.
+        unsafe {
+            libc::kill(pid as i32, signal);
+        }
+        let _ = up.0.wait();
+        let deadline = Instant::now() + Duration::from_secs(10);
+        while Instant::now() < deadline && kids.iter().any(|k| alive(*k)) {
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        let left: Vec<u32> = kids.iter().copied().filter(|k| alive(*k)).collect();
+        assert!(
+            left.is_empty(),
+            "signal {signal}: children {left:?} outlived up"
+        );
+    }
+}
+
+#[test]
+fn a_port_in_use_is_a_clear_error_naming_both_flags() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let taken = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let port = taken.local_addr().unwrap().port();
+    let out = common::auvms(&[
+        "up",
+        "--quiet",
+        "--duration",
+        "5",
+        "--listen",
+        &format!("tcp/127.0.0.1:{port}"),
+    ]);
+    let err = common::stderr(&out);
+    assert!(!out.status.success());
+    assert!(
+        err.contains("--listen") && err.contains("--connect"),
+        "{err}"
+    );
+    assert!(!err.contains("panicked"), "{err}");
+}
+
+#[test]
+fn ps_lists_the_live_components() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let bus = Bus::new("pslist");
+    let _p = bus.component(&["predictor", "--model", "last", "--id", "topside-last"]);
+    let _planner = bus.component(&["planner", "--predictor", "topside-last"]);
+    let deadline = Instant::now() + Duration::from_secs(20);
+    loop {
+        let out = common::auvms(&[
+            "ps",
+            "--robot",
+            "pslist",
+            "--connect",
+            &bus.endpoint,
+            "--wait-ms",
+            "500",
+        ]);
+        let text = common::stdout(&out);
+        if text.contains("| predictor | topside-last |") && text.contains("| planner | planner |") {
+            break;
+        }
+        assert!(Instant::now() < deadline, "ps never listed both: {text}");
+        std::thread::sleep(Duration::from_millis(200));
+    }
+}
+
+/// Whether python3 with the eclipse-zenoh package is here; under CI=true its absence fails.
+fn python_zenoh() -> bool {
+    let ok = Command::new("python3")
+        .args(["-c", "import zenoh"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !ok {
+        assert!(
+            !std::env::var("CI").is_ok_and(|v| v == "true"),
+            "CI=true and python3 cannot import zenoh (.ci/run installs eclipse-zenoh)"
+        );
+        println!("SKIP: python3 cannot import zenoh (pip install eclipse-zenoh==1.10.2)");
+    }
+    ok
+}
+
+#[test]
+fn the_planner_swaps_to_a_python_predictor() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    if !python_zenoh() {
+        return;
+    }
+    let bus = Bus::new("python");
+    let _rust = bus.component(&["predictor", "--model", "ar2", "--clock", "lockstep"]);
+    let script = common::workspace_root().join("examples/python_predictor.py");
+    let _py = Proc(
+        Command::new("python3")
+            .arg(&script)
+            .args([
+                "--connect",
+                &bus.endpoint,
+                "--robot",
+                "python",
+                "--id",
+                "python-lin",
+            ])
+            .stdout(Stdio::null())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .expect("python3 runs"),
+    );
+    // Wait until the Python predictor is alive.
+    let keys = bus.keys();
+    let deadline = Instant::now() + Duration::from_secs(30);
+    loop {
+        let live = bus
+            .rt
+            .block_on(auvms::launch::ps(
+                &bus.session,
+                &keys,
+                Duration::from_millis(300),
+            ))
+            .unwrap();
+        if live.contains(&("predictor".to_string(), "python-lin".to_string())) {
+            break;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "the python predictor never came up: {live:?}"
+        );
+    }
+    let _planner = bus.component(&["planner", "--predictor", "ar2", "--clock", "lockstep"]);
+    let _sim = bus.component(&["vehicle-sim", "--clock", "lockstep", "--duration", "60"]);
+    let session = bus.session.clone();
+    let mut asked = false;
+    let reply = std::sync::Arc::new(Mutex::new(None));
+    let run = collect(&bus, Duration::from_secs(120), |s| {
+        if !asked && s.header.k == 300 {
+            asked = true;
+            let (session, keys, reply) = (session.clone(), keys.clone(), reply.clone());
+            std::thread::spawn(move || {
+                let rt = tokio::runtime::Builder::new_current_thread()
+                    .enable_all()
+                    .build()
+                    .unwrap();
+                let r = rt.block_on(auvms::launch::switch(
+                    &session,
+                    &keys,
+                    "python-lin",
+                    Duration::from_secs(10),
+                ));
+                *reply.lock().unwrap() = Some(r.map(|r| r.ok));
+            });
+        }
+    });
+    let summary = run.summary.expect("finished");
+    assert_eq!(summary.missed_ticks, 0);
+    assert_eq!(run.statuses.len(), 1200);
+    assert!(
+        matches!(*reply.lock().unwrap(), Some(Ok(true))),
+        "the switch was acknowledged"
+    );
+    let first = run
+        .statuses
+        .iter()
+        .position(|s| s.used_source == "python-lin")
+        .expect("the planner used the python forecasts");
+    assert!(run.statuses[first..]
+        .iter()
+        .all(|s| s.used_source == "python-lin" && !s.fallback));
+    assert!(run.statuses[..first].iter().all(|s| s.used_source == "ar2"));
+    assert_eq!(summary.dropped.total(), 0);
+}
+
+#[test]
+fn a_recorder_killed_with_9_leaves_a_file_that_report_reads() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("killed.mcap");
+    let bus = Bus::new("killed");
+    let mut recorder = Some(bus.component(&["record", "--out", file.to_str().unwrap()]));
+    let deadline = Instant::now() + Duration::from_secs(20);
+    loop {
+        let live = bus
+            .rt
+            .block_on(auvms::launch::ps(
+                &bus.session,
+                &bus.keys(),
+                Duration::from_millis(200),
+            ))
+            .unwrap();
+        if live.iter().any(|(c, _)| c == "recorder") {
+            break;
+        }
+        assert!(Instant::now() < deadline, "the recorder never came up");
+    }
+    let _predictor = bus.component(&["predictor", "--model", "ar2", "--clock", "realtime"]);
+    let _planner = bus.component(&["planner", "--predictor", "ar2", "--clock", "realtime"]);
+    let _sim = bus.component(&["vehicle-sim", "--clock", "realtime", "--duration", "4"]);
+    let run = collect(&bus, Duration::from_secs(60), |s| {
+        if s.header.k == 50 {
+            if let Some(mut r) = recorder.take() {
+                // kill -9 after 2.5 s of the run: chunks are closed every second.
+                r.0.kill().unwrap();
+                r.0.wait().unwrap();
+            }
+        }
+    });
+    assert!(run.summary.is_some(), "the run itself went on");
+    let out = common::auvms(&["report", file.to_str().unwrap()]);
+    let text = common::stdout(&out);
+    assert!(out.status.success(), "{}", common::stderr(&out));
+    assert!(
+        text.contains("cut off: read to its last complete chunk"),
+        "{text}"
+    );
+    let bytes = std::fs::read(&file).unwrap();
+    let rec = recorder::read_recording("killed.mcap", &bytes).unwrap();
+    assert!(!rec.complete);
+    let truths = rec
+        .messages
+        .iter()
+        .filter(|m| m.topic.ends_with("/sim/truth"))
+        .count();
+    // Killed at tick 50 (2.5 s at 20 Hz); at most the last second (20 ticks) is lost.
+    assert!(
+        (25..=51).contains(&truths),
+        "{truths} sim/truth messages survived"
+    );
+}
