@@ -115,6 +115,13 @@ pub struct PredictorSection {
     pub model: PredictorSpec,
     /// AR window n, samples.
     pub window: usize,
+    /// `rlsP`: forgetting factor lambda in (0, 1] (a sample m steps old weighs lambda^m).
+    #[serde(default = "default_forgetting")]
+    pub forgetting: f64,
+}
+
+fn default_forgetting() -> f64 {
+    predictor::DEFAULT_FORGETTING
 }
 
 /// `[disturbance]`.
@@ -356,6 +363,16 @@ impl Scenario {
                 format!("{} is outside 1..=10000", p.window),
             );
         }
+        if !p.model.is_runtime() {
+            return bad(
+                "predictor.model",
+                "oracle is offline only (sweep and evaluate): choose none, last, arP or rlsP"
+                    .into(),
+            );
+        }
+        if let Err(e) = predictor::check_forgetting(p.forgetting) {
+            return bad("predictor.forgetting", e.to_string());
+        }
         if let Err(e) = p.model.check_window(p.window) {
             return bad("predictor.window", e.to_string());
         }
@@ -452,6 +469,14 @@ impl Scenario {
                 },
             },
         })
+    }
+
+    /// The predictors' construction parameters (window, forgetting factor).
+    pub fn predictor_params(&self) -> predictor::PredictorParams {
+        predictor::PredictorParams {
+            window: self.predictor.window,
+            forgetting: self.predictor.forgetting,
+        }
     }
 
     /// The MPC configuration for horizon `horizon`.

@@ -151,6 +151,41 @@ fn bad_configuration_values_name_the_field_and_range() {
         &["unknown predictor 'ar0'"],
     );
     assert_fails(&["sweep", "--duration=-3"], &["timing.duration_secs"]);
+    // rlsP and oracle: the forgetting factor's range, and the oracle only offline.
+    for bad in ["0", "1.5", "-0.2", "nan"] {
+        let flag = format!("--forgetting={bad}");
+        assert_fails(
+            &["sweep", &flag, "--predictors", "rls16"],
+            &["predictor.forgetting", "outside (0, 1]"],
+        );
+    }
+    assert_fails(
+        &[
+            "predict",
+            "--model",
+            "rls8",
+            "--forgetting",
+            "2",
+            "--input",
+            "x.csv",
+            "--output",
+            "-",
+        ],
+        &["--model rls8", "outside (0, 1]"],
+    );
+    assert_fails(
+        &["up", "--predictor", "oracle", "--no-record"],
+        &["--predictor oracle", "offline", "sweep and evaluate"],
+    );
+    assert_fails(
+        &["predictor", "--model", "oracle"],
+        &["--model oracle", "offline"],
+    );
+    let cfg = write(d, "oracle.toml", "[predictor]\nmodel = \"oracle\"\n");
+    assert_fails(
+        &["sweep", "--config", &cfg],
+        &["oracle.toml", "predictor.model", "offline"],
+    );
     assert_fails(
         &["sweep", "--station-keeping=-1"],
         &["station_keeping_tau_secs"],
@@ -204,6 +239,7 @@ fn sweep_json_has_exactly_the_documented_fields() {
         "step_p50_us",
         "step_p99_us",
         "limit_violations",
+        "guard_trips",
     ];
     for obj in arr {
         let obj = obj.as_object().expect("object");

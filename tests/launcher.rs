@@ -6,7 +6,6 @@
 
 mod common;
 
-
 use std::process::{Command, Stdio};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};

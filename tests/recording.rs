@@ -200,7 +200,6 @@ fn an_up_session_is_recorded_and_read_by_independent_readers() {
     assert_eq!(counts["SimSummary"], 1);
 }
 
-
 /// The recorded arm commands, by step: the joint rates' exact bytes as published.
 fn commands(rec: &std::path::Path) -> Vec<(u64, Vec<u8>)> {
     let bytes = std::fs::read(rec).unwrap();

@@ -174,7 +174,7 @@ pub async fn run(
         Instant::now() + opts.startup_timeout,
         keys.alive("planner", &opts.id),
     );
-    let st = Arc::new(Mutex::new(NodeState::new(opts)));
+    let st = Arc::new(Mutex::new(NodeState::new(opts)?));
     let shared = || (st.clone(), out.clone());
     let _states = subscribe(session, keys.vehicle_state(), shared(), |s, k, b, o| {
         s.on_state(k, b, o)

@@ -47,12 +47,18 @@ use std::str::FromStr;
 /// Errors of the predictor crate.
 #[derive(Debug, thiserror::Error, Clone, PartialEq)]
 pub enum PredictorError {
-    /// A predictor spec that is not `none`, `last`, `arP` or `rlsP`.
+    /// A predictor spec that is not `none`, `last`, `arP`, `rlsP` or `oracle`.
     #[error(
         "unknown predictor '{0}': expected none, last, arP or rlsP with P >= 1 \
-         (ar2, ar3, ..., rls8, rls16, ...)"
+         (ar2, ar3, ..., rls8, rls16, ...), or oracle (sweep and evaluate only)"
     )]
     UnknownSpec(String),
+    /// `oracle` asked of a runtime predictor: it needs the future.
+    #[error(
+        "oracle is the perfect forecast (the true future disturbance): it exists only \
+         offline, in sweep and evaluate; choose none, last, arP or rlsP"
+    )]
+    OracleIsOffline,
     /// A forgetting factor outside (0, 1].
     #[error("forgetting factor {value} is outside (0, 1]")]
     Forgetting {
@@ -167,6 +173,9 @@ pub enum PredictorSpec {
     Ar(usize),
     /// Per-channel AR of this order, fitted by exponentially weighted least squares.
     Rls(usize),
+    /// The perfect forecast: the true future disturbance. Offline only (`sweep`,
+    /// `evaluate`), the floor every predictor is measured against; never built.
+    Oracle,
 }
 
 impl FromStr for PredictorSpec {
@@ -177,6 +186,7 @@ impl FromStr for PredictorSpec {
         match t.as_str() {
             "none" => Ok(Self::None),
             "last" => Ok(Self::Last),
+            "oracle" => Ok(Self::Oracle),
             _ => {
                 let order = |prefix: &str| {
                     t.strip_prefix(prefix)
@@ -203,6 +213,7 @@ impl fmt::Display for PredictorSpec {
             Self::Last => write!(f, "last"),
             Self::Ar(p) => write!(f, "ar{p}"),
             Self::Rls(p) => write!(f, "rls{p}"),
+            Self::Oracle => write!(f, "oracle"),
         }
     }
 }
@@ -248,11 +259,16 @@ pub fn check_forgetting(forgetting: f64) -> Result<(), PredictorError> {
 }
 
 impl PredictorSpec {
-    /// The model order `p` of `arP` and `rlsP`; `None` for `none` and `last`.
+    /// Whether the spec is a predictor a process can run (all but `oracle`).
+    pub fn is_runtime(&self) -> bool {
+        !matches!(self, Self::Oracle)
+    }
+
+    /// The model order `p` of `arP` and `rlsP`; `None` for `none`, `last` and `oracle`.
     pub fn order(&self) -> Option<usize> {
         match *self {
             Self::Ar(p) | Self::Rls(p) => Some(p),
-            Self::None | Self::Last => None,
+            Self::None | Self::Last | Self::Oracle => None,
         }
     }
 
@@ -262,7 +278,7 @@ impl PredictorSpec {
         match *self {
             Self::Ar(_) => self.check_window(params.window),
             Self::Rls(_) => check_forgetting(params.forgetting),
-            Self::None | Self::Last => Ok(()),
+            Self::None | Self::Last | Self::Oracle => Ok(()),
         }
     }
 
@@ -309,6 +325,7 @@ impl PredictorSpec {
             Self::Last => Box::new(LastValuePredictor::new(channels)),
             Self::Ar(order) => Box::new(ArPredictor::new(order, params.window, channels)?),
             Self::Rls(order) => Box::new(RlsPredictor::new(order, channels, params.forgetting)?),
+            Self::Oracle => return Err(PredictorError::OracleIsOffline),
         })
     }
 }

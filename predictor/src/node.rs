@@ -15,8 +15,8 @@ use crate::{Predictor, PredictorSpec};
 pub struct PredictorNodeOptions {
     /// The model.
     pub spec: PredictorSpec,
-    /// AR window, samples.
-    pub window: usize,
+    /// Window and forgetting factor.
+    pub params: crate::PredictorParams,
     /// Steps per forecast (at least the planner's horizon; a few more let a late forecast be
     /// shifted).
     pub steps: usize,
@@ -95,7 +95,7 @@ pub async fn run(
 ) -> anyhow::Result<u64> {
     protocol::validate_chunk("--id", &opts.id).map_err(anyhow::Error::msg)?;
     let state = Arc::new(Mutex::new(State {
-        pred: opts.spec.build(6, opts.window)?,
+        pred: opts.spec.build_with(6, &opts.params)?,
         src: Source::new(&opts.id)?,
         inbox: Inbox::default(),
         clock: Clock::start(opts.clock, opts.dt_secs),

@@ -228,6 +228,10 @@ pub struct PlannerStatus {
     pub fallback_ticks: u64,
     /// Steps that ended in the safe command so far.
     pub safe_stops: u64,
+    /// Forecasts the planner's forecast guard replaced by last value so far (beyond the bound
+    /// of the recent samples, or non-finite); absent in recordings made before the guard.
+    #[serde(default)]
+    pub guard_trips: u64,
     /// Messages dropped so far, by reason.
     pub dropped: DropCounts,
 }

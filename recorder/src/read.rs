@@ -106,8 +106,8 @@ pub enum ReadError {
 
 mod scan;
 
-pub use scan::{MAX_CHUNK_UNCOMPRESSED_BYTES, MAX_READ_UNCOMPRESSED_BYTES};
 use scan::*;
+pub use scan::{MAX_CHUNK_UNCOMPRESSED_BYTES, MAX_READ_UNCOMPRESSED_BYTES};
 
 /// A schema read back.
 #[derive(Debug, Clone)]

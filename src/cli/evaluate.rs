@@ -17,8 +17,8 @@ use crate::scenario::Scenario;
 pub struct EvaluateArgs {
     /// The recording (.mcap) whose sea to use.
     file: PathBuf,
-    /// Predictors to run, comma-separated: none, last, arP.
-    #[arg(long, value_delimiter = ',', default_value = "none,last,ar2,ar3,ar4")]
+    /// Predictors to run, comma-separated: none, last, arP, rlsP, oracle (the perfect forecast).
+    #[arg(long, value_delimiter = ',', default_value = super::DEFAULT_PREDICTORS)]
     predictors: Vec<PredictorSpec>,
     /// MPC horizons N, comma-separated.
     #[arg(long, value_delimiter = ',', default_value = "1,3,5")]
@@ -74,7 +74,8 @@ pub fn run(a: EvaluateArgs) -> anyhow::Result<()> {
     let pb = progress_bar((specs.len() * scn.steps()) as u64, "evaluate", "steps");
     let results = sweep::run_grid(&scn, window, &specs, jobs, false, &|n| pb.inc(n))?;
     pb.finish_and_clear();
-    let metrics: Vec<_> = results.iter().map(|r| r.metrics.clone()).collect();
+    let mut metrics: Vec<_> = results.iter().map(|r| r.metrics.clone()).collect();
+    crate::lab::closed_loop::add_oracle_gain_shares(&mut metrics);
     let ranked = sweep::rank(&metrics);
     println!(
         "auvms evaluate: {} ({:.1} s from {:.1} s, metrics from {:.1} s), {} runs\n",

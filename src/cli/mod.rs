@@ -53,6 +53,9 @@ pub struct ScenarioArgs {
     /// AR window n in samples [default: 12]; n - p >= p is required.
     #[arg(long, value_name = "N")]
     pub window: Option<usize>,
+    /// rlsP's forgetting factor lambda in (0, 1] [default: predictor.forgetting, 0.999].
+    #[arg(long, value_name = "LAMBDA")]
+    pub forgetting: Option<f64>,
     /// Station keeping time constant in s (pulls the vehicle back to its start pose; use 10
     /// for runs of minutes) [default: off].
     #[arg(long = "station-keeping", value_name = "TAU_SECS")]
@@ -78,6 +81,9 @@ impl ScenarioArgs {
         }
         if let Some(v) = self.seed {
             s.disturbance.seed = v;
+        }
+        if let Some(v) = self.forgetting {
+            s.predictor.forgetting = v;
         }
         s.validate("command line")
             .map_err(|e| anyhow::anyhow!("{e} (check the flags)"))?;
@@ -112,6 +118,7 @@ impl ScenarioArgs {
         push("--start", self.start.map(|x| x.to_string()));
         push("--duration", self.duration.map(|x| x.to_string()));
         push("--window", self.window.map(|x| x.to_string()));
+        push("--forgetting", self.forgetting.map(|x| x.to_string()));
         push(
             "--station-keeping",
             self.station_keeping.map(|x| x.to_string()),
@@ -147,9 +154,12 @@ pub fn grid(
             .map_err(|e| anyhow::anyhow!("--horizons {n}: {e}"))?;
     }
     for p in predictors {
-        p.check_window(scn.predictor.window)
+        p.check_params(&scn.predictor_params())
             .map_err(|e| anyhow::anyhow!("--predictors {p}: {e} (raise --window)"))?;
     }
+    // The perfect-forecast floor is printed after every predictor.
+    let mut predictors = predictors.to_vec();
+    predictors.sort_by_key(|p| !p.is_runtime());
     Ok(horizons
         .iter()
         .flat_map(|&horizon| {
@@ -158,6 +168,27 @@ pub fn grid(
                 .map(move |&predictor| RunSpec { predictor, horizon })
         })
         .collect())
+}
+
+/// The predictors `sweep` and `evaluate` run unless told otherwise: the baselines, AR(p) with
+/// the paper's window, the long-memory recursive AR, and the perfect-forecast floor.
+pub const DEFAULT_PREDICTORS: &str = "none,last,ar2,ar3,ar4,rls16,oracle";
+
+/// A runtime predictor of a process (`up --predictor`, `predictor --model`): checked against
+/// the scenario; `oracle` is refused.
+pub fn runtime_predictor(
+    flag: &str,
+    spec: ::predictor::PredictorSpec,
+    scn: &Scenario,
+) -> anyhow::Result<()> {
+    if !spec.is_runtime() {
+        bail!(
+            "{flag} oracle: {}",
+            ::predictor::PredictorError::OracleIsOffline
+        );
+    }
+    spec.check_params(&scn.predictor_params())
+        .map_err(|e| anyhow::anyhow!("{flag} {spec}: {e} (raise --window, or check --forgetting)"))
 }
 
 /// `--jobs`, or every core.

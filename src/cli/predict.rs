@@ -11,12 +11,15 @@ use crate::lab::predict;
 /// Forecast any uniformly sampled CSV series with a predictor (no motion pipeline).
 #[derive(Args, Debug)]
 pub struct PredictArgs {
-    /// Predictor: none, last or arP (ar2, ar3, ...).
+    /// Predictor: none, last, arP (ar2, ar3, ...) or rlsP (rls16, ...).
     #[arg(long, default_value = "ar2")]
     model: PredictorSpec,
-    /// AR window n in samples; n - p >= p is required.
-    #[arg(long, default_value_t = 12)]
+    /// arP: window n in samples; n - p >= p is required.
+    #[arg(long, default_value_t = predictor::DEFAULT_WINDOW)]
     window: usize,
+    /// rlsP: forgetting factor lambda in (0, 1].
+    #[arg(long, default_value_t = predictor::DEFAULT_FORGETTING, value_name = "LAMBDA")]
+    forgetting: f64,
     /// Steps to forecast from every sample.
     #[arg(long, default_value_t = 5)]
     horizon: usize,
@@ -30,10 +33,15 @@ pub struct PredictArgs {
 
 /// Runs `auvms predict`.
 pub fn run(a: PredictArgs) -> anyhow::Result<()> {
+    let params = predictor::PredictorParams {
+        window: a.window,
+        forgetting: a.forgetting,
+    };
+    (a.model.check_params(&params)).map_err(|e| anyhow::anyhow!("--model {}: {e}", a.model))?;
     let name = a.input.display().to_string();
     let file = std::fs::File::open(&a.input).with_context(|| format!("cannot open {name}"))?;
     let series = predict::read_series(std::io::BufReader::new(file), &name)?;
-    let (model, window, horizon) = (a.model, a.window, a.horizon);
+    let (model, window, horizon) = (a.model, params, a.horizon);
     let rows = if a.output.as_os_str() == "-" {
         predict::write_forecasts(&series, model, window, horizon, std::io::stdout().lock())?
     } else {

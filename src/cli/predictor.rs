@@ -14,7 +14,7 @@ pub struct PredictorArgs {
     scenario: ScenarioArgs,
     #[command(flatten)]
     net: CommonArgs,
-    /// none, last or arP [default: predictor.model].
+    /// none, last, arP or rlsP [default: predictor.model].
     #[arg(long)]
     model: Option<PredictorSpec>,
     /// Component id; forecasts go to forecast/<id> [default: the model].
@@ -36,11 +36,10 @@ pub fn run(a: PredictorArgs) -> anyhow::Result<()> {
     let scn = a.scenario.scenario()?;
     let keys = a.net.keys()?;
     let spec = a.model.unwrap_or(scn.predictor.model);
-    spec.check_window(scn.predictor.window)
-        .map_err(|e| anyhow::anyhow!("--model {spec}: {e} (raise --window)"))?;
+    super::runtime_predictor("--model", spec, &scn)?;
     let opts = PredictorNodeOptions {
         spec,
-        window: scn.predictor.window,
+        params: scn.predictor_params(),
         steps: a.steps.unwrap_or(scn.mpc.horizon + 2).max(1),
         id: a.id.unwrap_or_else(|| spec.to_string()),
         dt_secs: scn.timing.dt_secs,

@@ -19,8 +19,9 @@ pub struct SweepArgs {
     /// MPC horizons N to run, comma-separated.
     #[arg(long, value_delimiter = ',', default_value = "1,3,5")]
     horizons: Vec<usize>,
-    /// Predictors to run, comma-separated: none, last, arP (ar2, ar3, ...).
-    #[arg(long, value_delimiter = ',', default_value = "none,last,ar2,ar3,ar4")]
+    /// Predictors to run, comma-separated: none, last, arP (ar2, ar3, ...), rlsP (rls16, ...),
+    /// oracle (the perfect forecast; always printed last).
+    #[arg(long, value_delimiter = ',', default_value = super::DEFAULT_PREDICTORS)]
     predictors: Vec<PredictorSpec>,
     /// Runs in parallel [default: all cores]. Use 1 for timing figures.
     #[arg(long, value_name = "N")]
@@ -46,7 +47,8 @@ pub fn run(a: SweepArgs) -> anyhow::Result<()> {
     let results = sweep::run_grid(&scn, &window, &specs, jobs, keep, &|n| pb.inc(n))?;
     pb.finish_and_clear();
     let elapsed = started.elapsed().as_secs_f64();
-    let metrics: Vec<_> = results.iter().map(|r| r.metrics.clone()).collect();
+    let mut metrics: Vec<_> = results.iter().map(|r| r.metrics.clone()).collect();
+    crate::lab::closed_loop::add_oracle_gain_shares(&mut metrics);
     println!(
         "auvms sweep: {} ({:.1} s from {:.1} s), {} runs x {} steps in {:.2} s on {} jobs\n",
         source,

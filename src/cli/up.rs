@@ -61,8 +61,7 @@ pub fn run(a: UpArgs) -> anyhow::Result<()> {
         a.predictors.clone()
     };
     for p in &predictors {
-        (p.spec.check_window(scn.predictor.window))
-            .map_err(|e| anyhow::anyhow!("--predictor {}: {e} (raise --window)", p.spec))?;
+        super::runtime_predictor("--predictor", p.spec, &scn)?;
     }
     // Check the sea here, so that a bad file fails before anything starts.
     a.scenario.sea(&scn)?;

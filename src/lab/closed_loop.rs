@@ -9,7 +9,7 @@ use std::time::Instant;
 use kinematics::{Transform, JOINTS};
 use nalgebra::Vector6;
 use planner::{Mpc, PlanCounters, PlanSource};
-use predictor::PredictorSpec;
+use predictor::{ForecastGuard, GuardParams, PredictorSpec};
 use serde::Serialize;
 use vehicle_sim::metrics::{percentile, sample_known_at};
 use vehicle_sim::VehicleSim;
@@ -52,6 +52,13 @@ pub struct RunMetrics {
     pub step_p99_us: f64,
     /// Planner outputs beyond a speed or joint limit by more than 1e-9.
     pub limit_violations: usize,
+    /// Forecasts the forecast guard replaced by last value (beyond its bound or non-finite).
+    pub guard_trips: u64,
+    /// The share of the perfect forecast's gain this run reached, `(none - p) / (none -
+    /// oracle)` in mean position error at the same horizon, when both ran (a sweep or an
+    /// evaluation with `none` and `oracle`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub oracle_gain_share: Option<f64>,
 }
 
 /// One row of a run's time series (`--csv-dir`).
@@ -104,6 +111,45 @@ pub enum RunError {
     },
 }
 
+/// The perfect forecast of step k: the disturbance of steps k..k+N-1 (`future` starts at
+/// step k; past its end the last row is held) plus the station keeping at the measured pose,
+/// held over the horizon. Without station keeping it is exactly the body velocity each step
+/// will apply.
+fn oracle_forecast(future: &[[f64; 6]], station_keeping: &nalgebra::Vector6<f64>, out: &mut [f64]) {
+    for (j, row) in out.chunks_exact_mut(6).enumerate() {
+        let d = future.get(j).or(future.last()).copied().unwrap_or([0.0; 6]);
+        for (i, v) in row.iter_mut().enumerate() {
+            *v = d[i] + station_keeping[i];
+        }
+    }
+}
+
+/// Fills `oracle_gain_share` of every run that has a `none` and an `oracle` run at its
+/// horizon.
+pub fn add_oracle_gain_shares(metrics: &mut [RunMetrics]) {
+    let find = |ms: &[RunMetrics], n: usize, p: &str| {
+        ms.iter()
+            .find(|m| m.horizon == n && m.predictor == p)
+            .map(|m| m.pos_mean_mm)
+    };
+    let base: Vec<(Option<f64>, Option<f64>)> = metrics
+        .iter()
+        .map(|m| {
+            (
+                find(metrics, m.horizon, "none"),
+                find(metrics, m.horizon, "oracle"),
+            )
+        })
+        .collect();
+    for (m, (none, oracle)) in metrics.iter_mut().zip(base) {
+        if let (Some(z), Some(o)) = (none, oracle) {
+            if z - o > 0.0 {
+                m.oracle_gain_share = Some((z - m.pos_mean_mm) / (z - o));
+            }
+        }
+    }
+}
+
 /// The end-effector target: its pose at t = 0.
 pub fn initial_target(scn: &Scenario) -> Result<Transform, RunError> {
     let sim = VehicleSim::new(
@@ -147,10 +193,15 @@ pub fn run_inspected(
     let sim_cfg = scn.sim_config().map_err(|e| setup(&e))?;
     let mut sim = VehicleSim::new(sim_cfg).map_err(|e| setup(&e))?;
     let target = sim.ee();
-    let mut pred = spec
-        .predictor
-        .build(6, scn.predictor.window)
-        .map_err(|e| setup(&e))?;
+    // The oracle has no predictor: its forecast is the run's own future disturbance.
+    let mut pred = match spec.predictor {
+        PredictorSpec::Oracle => None,
+        p => Some(
+            p.build_with(6, &scn.predictor_params())
+                .map_err(|e| setup(&e))?,
+        ),
+    };
+    let mut guard = ForecastGuard::new(6, GuardParams::default()).map_err(|e| setup(&e))?;
     let mut controller = scn
         .controller(spec.horizon, target)
         .map_err(|e| setup(&e))?;
@@ -169,9 +220,18 @@ pub fn run_inspected(
         let started = Instant::now();
         if let (Some(nu), Some((_, t_secs))) = (prev_nu, sample_known_at(k as u64, dt)) {
             // A rejected sample (it cannot be, from the simulator) would leave the window as is.
-            let _ = pred.observe(t_secs, &nu);
+            if let Some(p) = pred.as_mut() {
+                let _ = p.observe(t_secs, &nu);
+            }
+            let _ = guard.observe(t_secs, &nu);
         }
-        pred.forecast(n, &mut forecast).map_err(|e| setup(&e))?;
+        match pred.as_mut() {
+            Some(p) => {
+                p.forecast(n, &mut forecast).map_err(|e| setup(&e))?;
+                guard.check(n, &mut forecast).map_err(|e| setup(&e))?;
+            }
+            None => oracle_forecast(&disturbance[k..], &sim.station_keeping(), &mut forecast),
+        }
         let outcome =
             (controller.plan(&state.q_rad, &state.vehicle, &forecast)).map_err(|e| setup(&e))?;
         step_us.push(started.elapsed().as_secs_f64() * 1e6);
@@ -221,6 +281,8 @@ pub fn run_inspected(
             step_p50_us: percentile(&mut step_us, 50.0),
             step_p99_us: percentile(&mut step_us, 99.0),
             limit_violations: violations,
+            guard_trips: guard.trips(),
+            oracle_gain_share: None,
         },
         counters: controller.mpc().counters(),
         series,

@@ -2,7 +2,7 @@
 
 use std::io::{Read, Write};
 
-use predictor::PredictorSpec;
+use predictor::{PredictorParams, PredictorSpec};
 
 /// Errors of the forecast tool; each names the input and, where it applies, the line.
 #[derive(Debug, thiserror::Error)]
@@ -137,7 +137,7 @@ pub fn read_series<R: Read>(reader: R, file: &str) -> Result<Series, PredictErro
 pub fn write_forecasts<W: Write>(
     series: &Series,
     spec: PredictorSpec,
-    window: usize,
+    params: PredictorParams,
     horizon: usize,
     out: W,
 ) -> Result<usize, PredictError> {
@@ -146,10 +146,10 @@ pub fn write_forecasts<W: Write>(
     }
     let ch = series.channels.len();
     let mut pred = spec
-        .build(ch, window)
+        .build_with(ch, &params)
         .map_err(|e| PredictError::Predictor(e.to_string()))?;
     let ready_after = match spec {
-        PredictorSpec::Ar(_) => window,
+        PredictorSpec::Ar(_) => params.window,
         _ => 1,
     };
     let mut w = std::io::BufWriter::new(out);

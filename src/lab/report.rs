@@ -91,6 +91,8 @@ impl Session {
                 step_p50_us: percentile(&mut step, 50.0),
                 step_p99_us: percentile(&mut step, 99.0),
                 limit_violations: summary.as_ref().map_or(0, |s| s.limit_violations as usize),
+                guard_trips: statuses.last().map_or(0, |s| s.guard_trips),
+                oracle_gain_share: None,
             },
             missed_ticks: summary.as_ref().map_or_else(
                 || truths.iter().filter(|t| t.missed_tick).count() as u64,

@@ -86,6 +86,8 @@ pub fn markdown_table(metrics: &[RunMetrics]) -> String {
             opt(p.map(|r| r.3), 2),
             opt(p.map(|r| r.4), 2),
             opt(p.map(|r| r.5), 2),
+            opt(m.oracle_gain_share.map(|x| 100.0 * x), 1),
+            m.guard_trips.to_string(),
             format!("{:.1} / {:.1}", m.solve_p50_us, m.solve_p99_us),
             format!("{:.1} / {:.1}", m.step_p50_us, m.step_p99_us),
             m.limit_violations.to_string(),
@@ -138,8 +140,9 @@ pub fn write_series(path: &Path, rows: &[SeriesRow]) -> anyhow::Result<()> {
 /// position error) and its mean position error relative to no prediction at that horizon.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Ranked {
-    /// Rank among the runs at the same horizon, from 1.
-    pub rank: usize,
+    /// Rank among the predictors at the same horizon, from 1; none for `oracle`, the floor
+    /// (listed last).
+    pub rank: Option<usize>,
     /// The run's figures (the fields of `sweep --json`).
     #[serde(flatten)]
     pub metrics: RunMetrics,
@@ -148,7 +151,8 @@ pub struct Ranked {
 }
 
 /// Ranks runs by mean position error within each horizon (ties: the smaller angle error,
-/// then the name); horizons in increasing order.
+/// then the name); horizons in increasing order; `oracle`, the perfect-forecast floor, is
+/// not ranked and comes last.
 pub fn rank(metrics: &[RunMetrics]) -> Vec<Ranked> {
     let mut horizons: Vec<usize> = metrics.iter().map(|m| m.horizon).collect();
     horizons.sort_unstable();
@@ -157,8 +161,9 @@ pub fn rank(metrics: &[RunMetrics]) -> Vec<Ranked> {
     for n in horizons {
         let mut at: Vec<&RunMetrics> = metrics.iter().filter(|m| m.horizon == n).collect();
         at.sort_by(|a, b| {
-            a.pos_mean_mm
-                .total_cmp(&b.pos_mean_mm)
+            (a.predictor == "oracle")
+                .cmp(&(b.predictor == "oracle"))
+                .then(a.pos_mean_mm.total_cmp(&b.pos_mean_mm))
                 .then(a.ang_mean_deg.total_cmp(&b.ang_mean_deg))
                 .then(a.predictor.cmp(&b.predictor))
         });
@@ -168,7 +173,7 @@ pub fn rank(metrics: &[RunMetrics]) -> Vec<Ranked> {
             .map(|m| m.pos_mean_mm);
         for (i, m) in at.into_iter().enumerate() {
             out.push(Ranked {
-                rank: i + 1,
+                rank: (m.predictor != "oracle").then_some(i + 1),
                 metrics: m.clone(),
                 vs_none: none.map(|z| m.pos_mean_mm / z),
             });
@@ -194,13 +199,16 @@ pub fn leaderboard_table(rows: &[Ranked]) -> String {
         let m = &r.metrics;
         t.row([
             m.horizon.to_string(),
-            r.rank.to_string(),
+            r.rank
+                .map_or_else(|| "floor".to_string(), |x| x.to_string()),
             m.predictor.clone(),
             format!("{:.3}", m.pos_mean_mm),
             format!("{:.3}", m.pos_std_mm),
             format!("{:.3}", m.ang_mean_deg),
             format!("{:.3}", m.ang_std_deg),
             opt(r.vs_none.map(|x| 100.0 * x), 1),
+            opt(m.oracle_gain_share.map(|x| 100.0 * x), 1),
+            m.guard_trips.to_string(),
             format!("{:.1}", m.step_p99_us),
         ]);
     }

@@ -311,6 +311,8 @@ impl Monitor {
                 step_p50_us: percentile(&mut self.step_us, 50.0),
                 step_p99_us: percentile(&mut self.step_us, 99.0),
                 limit_violations: sm.limit_violations as usize,
+                guard_trips: self.last_status.as_ref().map_or(0, |s| s.guard_trips),
+                oracle_gain_share: None,
             },
             missed_ticks: sm.missed_ticks,
             fallback_ticks,

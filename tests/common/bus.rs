@@ -135,7 +135,11 @@ pub fn collect(bus: &Bus, timeout: Duration, mut on_status: impl FnMut(&PlannerS
     })
 }
 
-pub fn sweep_metrics(spec: &str, horizon: usize, duration: f64) -> auvms::lab::closed_loop::RunMetrics {
+pub fn sweep_metrics(
+    spec: &str,
+    horizon: usize,
+    duration: f64,
+) -> auvms::lab::closed_loop::RunMetrics {
     let mut scn = Scenario::reference();
     scn.timing.duration_secs = duration;
     let series = auvms::sea_source::load(&scn, None, scn.disturbance.seed).unwrap();

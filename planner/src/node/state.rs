@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use kinematics::Transform;
 use node_kit::{publish, Clock, Inbox, Source};
-use predictor::{Score, ShadowScorer};
+use predictor::{ForecastGuard, GuardParams, Score, ShadowScorer};
 use protocol::{
     ArmCommand, Disturbance, DropKind, Forecast, ForecastSource, PlannerStatus, Target,
     VehicleState,
@@ -40,13 +40,14 @@ pub(super) struct NodeState {
     controller: Option<Controller>,
     scorer: ShadowScorer,
     inbox: Inbox<3>,
+    guard: ForecastGuard,
     pending: Option<(VehicleState, Instant)>,
     last_command: Option<ArmCommand>,
     forecast_buf: Vec<f64>,
 }
 
 impl NodeState {
-    pub fn new(opts: PlannerNodeOptions) -> Self {
+    pub fn new(opts: PlannerNodeOptions) -> anyhow::Result<Self> {
         let n = opts.mpc.horizon;
         let clock = Clock::start(opts.clock, opts.mpc.dt_secs);
         let sup = ForecastSupervisor::new(
@@ -58,19 +59,20 @@ impl NodeState {
             },
             &opts.predictor,
         );
-        Self {
+        Ok(Self {
             scorer: ShadowScorer::new(n, opts.score_window),
             forecast_buf: vec![0.0; n * 6],
             sup,
             clock,
             controller: None,
             inbox: Inbox::default(),
+            guard: ForecastGuard::new(6, GuardParams::default())?,
             pending: None,
             last_command: None,
             report: PlannerReport::default(),
             scores_due: Vec::new(),
             opts,
-        }
+        })
     }
 
     /// Plans the pending state if its forecast is there (or will not come).
@@ -89,6 +91,12 @@ impl NodeState {
             _ => {}
         }
         let used = self.sup.fill(choice, &mut self.forecast_buf).to_string();
+        // The same guard as the in-process loop's: a forecast beyond the bound of the recent
+        // samples, or not finite, is planned as last value (and counted).
+        let n = self.opts.mpc.horizon;
+        if let Ok(Some(trip)) = self.guard.check(n, &mut self.forecast_buf) {
+            tracing::warn!(step = k, source = %used, ?trip, "forecast beyond the guard's bound: planning on last value");
+        }
         let shift = match choice {
             Choice::Use { shift } => shift,
             _ => 0,
@@ -138,6 +146,7 @@ impl NodeState {
             steps: r.steps,
             fallback_ticks: r.fallback_ticks,
             safe_stops: r.safe_stops,
+            guard_trips: self.guard.trips(),
             dropped: drops,
         };
         self.last_command = Some(cmd.clone());
@@ -202,6 +211,9 @@ impl NodeState {
         if let (Some(step), Some(nu)) = (d.sample_step, d.nu) {
             if self.sup.sample(step, nu) {
                 self.scorer.add_actual(step, &nu);
+                if let Some(t) = d.sample_t_secs {
+                    let _ = self.guard.observe(t, &nu);
+                }
             }
         }
     }
