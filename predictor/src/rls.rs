@@ -30,9 +30,14 @@ const FLUSH_BELOW: f64 = 1e-150;
 /// forgetting factor lambda and updated at every observation (see the module docs for the
 /// square-root numerics).
 ///
-/// A regression row exists once `P` past samples are there. A channel is *fitted* once the fit
-/// holds at least `2P` rows and its factor has no pivot below [`PIVOT_TOLERANCE`] relative to
-/// its largest; until then, that channel forecasts its last value. The predictor
+/// A regression row exists once `P` past samples are there (never a zero-padded row). With
+/// `r` rows the fit is of order `q = min(P, r / 2)`: the leading `q x q` block of the factor
+/// is exactly the weighted fit of AR(q) on the same rows, lags 1..q being its first columns,
+/// so the start-up is a fit of the highest order its rows support rather than seconds of last
+/// value (on one-minute segments of the real series that start-up is what decides the
+/// comparison with a short-window AR). A channel is *fitted* once `q >= 1` (2 rows) and that
+/// block has no pivot below [`PIVOT_TOLERANCE`] relative to its largest; until then, that
+/// channel forecasts its last value; the full order is reached at `2P` rows. The predictor
 /// [`is_fitted`](Predictor::is_fitted) once any channel is; its [`LinearModel`] then gives the
 /// unfitted channels the coefficients `[1, 0, ..., 0]` (last value).
 #[derive(Debug, Clone)]
@@ -214,7 +219,11 @@ impl RlsPredictor {
     /// coefficients; a channel that is not gets last value, `[1, 0, ..., 0]`.
     fn refit(&mut self) {
         let (p, ch) = (self.order, self.channels);
-        let enough_rows = self.rows >= 2 * p as u64;
+        // The order the rows support: the leading `q x q` block of every factor is the exact
+        // weighted fit of AR(q) on the same rows (lags 1..q are its first columns), so before
+        // `2P` rows the fit is of the highest order `q` with `2q` rows, never zero-padded.
+        let q = p.min(usize::try_from(self.rows / 2).unwrap_or(p));
+        let enough_rows = q >= 1;
         let Self {
             factor,
             rhs,
@@ -229,7 +238,7 @@ impl RlsPredictor {
         let hi = &mut rest[..ch];
         lo.fill(f64::INFINITY);
         hi.fill(0.0);
-        for i in 0..p {
+        for i in 0..q {
             let diag = &factor[(i * p + i) * ch..(i * p + i + 1) * ch];
             for c in 0..ch {
                 let d = diag[c].abs();
@@ -255,9 +264,10 @@ impl RlsPredictor {
             }
             return;
         }
-        for i in (0..p).rev() {
+        solution.fill(0.0);
+        for i in (0..q).rev() {
             acc.copy_from_slice(&rhs[i * ch..(i + 1) * ch]);
-            for j in i + 1..p {
+            for j in i + 1..q {
                 let u = &factor[(i * p + j) * ch..(i * p + j + 1) * ch];
                 let a = &solution[j * ch..(j + 1) * ch];
                 for c in 0..ch {

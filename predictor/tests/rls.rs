@@ -85,28 +85,44 @@ fn reference_forecast(
     lambda: f64,
     steps: usize,
 ) -> Vec<f64> {
+    reference_forecast_of_order(series, channels, c, k, p, p, lambda, steps)
+}
+
+/// [`reference_forecast`] of an AR(`q`), `q <= p`, on the rows that have `p` lags (`j =
+/// p..=k`), as the start-up fit is.
+#[allow(clippy::too_many_arguments)]
+fn reference_forecast_of_order(
+    series: &[f64],
+    channels: usize,
+    c: usize,
+    k: usize,
+    p: usize,
+    q: usize,
+    lambda: f64,
+    steps: usize,
+) -> Vec<f64> {
     let y = |j: usize| series[j * channels + c];
     let rows = k + 1 - p;
-    let mut solver = MinNormLstsq::new(rows, p);
+    let mut solver = MinNormLstsq::new(rows, q);
     let mut target = vec![0.0; rows];
     {
         let design = solver.design_mut();
         for (r, j) in (p..=k).enumerate() {
             let w = lambda.powi((k - j) as i32).sqrt();
             target[r] = w * y(j);
-            for i in 0..p {
+            for i in 0..q {
                 design[i * rows + r] = w * y(j - 1 - i);
             }
         }
     }
-    let mut a = vec![0.0; p];
+    let mut a = vec![0.0; q];
     let rank = solver.solve(&target, &mut a);
-    assert_eq!(rank, p, "the reference system is full rank at k = {k}");
+    assert_eq!(rank, q, "the reference system is full rank at k = {k}");
     let mut hist: Vec<f64> = (k + 1 - p..=k).map(y).collect();
     let mut out = Vec::with_capacity(steps);
     for _ in 0..steps {
         let n = hist.len();
-        let f: f64 = (0..p).map(|i| a[i] * hist[n - 1 - i]).sum();
+        let f: f64 = (0..q).map(|i| a[i] * hist[n - 1 - i]).sum();
         hist.push(f);
         out.push(f);
     }
@@ -160,39 +176,67 @@ fn agrees_with_a_direct_weighted_least_squares_over_the_whole_past() {
 }
 
 #[test]
-fn forecasts_the_last_value_before_2p_rows() {
-    let (p, ch) = (4, 6);
+fn starts_on_last_value_then_fits_the_highest_order_its_rows_support() {
+    let (p, ch, steps) = (4, 6, 3);
     let series = noisy_multisine(40, ch, 3);
+    // Differences are judged against each channel's standard deviation.
+    let std: Vec<f64> = (0..ch)
+        .map(|c| {
+            let v: Vec<f64> = (0..40).map(|k| series[k * ch + c]).collect();
+            let m = v.iter().sum::<f64>() / 40.0;
+            (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / 40.0).sqrt()
+        })
+        .collect();
     let mut rls = PredictorSpec::Rls(p).build(ch, 0).expect("any window");
-    let mut out = vec![1.0; 3 * ch];
-    rls.forecast(3, &mut out).expect("sized");
-    assert_eq!(out, vec![0.0; 3 * ch], "zero before any sample");
-    // A row exists once p past samples are there: after k + 1 samples there are k + 1 - p rows,
-    // so 2p rows need 3p samples.
-    for k in 0..3 * p - 1 {
+    let mut out = vec![1.0; steps * ch];
+    rls.forecast(steps, &mut out).expect("sized");
+    assert_eq!(out, vec![0.0; steps * ch], "zero before any sample");
+    // A row exists once p past samples are there: after k + 1 samples there are k + 1 - p
+    // rows. With fewer than 2 rows there is no fit: last value.
+    for k in 0..p + 1 {
         let sample = &series[k * ch..(k + 1) * ch];
         rls.observe(k as f64, sample).expect("valid");
         assert!(!rls.is_fitted(), "not fitted after {} samples", k + 1);
         assert!(rls.model().is_none());
-        rls.forecast(3, &mut out).expect("sized");
+        rls.forecast(steps, &mut out).expect("sized");
         for row in out.chunks_exact(ch) {
             assert_eq!(row, sample, "last value after {} samples", k + 1);
         }
     }
-    let k = 3 * p - 1;
-    rls.observe(k as f64, &series[k * ch..(k + 1) * ch])
-        .expect("valid");
-    assert!(rls.is_fitted(), "fitted on 2p rows");
-    assert!(rls.model().is_some());
+    // Then the exact weighted fit of AR(q), q = min(p, rows / 2), on the same rows (never a
+    // zero-padded row), up to the full order at 2p rows.
+    for k in p + 1..40 {
+        rls.observe(k as f64, &series[k * ch..(k + 1) * ch])
+            .expect("valid");
+        let rows = k + 1 - p;
+        let q = p.min(rows / 2);
+        assert!(rls.is_fitted(), "fitted on {rows} rows");
+        let model = rls.model().expect("a model");
+        for c in 0..ch {
+            let coef = model.channel(c).expect("every channel");
+            assert!(
+                coef[q..].iter().all(|a| *a == 0.0),
+                "order {q} at {rows} rows: {coef:?}"
+            );
+        }
+        rls.forecast(steps, &mut out).expect("sized");
+        for c in 0..ch {
+            let want = reference_forecast_of_order(&series, ch, c, k, p, q, 0.999, steps);
+            for s in 0..steps {
+                let err = (out[s * ch + c] - want[s]).abs() / std[c];
+                assert!(err <= 1e-6, "k {k} (q {q}) channel {c} step {s}: {err:e}");
+            }
+        }
+    }
 
-    // The same count with the concrete type, channel by channel.
+    // The counts with the concrete type: the full order is the channel's own at 2p rows.
     let mut r = RlsPredictor::new(p, 1, 0.999).expect("valid");
-    for k in 0..3 * p {
+    for k in 0..p + 2 {
         assert!(!r.is_channel_fitted(0));
         assert_eq!(r.rows(), k.saturating_sub(p) as u64);
         r.observe(k as f64, &[series[k * ch]]).expect("valid");
     }
-    assert_eq!(r.rows(), 2 * p as u64);
+    assert_eq!(r.rows(), 2);
     assert!(r.is_channel_fitted(0));
 }
 

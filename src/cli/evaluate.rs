@@ -35,6 +35,9 @@ pub struct EvaluateArgs {
     /// AR window n in samples [default: the configuration's].
     #[arg(long, value_name = "N")]
     window: Option<usize>,
+    /// rlsP's forgetting factor lambda in (0, 1] [default: the configuration's].
+    #[arg(long, value_name = "LAMBDA")]
+    forgetting: Option<f64>,
     /// Runs in parallel [default: all cores].
     #[arg(long, value_name = "N")]
     jobs: Option<usize>,
@@ -66,8 +69,12 @@ pub fn run(a: EvaluateArgs) -> anyhow::Result<()> {
     if let Some(w) = a.window {
         scn.predictor.window = w;
     }
-    scn.validate("command line")
-        .map_err(|e| anyhow::anyhow!("{e} (check --start, --duration and --window)"))?;
+    if let Some(f) = a.forgetting {
+        scn.predictor.forgetting = f;
+    }
+    scn.validate("command line").map_err(|e| {
+        anyhow::anyhow!("{e} (check --start, --duration, --window and --forgetting)")
+    })?;
     let specs = grid(&scn, &a.horizons, &a.predictors)?;
     let window = series.window(scn.timing.start_secs, scn.timing.duration_secs)?;
     let jobs = jobs_or_all_cores(a.jobs)?;

@@ -35,26 +35,29 @@ pub fn run(
     let mut rows = Vec::new();
     let steps = scn.steps().min(disturbance.len());
 
-    progress("AR(2) update + forecast");
-    let mut pred = PredictorSpec::Ar(2).build(6, scn.predictor.window)?;
-    let mut out = vec![0.0; 3 * 6];
-    let mut times = Vec::with_capacity(steps);
-    for (k, nu) in disturbance.iter().take(steps).enumerate() {
-        let t0 = Instant::now();
-        pred.observe(k as f64 * scn.timing.dt_secs, nu)?;
-        pred.forecast(3, &mut out)?;
-        times.push(t0.elapsed().as_secs_f64() * 1e6);
-        std::hint::black_box(&out);
+    for spec in [PredictorSpec::Ar(2), PredictorSpec::Rls(16)] {
+        progress(&format!("{spec} update + forecast"));
+        let mut pred = spec.build_with(6, &scn.predictor_params())?;
+        let mut out = vec![0.0; 3 * 6];
+        let mut times = Vec::with_capacity(steps);
+        for (k, nu) in disturbance.iter().take(steps).enumerate() {
+            let t0 = Instant::now();
+            pred.observe(k as f64 * scn.timing.dt_secs, nu)?;
+            pred.forecast(3, &mut out)?;
+            times.push(t0.elapsed().as_secs_f64() * 1e6);
+            std::hint::black_box(&out);
+        }
+        let params = match spec {
+            PredictorSpec::Rls(_) => format!("lambda={}", scn.predictor.forgetting),
+            _ => format!("n={}", scn.predictor.window),
+        };
+        rows.push(BenchRow {
+            name: format!("{spec} observe + forecast, N=3, 6 axes, {params}"),
+            samples: times.len(),
+            p50_us: percentile(&mut times, 50.0),
+            p99_us: percentile(&mut times, 99.0),
+        });
     }
-    rows.push(BenchRow {
-        name: format!(
-            "AR(2) observe + forecast, N=3, 6 axes, n={}",
-            scn.predictor.window
-        ),
-        samples: times.len(),
-        p50_us: percentile(&mut times, 50.0),
-        p99_us: percentile(&mut times, 99.0),
-    });
 
     for (backend, label) in [
         (Backend::ActiveSet, "active-set"),
@@ -92,5 +95,18 @@ pub fn run(
             });
         }
     }
+    // The long-memory predictor's whole step, at the paper's horizon.
+    progress("whole control step, N=3, rls16");
+    let spec = RunSpec {
+        predictor: PredictorSpec::Rls(16),
+        horizon: 3,
+    };
+    let m = closed_loop::run(scn, disturbance, spec, false, |_| {})?.metrics;
+    rows.push(BenchRow {
+        name: "whole control step, N=3, active-set, rls16".into(),
+        samples: steps,
+        p50_us: m.step_p50_us,
+        p99_us: m.step_p99_us,
+    });
     Ok(rows)
 }
