@@ -613,4 +613,31 @@ mod tests {
         let e = Scenario::from_toml_str("[timing]\ndt_secs = 0.0\n", "mine.toml").unwrap_err();
         assert!(e.to_string().contains("timing.dt_secs"), "{e}");
     }
+
+    #[test]
+    fn a_configuration_without_runtime_or_forgetting_still_loads() {
+        // A recording made before `[runtime]` and `predictor.forgetting` existed stores its
+        // configuration without them: it loads with their defaults.
+        let mut v = toml::Value::try_from(Scenario::reference()).expect("serialises");
+        let t = v.as_table_mut().expect("a table");
+        t.remove("runtime");
+        t["predictor"]
+            .as_table_mut()
+            .expect("a table")
+            .remove("forgetting");
+        let old = toml::to_string(&v).expect("serialises");
+        assert!(!old.contains("[runtime]") && !old.contains("forgetting"));
+        let direct: Scenario = toml::from_str(&old).expect("deserialises without the merge");
+        assert_eq!(direct.runtime, RuntimeSection::default());
+        assert_eq!(direct.predictor.forgetting, predictor::DEFAULT_FORGETTING);
+        assert_eq!(
+            Scenario::from_toml_str(&old, "old.toml").expect("valid"),
+            Scenario::reference()
+        );
+        // The shipped file says the same as the defaults.
+        assert_eq!(Scenario::reference().runtime, RuntimeSection::default());
+        let e =
+            Scenario::from_toml_str("[runtime]\nscore_every_steps = 0\n", "rt.toml").unwrap_err();
+        assert!(e.to_string().contains("runtime.score_every_steps"), "{e}");
+    }
 }
