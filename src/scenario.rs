@@ -230,6 +230,9 @@ fn merge(base: &mut toml::Value, over: toml::Value) {
     }
 }
 
+/// How a check reports a bad value: the field and what is wrong (the file is the caller's).
+type Bad<'a> = dyn Fn(&str, String) -> Result<(), ConfigError> + 'a;
+
 impl Scenario {
     /// The built-in reference scenario.
     pub fn reference() -> Self {
@@ -271,6 +274,14 @@ impl Scenario {
                 message,
             })
         };
+        self.check_timing(&bad)?;
+        self.check_arm(&bad)?;
+        self.check_models(&bad)?;
+        self.check_runtime_and_noise(&bad)
+    }
+
+    /// `[timing]`.
+    fn check_timing(&self, bad: &Bad<'_>) -> Result<(), ConfigError> {
         let t = &self.timing;
         if !(t.dt_secs.is_finite() && t.dt_secs > 0.0 && t.dt_secs <= 10.0) {
             return bad(
@@ -308,6 +319,11 @@ impl Scenario {
                 ),
             );
         }
+        Ok(())
+    }
+
+    /// `[arm]`, `[mount]`, `[vehicle]`.
+    fn check_arm(&self, bad: &Bad<'_>) -> Result<(), ConfigError> {
         let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
         for (i, row) in self.arm.dh.iter().enumerate() {
             if !finite(row) {
@@ -349,6 +365,11 @@ impl Scenario {
         if !finite(&self.vehicle.eta0) {
             return bad("vehicle.eta0", "every value must be finite".into());
         }
+        Ok(())
+    }
+
+    /// `[disturbance]`, `[predictor]`, `[mpc]`, the pipeline and the sea.
+    fn check_models(&self, bad: &Bad<'_>) -> Result<(), ConfigError> {
         let d = &self.disturbance;
         if !(d.station_keeping_tau_secs.is_finite() && d.station_keeping_tau_secs >= 0.0) {
             return bad(
@@ -382,9 +403,14 @@ impl Scenario {
         if let Err(e) = self.pipeline().validate() {
             return bad("disturbance", e.to_string());
         }
-        if let Err(e) = d.sea.validate(t.dt_secs) {
+        if let Err(e) = d.sea.validate(self.timing.dt_secs) {
             return bad("disturbance.sea", e.to_string());
         }
+        Ok(())
+    }
+
+    /// `[runtime]` and `[noise]`.
+    fn check_runtime_and_noise(&self, bad: &Bad<'_>) -> Result<(), ConfigError> {
         let r = &self.runtime;
         for (field, v, lo, hi) in [
             (
