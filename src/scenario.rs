@@ -6,10 +6,10 @@
 use kinematics::so3::rotation_from_euler;
 use kinematics::{Arm, Auvms, DhRow, Mount, Transform, JOINTS};
 use nalgebra::{Vector3, Vector6};
-use planner::{ActiveSetSettings, Backend, ClarabelSettings, MpcConfig};
-use predictor::PredictorSpec;
+use planner::{ActiveSetSettings, ClarabelSettings, MpcConfig};
+
 use serde::{Deserialize, Serialize};
-use vehicle_sim::{MotionPipeline, SeaState, SimConfig};
+use vehicle_sim::{MotionPipeline, SimConfig};
 
 /// The reference scenario, as shipped in configs/reference.toml.
 pub const REFERENCE_TOML: &str = include_str!("../configs/reference.toml");
@@ -37,157 +37,9 @@ pub enum ConfigError {
     },
 }
 
-/// `[timing]`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Timing {
-    /// Control period, s.
-    pub dt_secs: f64,
-    /// Run length, s.
-    pub duration_secs: f64,
-    /// Offset into the disturbance series, s.
-    pub start_secs: f64,
-    /// Metrics cover steps with t >= this, s.
-    pub metrics_from_secs: f64,
-}
+mod sections;
 
-/// `[arm]`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ArmConfig {
-    /// DH rows `[a_m, alpha_rad, d_m, theta_offset_rad]`.
-    pub dh: [[f64; 4]; JOINTS],
-    /// Initial joints, rad.
-    pub q0_rad: [f64; JOINTS],
-    /// Lower joint limits, rad.
-    pub q_min_rad: [f64; JOINTS],
-    /// Upper joint limits, rad.
-    pub q_max_rad: [f64; JOINTS],
-    /// Joint speed limits, rad/s.
-    pub qdot_max_rad_s: [f64; JOINTS],
-}
-
-/// `[mount]`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct MountConfig {
-    /// Base origin in {B}, m.
-    pub r_bo_m: [f64; 3],
-    /// `R_B^O` as Z-Y-X Euler angles, rad.
-    pub rpy_rad: [f64; 3],
-}
-
-/// `[vehicle]`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct VehicleConfig {
-    /// Initial pose `[x, y, z, roll, pitch, yaw]`, m and rad.
-    pub eta0: [f64; 6],
-}
-
-/// `[mpc]`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct MpcSection {
-    /// Horizon N.
-    pub horizon: usize,
-    /// w1, per mm^2.
-    pub w_position_per_mm2: f64,
-    /// w2, per deg^2.
-    pub w_attitude_per_deg2: f64,
-    /// w3, per (rad/s^2)^2.
-    pub w_acceleration_per_rad2_s4: f64,
-    /// First backend.
-    pub backend: Backend,
-    /// Active-set iteration cap.
-    pub active_set_max_iterations: u32,
-    /// Clarabel iteration cap.
-    pub clarabel_max_iterations: u32,
-    /// Clarabel time limit, s.
-    pub clarabel_time_limit_secs: f64,
-}
-
-/// `[predictor]`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct PredictorSection {
-    /// Default predictor.
-    pub model: PredictorSpec,
-    /// AR window n, samples.
-    pub window: usize,
-    /// `rlsP`: forgetting factor lambda in (0, 1] (a sample m steps old weighs lambda^m).
-    #[serde(default = "default_forgetting")]
-    pub forgetting: f64,
-}
-
-fn default_forgetting() -> f64 {
-    predictor::DEFAULT_FORGETTING
-}
-
-/// `[disturbance]`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct DisturbanceSection {
-    /// Factor on r.
-    pub yaw_scale: f64,
-    /// Factor on every axis.
-    pub amplitude_scale: f64,
-    /// Station keeping time constant, s; 0 = off.
-    pub station_keeping_tau_secs: f64,
-    /// Seed of the synthetic sea.
-    pub seed: u64,
-    /// The synthetic sea.
-    pub sea: SeaState,
-}
-
-/// `[noise]`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct NoiseSection {
-    /// Joint rate noise, rad/s.
-    pub joint_rate_rad_s: f64,
-    /// Vehicle position measurement noise, m.
-    pub position_m: f64,
-    /// Vehicle attitude measurement noise, rad.
-    pub attitude_rad: f64,
-    /// Seed.
-    pub seed: u64,
-}
-
-/// `[runtime]`: the constants of the distributed runtime. Every field has a default, so that
-/// configurations stored in older recordings (without this section) still load.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct RuntimeSection {
-    /// Lockstep: the simulator sends a state again after this long without its command, s.
-    pub resend_period_secs: f64,
-    /// Realtime: the arm driver stops the arm after this many periods without a command.
-    pub command_timeout_periods: u32,
-    /// Lockstep: a step gives up on its command after this long (a stuck planner), s.
-    pub lockstep_timeout_secs: f64,
-    /// Realtime: how long the planner waits for the forecast of a step, periods.
-    pub forecast_wait_periods: f64,
-    /// A forecast more than this many periods old is not used.
-    pub stale_forecast_periods: u64,
-    /// Forecasts per horizon step in a shadow score's window.
-    pub score_window: usize,
-    /// Shadow scores are computed and published every this many steps.
-    pub score_every_steps: u64,
-}
-
-impl Default for RuntimeSection {
-    fn default() -> Self {
-        Self {
-            resend_period_secs: 0.2,
-            command_timeout_periods: 2,
-            lockstep_timeout_secs: 10.0,
-            forecast_wait_periods: 0.5,
-            stale_forecast_periods: 2,
-            score_window: 200,
-            score_every_steps: 20,
-        }
-    }
-}
+pub use sections::*;
 
 /// A whole scenario.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -36,6 +36,8 @@ struct State {
     buf: Vec<f64>,
     last: Option<Forecast>,
     published: u64,
+    /// Whether the predictor forecast from a fitted model at the last sample (logged on change).
+    fitted: bool,
 }
 
 impl State {
@@ -61,6 +63,17 @@ impl State {
         if let (Some(nu), Some(t)) = (d.nu, d.sample_t_secs) {
             if let Err(e) = self.pred.observe(t, &nu) {
                 self.inbox.drop(DropKind::Invalid, key, &e);
+            }
+        }
+        if self.pred.is_fitted() != self.fitted {
+            self.fitted = self.pred.is_fitted();
+            match self.fitted {
+                true => {
+                    tracing::info!(model = %opts.spec, step = k, "forecasting from the fitted model")
+                }
+                false => {
+                    tracing::info!(model = %opts.spec, step = k, "not fitted: forecasting last value")
+                }
             }
         }
         if let Err(e) = self.pred.forecast(opts.steps, &mut self.buf) {
@@ -102,6 +115,7 @@ pub async fn run(
         buf: vec![0.0; opts.steps * 6],
         last: None,
         published: 0,
+        fitted: false,
     }));
     let publisher = control_publisher(session, keys.forecast(&opts.id)).await?;
     let (st, o) = (state.clone(), opts.clone());
