@@ -172,7 +172,7 @@ pub fn recorded_motion(
     let mut samples: Vec<[f64; 6]> = Vec::with_capacity(found.len());
     for (k, nu, topic) in found {
         let next = samples.len() as u64;
-        if k + 1 == next {
+        if next.checked_sub(1) == Some(k) {
             // A resent sample is the same sample again.
             if samples[samples.len() - 1] != nu {
                 bail!(

@@ -261,8 +261,20 @@ impl Scenario {
         Ok(())
     }
 
-    /// `[runtime]` and `[noise]`.
+    /// `[runtime]` and `[noise]`, and the seeds (TOML integers are 64-bit signed: a resolved
+    /// scenario is written to a file for every process of `up`, and recorded).
     fn check_runtime_and_noise(&self, bad: &Bad<'_>) -> Result<(), ConfigError> {
+        for (field, v) in [
+            ("disturbance.seed", self.disturbance.seed),
+            ("noise.seed", self.noise.seed),
+        ] {
+            if v > i64::MAX as u64 {
+                return bad(
+                    field,
+                    format!("{v} is beyond {} (a TOML integer)", i64::MAX),
+                );
+            }
+        }
         let r = &self.runtime;
         for (field, v, lo, hi) in [
             (

@@ -21,7 +21,14 @@ impl Table {
 
     /// Adds a row (one cell per column).
     pub fn row(&mut self, cells: impl IntoIterator<Item = String>) {
-        self.rows.push(cells.into_iter().collect());
+        let row: Vec<String> = cells.into_iter().collect();
+        debug_assert_eq!(
+            row.len(),
+            self.header.len(),
+            "a row of {row:?} under {:?}",
+            self.header
+        );
+        self.rows.push(row);
     }
 
     /// Rows so far.

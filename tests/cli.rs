@@ -181,6 +181,14 @@ fn bad_configuration_values_name_the_field_and_range() {
         &["predictor", "--model", "oracle"],
         &["--model oracle", "offline"],
     );
+    assert_fails(
+        &["up", "--mode", "client", "--no-record"],
+        &["--mode client needs --connect"],
+    );
+    assert_fails(
+        &["sweep", "--seed", "18446744073709551615"],
+        &["disturbance.seed", "TOML integer"],
+    );
     let cfg = write(d, "oracle.toml", "[predictor]\nmodel = \"oracle\"\n");
     assert_fails(
         &["sweep", "--config", &cfg],

@@ -28,6 +28,10 @@ pub struct RecordArgs {
     /// Component id.
     #[arg(long, default_value = "recorder")]
     id: String,
+    /// The flags the session was started with, for the metadata (`up` passes the user's, as
+    /// its children get one resolved scenario file instead).
+    #[arg(long, hide = true, allow_hyphen_values = true)]
+    session_flags: Option<String>,
     #[command(flatten)]
     child: ChildArgs,
 }
@@ -43,7 +47,10 @@ pub fn run(a: RecordArgs) -> anyhow::Result<()> {
         ("git_commit", env!("AUVMS_GIT_COMMIT").to_string()),
         ("robot", a.net.robot.clone()),
         ("configuration", toml::to_string(&scn).unwrap_or_default()),
-        ("scenario_flags", a.scenario.to_flags().join(" ")),
+        (
+            "scenario_flags",
+            (a.session_flags.clone()).unwrap_or_else(|| a.scenario.to_flags().join(" ")),
+        ),
     ]
     .into_iter()
     .map(|(k, v)| (k.to_string(), v))

@@ -67,6 +67,12 @@ pub fn run(a: UpArgs) -> anyhow::Result<()> {
     a.scenario.sea(&scn)?;
     // `up` listens (so that any Zenoh client can join) unless it joins a system.
     let mut net = a.net.clone();
+    if net.mode == node_kit::Mode::Client && net.connect.is_empty() {
+        anyhow::bail!(
+            "--mode client needs --connect ENDPOINT (a router or a running system): in client \
+             mode up listens on nothing its components could join"
+        );
+    }
     if net.listen.is_empty() && net.connect.is_empty() {
         net.listen.push(DEFAULT_ENDPOINT.to_string());
     }
@@ -91,6 +97,7 @@ pub fn run(a: UpArgs) -> anyhow::Result<()> {
         exe: std::env::current_exe().context("cannot find the auvms executable")?,
         config_file,
         motion: a.scenario.motion.clone(),
+        scenario_flags: a.scenario.to_flags().join(" "),
         robot: net.robot.clone(),
         clock: a.clock,
         horizon,

@@ -52,7 +52,12 @@ pub fn run(
             _ => format!("n={}", scn.predictor.window),
         };
         rows.push(BenchRow {
-            name: format!("{spec} observe + forecast, N=3, 6 axes, {params}"),
+            name: match spec {
+                PredictorSpec::Ar(p) => {
+                    format!("AR({p}) observe + forecast, N=3, 6 axes, {params}")
+                }
+                _ => format!("{spec} observe + forecast, N=3, 6 axes, {params}"),
+            },
             samples: times.len(),
             p50_us: percentile(&mut times, 50.0),
             p99_us: percentile(&mut times, 99.0),

@@ -69,6 +69,8 @@ pub fn markdown_table(metrics: &[RunMetrics]) -> String {
         "paper pos std mm",
         "paper ang mean deg",
         "paper ang std deg",
+        "share of perfect-forecast gain %",
+        "guard trips",
         "solve p50/p99 us",
         "step p50/p99 us",
         "limit violations",
@@ -193,6 +195,8 @@ pub fn leaderboard_table(rows: &[Ranked]) -> String {
         "ang mean deg",
         "ang std deg",
         "% of none",
+        "share of perfect-forecast gain %",
+        "guard trips",
         "step p99 us",
     ]);
     for r in rows {

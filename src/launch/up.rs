@@ -78,6 +78,8 @@ pub struct UpOptions {
     pub config_file: PathBuf,
     /// The sea (`--motion FILE`), if not the built-in one.
     pub motion: Option<PathBuf>,
+    /// The user's scenario flags, for the recording's metadata.
+    pub scenario_flags: String,
     /// Robot id.
     pub robot: String,
     /// Which clock.

@@ -41,6 +41,8 @@ pub(super) struct NodeState {
     scorer: ShadowScorer,
     inbox: Inbox<3>,
     guard: ForecastGuard,
+    /// When a guard trip was last logged (at most once a second).
+    trip_logged: Option<Instant>,
     pending: Option<(VehicleState, Instant)>,
     last_command: Option<ArmCommand>,
     forecast_buf: Vec<f64>,
@@ -67,6 +69,7 @@ impl NodeState {
             controller: None,
             inbox: Inbox::default(),
             guard: ForecastGuard::new(6, GuardParams::default())?,
+            trip_logged: None,
             pending: None,
             last_command: None,
             report: PlannerReport::default(),
@@ -95,7 +98,14 @@ impl NodeState {
         // samples, or not finite, is planned as last value (and counted).
         let n = self.opts.mpc.horizon;
         if let Ok(Some(trip)) = self.guard.check(n, &mut self.forecast_buf) {
-            tracing::warn!(step = k, source = %used, ?trip, "forecast beyond the guard's bound: planning on last value");
+            let now = Instant::now();
+            if self
+                .trip_logged
+                .is_none_or(|t| now.duration_since(t).as_secs() >= 1)
+            {
+                self.trip_logged = Some(now);
+                tracing::warn!(step = k, source = %used, ?trip, "forecast beyond the guard's bound: planning on last value");
+            }
         }
         let shift = match choice {
             Choice::Use { shift } => shift,
@@ -208,12 +218,12 @@ impl NodeState {
         let Some(d) = self.inbox.take::<Disturbance>(SAMPLE, key, bytes) else {
             return;
         };
-        if let (Some(step), Some(nu)) = (d.sample_step, d.nu) {
+        if let (Some(step), Some(nu), Some(t)) = (d.sample_step, d.nu, d.sample_t_secs) {
             if self.sup.sample(step, nu) {
                 self.scorer.add_actual(step, &nu);
-                if let Some(t) = d.sample_t_secs {
-                    let _ = self.guard.observe(t, &nu);
-                }
+                // The guard sees the samples the in-process loop's sees, in the same order:
+                // disturbance k leaves the simulator before state k, on the same priority.
+                let _ = self.guard.observe(t, &nu);
             }
         }
     }
