@@ -344,3 +344,36 @@ async fn realtime_shifts_a_late_forecast_and_falls_back_on_a_stale_one() {
         (2, 1, 1)
     );
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_forecast_far_beyond_the_recent_samples_is_planned_as_last_value_and_counted() {
+    let (s, _token, stop, node) = start(ClockKind::Lockstep).await;
+    let nu = [0.01, 0.0, 0.02, 0.0, 0.01, 0.0];
+    s.target().await;
+    // Steps 1..=3 (step 1 brings the first sample: a forecast before any sample is beyond the
+    // guard's bound by itself).
+    for k in 1..4 {
+        s.sample(k, nu).await;
+        s.put(s.keys.vehicle_state(), &s.state(k)).await;
+        s.forecast(k, 5, nu).await;
+        let st = s.status().await;
+        assert_eq!((st.header.k, st.guard_trips), (k, 0));
+        s.command().await;
+    }
+    // 50 m/s against samples of 0.02: beyond 3 x the peak, replaced by last value.
+    s.sample(4, nu).await;
+    s.put(s.keys.vehicle_state(), &s.state(4)).await;
+    s.forecast(4, 5, [50.0; 6]).await;
+    let st = s.status().await;
+    assert_eq!(
+        (st.header.k, st.guard_trips, st.used_source.as_str()),
+        (4, 1, "ar2")
+    );
+    let c = s.command().await;
+    assert!(c
+        .qdot_rad_s
+        .iter()
+        .all(|q| q.is_finite() && q.abs() <= 1.2 + 1e-9));
+    stop.send(()).unwrap();
+    tokio::time::timeout(WAIT, node).await.unwrap().unwrap();
+}
