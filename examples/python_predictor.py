@@ -22,7 +22,7 @@ import time
 
 import zenoh
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 
 
 def main():
@@ -44,7 +44,8 @@ def main():
 
     prefix = f"auvms/{args.robot}"
     publisher = session.declare_publisher(f"{prefix}/forecast/{args.id}")
-    incarnation = (time.time_ns() ^ (os.getpid() << 40)) & ((1 << 63) - 1)
+    # Below 2**53, like every integer on the wire (a viewer reads it as a JavaScript number).
+    incarnation = (time.time_ns() ^ (os.getpid() << 32)) & ((1 << 53) - 1)
     state = {"seq": 0, "prev": None, "last": None, "last_step": None, "last_forecast": None}
     lock = threading.Lock()
 
@@ -83,7 +84,7 @@ def main():
                 "header": {
                     "schema": SCHEMA_VERSION,
                     "k": k,
-                    "stamp_ns": header["stamp_ns"],
+                    "stamp": header["stamp"],  # {"sec", "nsec"}
                     "source": args.id,
                     "incarnation": incarnation,
                     "seq": state["seq"],
@@ -91,7 +92,9 @@ def main():
                 "model": "python-linear",
                 "start_step": k,
                 "dt_secs": args.dt,
-                "steps": state["last_forecast"],
+                # One flat array, row after row: step i, axis j is steps[i * row_len + j].
+                "row_len": 6,
+                "steps": [x for row in state["last_forecast"] for x in row],
             }
             state["seq"] += 1
             publisher.put(json.dumps(out))

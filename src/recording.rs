@@ -4,7 +4,7 @@
 
 use anyhow::{bail, Context};
 use protocol::{
-    decode, Disturbance, Forecast, Message, PlannerStatus, SimSummary, SimTruth, Topic,
+    decode_recorded, Disturbance, Forecast, Message, PlannerStatus, SimSummary, SimTruth, Topic,
     VehicleState,
 };
 use recorder::Recording;
@@ -74,28 +74,28 @@ impl Session {
             };
             match topic {
                 Topic::SimTruth => {
-                    if let Ok(x) = decode::<SimTruth>(&m.data) {
+                    if let Ok(x) = decode_recorded::<SimTruth>(&m.data) {
                         truths.push((x.header.k, x));
                     }
                 }
                 Topic::PlannerStatus => {
-                    if let Ok(x) = decode::<PlannerStatus>(&m.data) {
+                    if let Ok(x) = decode_recorded::<PlannerStatus>(&m.data) {
                         statuses.push((x.header.k, x));
                     }
                 }
                 Topic::Disturbance => {
-                    if let Ok(x) = decode::<Disturbance>(&m.data) {
+                    if let Ok(x) = decode_recorded::<Disturbance>(&m.data) {
                         samples.push((x.header.k, x));
                     }
                 }
                 Topic::VehicleState => {
-                    if let Ok(x) = decode::<VehicleState>(&m.data) {
+                    if let Ok(x) = decode_recorded::<VehicleState>(&m.data) {
                         states.push((x.header.k, x));
                     }
                 }
-                Topic::SimSummary => summary = decode::<SimSummary>(&m.data).ok(),
+                Topic::SimSummary => summary = decode_recorded::<SimSummary>(&m.data).ok(),
                 Topic::Forecast(id) => {
-                    if let Ok(x) = decode::<Forecast>(&m.data) {
+                    if let Ok(x) = decode_recorded::<Forecast>(&m.data) {
                         forecasts.push((id.to_string(), x));
                     }
                 }
@@ -158,7 +158,7 @@ pub fn recorded_motion(
         if m.schema.as_deref() != Some(Disturbance::NAME) || !on_disturbance {
             continue;
         }
-        let Ok(d) = decode::<Disturbance>(&m.data) else {
+        let Ok(d) = decode_recorded::<Disturbance>(&m.data) else {
             continue;
         };
         if let (Some(k), Some(nu)) = (d.sample_step, d.nu) {

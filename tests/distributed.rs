@@ -298,12 +298,12 @@ fn garbage_on_the_command_key_is_counted_and_the_loop_goes_on() {
             let mut sent = 0u64;
             let mut k = 0u64;
             while !flag.load(std::sync::atomic::Ordering::Relaxed) {
-                let header = format!("\"header\":{{\"schema\":1,\"k\":{k},\"stamp_ns\":0,\"source\":\"evil\",\"incarnation\":1,\"seq\":{k}}}");
+                let header = format!("\"header\":{{\"schema\":{},\"k\":{k},\"stamp\":{{\"sec\":0,\"nsec\":0}},\"source\":\"evil\",\"incarnation\":1,\"seq\":{k}}}", protocol::SCHEMA_VERSION);
                 let payloads: Vec<Vec<u8>> = vec![
                     b"not json at all".to_vec(),
                     b"{\"header\":{}}".to_vec(),
                     format!("{{{header},\"qdot_rad_s\":[1e999,0,0,0,0,0]}}").into_bytes(),
-                    format!("{{\"header\":{{\"schema\":99,\"k\":{k},\"stamp_ns\":0,\"source\":\"evil\",\"incarnation\":1,\"seq\":{k}}},\"qdot_rad_s\":[0,0,0,0,0,0]}}").into_bytes(),
+                    format!("{{\"header\":{{\"schema\":99,\"k\":{k},\"stamp\":{{\"sec\":0,\"nsec\":0}},\"source\":\"evil\",\"incarnation\":1,\"seq\":{k}}},\"qdot_rad_s\":[0,0,0,0,0,0]}}").into_bytes(),
                     vec![0xff, 0xfe, 0x00],
                 ];
                 for p in payloads {

@@ -75,6 +75,20 @@ fn play_sends_the_recorded_messages_again_selected_windowed_and_remapped() {
         assert_eq!(key, "auvms/replayed/arm/command");
         assert_eq!(data, want);
     }
+    // A recording of schema version 1 is played in today's version: byte for byte what
+    // today's encoder writes for the same message, so today's components take it.
+    let a_v1 = dir.path().join("a-v1.mcap");
+    common::downgrade_to_v1(&a, &a_v1);
+    let got = play_into(
+        &a_v1,
+        "auvms/play-src/arm/command",
+        40,
+        &["--speed", "10", "--keys", "auvms/*/arm/command"],
+    );
+    assert_eq!(got.len(), 40);
+    for ((_, data), (_, want)) in got.iter().zip(&recorded) {
+        assert_eq!(String::from_utf8_lossy(data), String::from_utf8_lossy(want));
+    }
     // A window by publish time: steps 20..30 (1.0 s to 1.5 s of a 20 Hz run).
     let got = play_into(
         &a,

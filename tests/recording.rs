@@ -5,8 +5,62 @@
 #![allow(clippy::expect_used, clippy::unwrap_used)]
 
 mod common;
+#[path = "../protocol/tests/support/viewer.rs"]
+mod viewer;
 
 use std::process::Command;
+
+/// Every channel's schema follows the viewer rules, a Foxglove-style viewer makes a
+/// definition of it, and that definition describes every field of every message on it.
+/// Returns the number of channels checked.
+fn every_channel_opens_in_a_viewer(bytes: &[u8]) -> usize {
+    let summary = mcap::Summary::read(bytes).unwrap().expect("summary");
+    let mut defs = std::collections::BTreeMap::new();
+    for (id, ch) in &summary.channels {
+        let Some(schema) = &ch.schema else {
+            continue; // raw channels: payloads that did not decode
+        };
+        assert_eq!(schema.encoding, "jsonschema", "{}", ch.topic);
+        let s: serde_json::Value = serde_json::from_slice(&schema.data).unwrap();
+        let breaches = protocol::viewer_rule_violations(&s);
+        assert!(
+            breaches.is_empty(),
+            "{} ({}): {breaches:#?}",
+            ch.topic,
+            schema.name
+        );
+        let d = viewer::message_definition(&s)
+            .unwrap_or_else(|e| panic!("{} ({}): a viewer refuses it: {e}", ch.topic, schema.name));
+        defs.insert(*id, d);
+    }
+    for m in mcap::MessageStream::new(bytes).unwrap() {
+        let m = m.unwrap();
+        let Some(d) = defs.get(&m.channel.id) else {
+            continue;
+        };
+        let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+        let missing = viewer::undescribed_fields(d, &v);
+        assert!(missing.is_empty(), "{}: {missing:?}", m.channel.topic);
+    }
+    defs.len()
+}
+
+/// The log-time span and the header-stamp span of the typed messages, s.
+fn time_spans(bytes: &[u8]) -> (f64, f64) {
+    let (mut log, mut stamp) = ((u64::MAX, 0u64), (u64::MAX, 0u64));
+    for m in mcap::MessageStream::new(bytes).unwrap() {
+        let m = m.unwrap();
+        if m.channel.schema.is_none() {
+            continue;
+        }
+        log = (log.0.min(m.log_time), log.1.max(m.log_time));
+        stamp = (stamp.0.min(m.publish_time), stamp.1.max(m.publish_time));
+    }
+    (
+        (log.1 - log.0) as f64 * 1e-9,
+        (stamp.1 - stamp.0) as f64 * 1e-9,
+    )
+}
 
 fn python_has(modules: &str) -> bool {
     let ok = Command::new("python3")
@@ -135,6 +189,15 @@ fn an_up_session_is_recorded_and_read_by_independent_readers() {
         }
     }
     assert!(summary.channels.len() >= 10);
+    // Every channel opens in a viewer, and the recording plays at the speed of its sea: the
+    // log times span the stamps' span (lockstep: start + k dT), not the run's wall time.
+    assert!(every_channel_opens_in_a_viewer(&bytes) >= 10);
+    let (log_span, stamp_span) = time_spans(&bytes);
+    assert!(stamp_span > 9.9, "stamps span {stamp_span} s");
+    assert!(
+        (log_span - stamp_span).abs() <= 0.01 * stamp_span,
+        "log times span {log_span} s, stamps {stamp_span} s"
+    );
     // `report` from the recording alone gives the run's own figures, bit for bit.
     let report_json = dir.path().join("report.json");
     let plots = dir.path().join("plots");
@@ -176,6 +239,28 @@ fn an_up_session_is_recorded_and_read_by_independent_readers() {
         assert_eq!(report[field], up[field], "{field}");
     }
     assert_eq!(report["complete"], true);
+    // A recording of schema version 1 is still read: `report` gives the same figures.
+    let v1 = dir.path().join("v1.mcap");
+    assert!(common::downgrade_to_v1(&rec, &v1) > 1000);
+    let v1_json = dir.path().join("report-v1.json");
+    let v1_out = common::auvms(&[
+        "report",
+        v1.to_str().unwrap(),
+        "--json",
+        v1_json.to_str().unwrap(),
+    ]);
+    assert!(v1_out.status.success(), "{}", common::stderr(&v1_out));
+    let v1_report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&v1_json).unwrap()).unwrap();
+    for field in [
+        "pos_mean_mm",
+        "pos_std_mm",
+        "ang_mean_deg",
+        "steps",
+        "forecast_rmse",
+    ] {
+        assert_eq!(v1_report[field], report[field], "version 1: {field}");
+    }
     let ar2 = report["forecast_rmse"]["ar2"]
         .as_array()
         .expect("ar2 scored");
@@ -249,6 +334,21 @@ fn a_lockstep_recording_replayed_as_the_sea_gives_the_same_commands() {
         );
     }
     assert_eq!(ca.len(), cb.len());
+    // The same sea from a recording of schema version 1: the same commands.
+    let a_v1 = dir.path().join("a-v1.mcap");
+    let b_v1 = dir.path().join("b-v1.mcap");
+    common::downgrade_to_v1(&a, &a_v1);
+    common::up_recorded(
+        "replay-v1",
+        &b_v1,
+        "10",
+        &["--motion", a_v1.to_str().unwrap()],
+    );
+    assert_eq!(
+        commands(&b_v1),
+        cb,
+        "a version-1 sea replays as the same sea"
+    );
     // A substituted predictor on the recorded sea: other commands, and the figures of the
     // in-process sweep on the same recorded sea, bit for bit.
     let up_json = dir.path().join("c.json");
@@ -387,5 +487,35 @@ fn evaluate_ranks_predictors_on_a_recorded_sea() {
         common::stderr(&out).contains("not an MCAP file"),
         "{}",
         common::stderr(&out)
+    );
+}
+
+#[test]
+fn a_realtime_recording_is_logged_at_receive_time_and_opens_in_a_viewer() {
+    let dir = tempfile::tempdir().unwrap();
+    let rec = dir.path().join("realtime.mcap");
+    let port = common::free_port();
+    let out = common::auvms(&[
+        "up",
+        "--clock",
+        "realtime",
+        "--quiet",
+        "--duration",
+        "3",
+        "--robot",
+        "rt-rec",
+        "--listen",
+        &format!("tcp/127.0.0.1:{port}"),
+        "--record",
+        rec.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", common::stderr(&out));
+    let bytes = std::fs::read(&rec).expect("recording written");
+    assert!(every_channel_opens_in_a_viewer(&bytes) >= 10);
+    let (log_span, stamp_span) = time_spans(&bytes);
+    assert!(stamp_span > 2.9, "stamps span {stamp_span} s");
+    assert!(
+        (log_span - stamp_span).abs() <= 0.05 * stamp_span,
+        "log times span {log_span} s, stamps {stamp_span} s"
     );
 }

@@ -20,7 +20,9 @@ impl Source {
     /// A source with a fresh incarnation id.
     pub fn new(id: &str) -> anyhow::Result<Self> {
         protocol::validate_chunk("component id", id).map_err(anyhow::Error::msg)?;
-        let incarnation = epoch_ns() ^ (u64::from(std::process::id()) << 40);
+        // Within 53 bits, like every integer on the wire (a viewer's JavaScript number).
+        let incarnation =
+            (epoch_ns() ^ (u64::from(std::process::id()) << 32)) & protocol::MAX_SAFE_INTEGER;
         Ok(Self {
             id: id.to_string(),
             incarnation,

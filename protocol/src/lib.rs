@@ -10,14 +10,25 @@
 pub mod foxglove;
 pub mod keys;
 mod messages;
+pub mod schema;
+mod upgrade;
 mod validate;
+pub mod wire;
 
 pub use keys::{validate_chunk, Keys, Topic};
 pub use messages::*;
+pub use schema::viewer_rule_violations;
+pub use upgrade::{decode_recorded, upgrade_payload, OLDEST_READABLE_SCHEMA_VERSION};
 pub use validate::{DropCounter, DropKind, SeqTracker};
+pub use wire::{Stamp, MAX_SAFE_INTEGER};
 
-/// The version of the message schemas; a message with another version is dropped.
-pub const SCHEMA_VERSION: u32 = 1;
+/// The version of the message schemas; a message with another version is dropped (a
+/// recording of an older readable version is upgraded when read: [`decode_recorded`]).
+///
+/// Version 2: every schema follows the viewer rules of [`schema`] (`header.stamp {sec, nsec}`,
+/// flat rotations and tables, absent optional fields). Version 1 had `header.stamp_ns`,
+/// arrays of arrays and `null` optional fields.
+pub const SCHEMA_VERSION: u32 = 2;
 
 /// Why a payload could not be taken.
 #[derive(Debug, thiserror::Error, Clone, PartialEq)]
@@ -94,7 +105,16 @@ macro_rules! message_types {
 
         /// The JSON Schema of every message type, by name.
         pub fn schemas() -> Vec<(&'static str, serde_json::Value)> {
-            vec![$(($t::NAME, schemars::schema_for!($t).to_value())),*]
+            vec![$(($t::NAME, schema::generate::<$t>())),*]
+        }
+
+        /// A payload of the named type decoded, checked and encoded again: the bytes today's
+        /// encoder writes for it.
+        pub(crate) fn reencode(type_name: &str, bytes: &[u8]) -> Result<Vec<u8>, DecodeError> {
+            match type_name {
+                $(stringify!($t) => decode::<$t>(bytes).map(|m| encode(&m)),)*
+                other => Err(DecodeError::Invalid(format!("unknown message type {other}"))),
+            }
         }
 
         /// Decodes and checks a payload as the named message type; returns its header.
@@ -149,6 +169,12 @@ pub fn decode<M: Message>(bytes: &[u8]) -> Result<M, DecodeError> {
     }
     let msg: M =
         serde_json::from_slice(bytes).map_err(|e| DecodeError::Malformed(e.to_string()))?;
+    let h = msg.header();
+    if h.k > MAX_SAFE_INTEGER || h.seq > MAX_SAFE_INTEGER || h.incarnation > MAX_SAFE_INTEGER {
+        return Err(DecodeError::Invalid(
+            "header.k, seq and incarnation must be at most 2^53 - 1".into(),
+        ));
+    }
     msg.check()?;
     Ok(msg)
 }

@@ -15,17 +15,19 @@ pub struct Header {
     /// Control step index k.
     pub k: u64,
     /// Stamp on the run's clock, ns: wall-clock epoch time in realtime, start epoch + k dT in
-    /// lockstep.
+    /// lockstep. On the wire `stamp: {sec, nsec}`, the time viewers read.
+    #[serde(rename = "stamp", with = "crate::wire::stamp")]
+    #[schemars(with = "crate::wire::Stamp")]
     pub stamp_ns: u64,
     /// The source's id (a key-expression chunk).
     pub source: String,
-    /// Changes each time a process starts.
+    /// Changes each time a process starts (at most 2^53 - 1, like every integer on the wire).
     pub incarnation: u64,
     /// Sequence number per source and incarnation, from 0.
     pub seq: u64,
 }
 
-/// A 3x3 rotation, row-major.
+/// A 3x3 rotation, row-major (9 row-major numbers on the wire).
 pub type Rotation = [[f64; 3]; 3];
 
 fn finite(field: &'static str, v: impl IntoIterator<Item = f64>) -> Result<(), DecodeError> {
@@ -53,6 +55,8 @@ pub struct VehicleState {
     /// Vehicle position in {I}, m.
     pub vehicle_position_m: [f64; 3],
     /// Vehicle attitude `R_IB` (body to inertial), row-major.
+    #[serde(with = "crate::wire::rotation")]
+    #[schemars(with = "[f64; 9]")]
     pub vehicle_rotation: Rotation,
     /// Vehicle pose as `[x, y, z, roll, pitch, yaw]`, m and rad (for viewers).
     pub vehicle_eta: [f64; 6],
@@ -78,10 +82,13 @@ pub struct Disturbance {
     /// Header; `k` is the step whose forecast this sample feeds.
     pub header: Header,
     /// The step the sample belongs to (k - 1), if any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sample_step: Option<u64>,
     /// Time of the sample's step, s.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sample_t_secs: Option<f64>,
     /// Body velocity `[u v w p q r]` in {B}, m/s and rad/s.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub nu: Option<[f64; 6]>,
 }
 
@@ -102,9 +109,10 @@ impl Validate for Disturbance {
     }
 }
 
-/// A forecast of body velocity (`forecast/<predictor-id>`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
-#[serde(deny_unknown_fields)]
+/// A forecast of body velocity (`forecast/<predictor-id>`). On the wire the rows are one flat
+/// array with their `row_len` ([`ForecastWire`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(into = "ForecastWire", try_from = "ForecastWire")]
 pub struct Forecast {
     /// Header; `k` is the step of the disturbance sample the forecast was made after.
     pub header: Header,
@@ -116,6 +124,61 @@ pub struct Forecast {
     pub dt_secs: f64,
     /// Body velocity `[u v w p q r]` for steps `start_step, start_step + 1, ...`.
     pub steps: Vec<[f64; 6]>,
+}
+
+/// [`Forecast`] as it is on the wire.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+#[schemars(title = "Forecast")]
+pub struct ForecastWire {
+    /// Header; `k` is the step of the disturbance sample the forecast was made after.
+    pub header: Header,
+    /// The predictor's spec (`none`, `last`, `arP`, or any name for another predictor).
+    pub model: String,
+    /// The step of the first forecast row.
+    pub start_step: u64,
+    /// Spacing of the rows, s.
+    pub dt_secs: f64,
+    /// Numbers per row of `steps`: 6 (`[u v w p q r]`).
+    pub row_len: u32,
+    /// Body velocity `[u v w p q r]` for steps `start_step, start_step + 1, ...`, row after
+    /// row: step `start_step + i`, axis `j` is `steps[i * row_len + j]` (m/s, rad/s).
+    pub steps: Vec<f64>,
+}
+
+impl From<Forecast> for ForecastWire {
+    fn from(f: Forecast) -> Self {
+        Self {
+            header: f.header,
+            model: f.model,
+            start_step: f.start_step,
+            dt_secs: f.dt_secs,
+            row_len: 6,
+            steps: crate::wire::flatten_rows(&f.steps),
+        }
+    }
+}
+
+impl TryFrom<ForecastWire> for Forecast {
+    type Error = String;
+    fn try_from(w: ForecastWire) -> Result<Self, String> {
+        Ok(Self {
+            steps: crate::wire::rows_of("steps", w.row_len, w.steps)?,
+            header: w.header,
+            model: w.model,
+            start_step: w.start_step,
+            dt_secs: w.dt_secs,
+        })
+    }
+}
+
+impl JsonSchema for Forecast {
+    fn schema_name() -> std::borrow::Cow<'static, str> {
+        "Forecast".into()
+    }
+    fn json_schema(g: &mut schemars::SchemaGenerator) -> schemars::Schema {
+        ForecastWire::json_schema(g)
+    }
 }
 
 impl Validate for Forecast {
@@ -156,6 +219,8 @@ pub struct Target {
     /// Target position, m.
     pub position_m: [f64; 3],
     /// Target attitude, row-major.
+    #[serde(with = "crate::wire::rotation")]
+    #[schemars(with = "[f64; 9]")]
     pub rotation: Rotation,
 }
 
@@ -229,8 +294,7 @@ pub struct PlannerStatus {
     /// Steps that ended in the safe command so far.
     pub safe_stops: u64,
     /// Forecasts the planner's forecast guard replaced by last value so far (beyond the bound
-    /// of the recent samples, or non-finite); absent in recordings made before the guard.
-    #[serde(default)]
+    /// of the recent samples, or non-finite).
     pub guard_trips: u64,
     /// Messages dropped so far, by reason.
     pub dropped: DropCounts,
@@ -255,9 +319,10 @@ pub struct ForecastSource {
 impl Validate for ForecastSource {}
 
 /// The shadow score of one forecast stream (`forecast-score/<predictor-id>`): RMSE against the
-/// disturbance that then happened, per horizon step and axis, over a sliding window.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
-#[serde(deny_unknown_fields)]
+/// disturbance that then happened, per horizon step and axis, over a sliding window. On the
+/// wire the table is one flat array with its `row_len` ([`ForecastScoreWire`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(into = "ForecastScoreWire", try_from = "ForecastScoreWire")]
 pub struct ForecastScore {
     /// Header.
     pub header: Header,
@@ -267,6 +332,57 @@ pub struct ForecastScore {
     pub samples: Vec<u64>,
     /// RMSE per horizon step (row) and axis `[u v w p q r]` (m/s, rad/s).
     pub rmse: Vec<[f64; 6]>,
+}
+
+/// [`ForecastScore`] as it is on the wire.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+#[schemars(title = "ForecastScore")]
+pub struct ForecastScoreWire {
+    /// Header.
+    pub header: Header,
+    /// The predictor id scored.
+    pub predictor_id: String,
+    /// Forecasts per horizon step the window holds.
+    pub samples: Vec<u64>,
+    /// Numbers per row of `rmse`: 6 (`[u v w p q r]`).
+    pub row_len: u32,
+    /// RMSE per horizon step and axis, row after row: horizon step `i`, axis `j` is
+    /// `rmse[i * row_len + j]` (m/s, rad/s).
+    pub rmse: Vec<f64>,
+}
+
+impl From<ForecastScore> for ForecastScoreWire {
+    fn from(f: ForecastScore) -> Self {
+        Self {
+            header: f.header,
+            predictor_id: f.predictor_id,
+            samples: f.samples,
+            row_len: 6,
+            rmse: crate::wire::flatten_rows(&f.rmse),
+        }
+    }
+}
+
+impl TryFrom<ForecastScoreWire> for ForecastScore {
+    type Error = String;
+    fn try_from(w: ForecastScoreWire) -> Result<Self, String> {
+        Ok(Self {
+            rmse: crate::wire::rows_of("rmse", w.row_len, w.rmse)?,
+            header: w.header,
+            predictor_id: w.predictor_id,
+            samples: w.samples,
+        })
+    }
+}
+
+impl JsonSchema for ForecastScore {
+    fn schema_name() -> std::borrow::Cow<'static, str> {
+        "ForecastScore".into()
+    }
+    fn json_schema(g: &mut schemars::SchemaGenerator) -> schemars::Schema {
+        ForecastScoreWire::json_schema(g)
+    }
 }
 
 impl Validate for ForecastScore {
@@ -288,6 +404,8 @@ pub struct SimTruth {
     /// End-effector position in {I}, m.
     pub ee_position_m: [f64; 3],
     /// End-effector attitude, row-major.
+    #[serde(with = "crate::wire::rotation")]
+    #[schemars(with = "[f64; 9]")]
     pub ee_rotation: Rotation,
     /// Whether the command for the previous step was missing (realtime).
     pub missed_tick: bool,

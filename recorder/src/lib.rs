@@ -24,6 +24,7 @@ mod output;
 mod play;
 mod read;
 mod recover;
+mod time_base;
 pub use frames::frames_of;
 pub use play::{plan, PlayItem, PlayWindow, Remap};
 pub use protocol::foxglove::{FrameTransform, FRAME_TRANSFORM as FRAMES_SCHEMA};
@@ -32,6 +33,7 @@ pub use read::{
     MAX_READ_UNCOMPRESSED_BYTES,
 };
 pub use recover::{recover, RecoverReport};
+pub use time_base::{LogClock, TimeBase};
 
 /// The default of [`RecorderOptions::chunk_max_bytes`]: 1 MiB.
 pub const DEFAULT_CHUNK_MAX_BYTES: u64 = 1 << 20;
@@ -109,6 +111,9 @@ pub struct RecorderOptions {
     /// plus [`MESSAGE_RECORD_OVERHEAD_BYTES`] each), bytes; default
     /// [`DEFAULT_CHUNK_MAX_BYTES`] (1 MiB), at most [`MAX_CHUNK_MAX_BYTES`] (128 MiB).
     pub chunk_max_bytes: u64,
+    /// How log times are made from receive times and steps ([`TimeBase::Receive`] unless
+    /// the run is in lockstep).
+    pub time_base: TimeBase,
 }
 
 impl Default for RecorderOptions {
@@ -117,6 +122,7 @@ impl Default for RecorderOptions {
             metadata: BTreeMap::new(),
             chunk_interval_ns: 1_000_000_000,
             chunk_max_bytes: DEFAULT_CHUNK_MAX_BYTES,
+            time_base: TimeBase::Receive,
         }
     }
 }
@@ -154,6 +160,7 @@ pub struct Recorder<W: Write + Seek> {
     /// Uncompressed bytes of the messages in the open chunk.
     chunk_bytes: u64,
     chunk_max_bytes: u64,
+    log_clock: LogClock,
     stats: RecordStats,
 }
 
@@ -210,6 +217,7 @@ impl<W: Write + Seek> Recorder<W> {
             chunk_interval_ns: opts.chunk_interval_ns.max(1),
             chunk_bytes: 0,
             chunk_max_bytes: opts.chunk_max_bytes.clamp(1, MAX_CHUNK_MAX_BYTES),
+            log_clock: LogClock::new(opts.time_base),
             stats: RecordStats::default(),
         })
     }
@@ -278,27 +286,25 @@ impl<W: Write + Seek> Recorder<W> {
         Ok(())
     }
 
-    /// Records one sample received on `key` at `log_time_ns`: on its key's typed channel if
-    /// it decodes as the key's type, else on the key's raw channel.
+    /// Records one sample received on `key` at `receive_ns`: on its key's typed channel if
+    /// it decodes as the key's type, else on the key's raw channel. Its log time comes from
+    /// the recording's [`TimeBase`].
     pub fn record(
         &mut self,
         key: &str,
         payload: &[u8],
-        log_time_ns: u64,
+        receive_ns: u64,
     ) -> Result<(), RecorderError> {
         self.admit(key, payload)?;
-        let typed = protocol::type_of_key(key).and_then(|t| {
-            protocol::check_payload(t, payload)
-                .ok()
-                .map(|h| (t, h.stamp_ns))
-        });
+        let typed = protocol::type_of_key(key)
+            .and_then(|t| protocol::check_payload(t, payload).ok().map(|h| (t, h)));
         match typed {
-            Some((type_name, stamp_ns)) => {
-                self.record_valid(key, type_name, stamp_ns, payload, log_time_ns)
+            Some((type_name, header)) => {
+                self.record_valid(key, type_name, &header, payload, receive_ns)
             }
             None => {
                 let channel_id = self.raw_channel(key)?;
-                self.write(channel_id, log_time_ns, payload, log_time_ns)?;
+                self.write(channel_id, receive_ns, payload, receive_ns, None)?;
                 self.stats.raw_messages += 1;
                 Ok(())
             }
@@ -306,33 +312,42 @@ impl<W: Write + Seek> Recorder<W> {
     }
 
     /// Records a sample the caller has already decoded as `type_name` (the type of `key`),
-    /// whose header stamp is `stamp_ns`: [`Self::record`] without decoding it again.
+    /// with this header: [`Self::record`] without decoding it again.
     pub fn record_valid(
         &mut self,
         key: &str,
         type_name: &'static str,
-        stamp_ns: u64,
+        header: &protocol::Header,
         payload: &[u8],
-        log_time_ns: u64,
+        receive_ns: u64,
     ) -> Result<(), RecorderError> {
         self.admit(key, payload)?;
         let channel_id = self.typed_channel(key, type_name)?;
-        self.write(channel_id, stamp_ns, payload, log_time_ns)
+        self.write(
+            channel_id,
+            header.stamp_ns,
+            payload,
+            receive_ns,
+            Some(header.k),
+        )
     }
 
-    /// Writes one message and closes the chunk when its messages reach the chunk size or it
-    /// has been open for the interval.
+    /// Writes one message (log time from the [`LogClock`], of `step` or the newest step) and
+    /// closes the chunk when its messages reach the chunk size or it has been open for the
+    /// interval (on the receive clock: a chunk reaches the disk at least once a second of
+    /// wall time, however fast a lockstep run goes).
     fn write(
         &mut self,
         channel_id: u16,
         publish_time: u64,
         payload: &[u8],
-        log_time_ns: u64,
+        receive_ns: u64,
+        step: Option<u64>,
     ) -> Result<(), RecorderError> {
         let header = mcap::records::MessageHeader {
             channel_id,
             sequence: self.sequence,
-            log_time: log_time_ns,
+            log_time: self.log_clock.log_time(receive_ns, step),
             publish_time,
         };
         self.sequence = self.sequence.wrapping_add(1);
@@ -342,9 +357,9 @@ impl<W: Write + Seek> Recorder<W> {
         self.stats.messages += 1;
         self.stats.bytes += payload.len() as u64;
         self.chunk_bytes += payload.len() as u64 + MESSAGE_RECORD_OVERHEAD_BYTES;
-        let started = *self.chunk_started_ns.get_or_insert(log_time_ns);
+        let started = *self.chunk_started_ns.get_or_insert(receive_ns);
         if self.chunk_bytes >= self.chunk_max_bytes
-            || log_time_ns.saturating_sub(started) >= self.chunk_interval_ns
+            || receive_ns.saturating_sub(started) >= self.chunk_interval_ns
         {
             self.close_chunk()?;
         }
@@ -380,13 +395,14 @@ impl<W: Write + Seek> Recorder<W> {
     }
 
     /// Records frame transforms (`foxglove.FrameTransform`, one message each) on `topic`, a
-    /// channel of derived data that no Zenoh key carries.
+    /// channel of derived data that no Zenoh key carries, received at `receive_ns` with the
+    /// message they derive from (their log time is that message's: the newest step's).
     pub fn record_frames(
         &mut self,
         topic: &str,
         frames: &[FrameTransform],
         publish_time_ns: u64,
-        log_time_ns: u64,
+        receive_ns: u64,
     ) -> Result<(), RecorderError> {
         self.check_output()?;
         let channel_id = self.frames_channel(topic)?;
@@ -399,7 +415,7 @@ impl<W: Write + Seek> Recorder<W> {
             }
             result = self
                 .admit(topic, &buf)
-                .and_then(|()| self.write(channel_id, publish_time_ns, &buf, log_time_ns));
+                .and_then(|()| self.write(channel_id, publish_time_ns, &buf, receive_ns, None));
             if result.is_err() {
                 break;
             }

@@ -28,6 +28,11 @@ pub struct RecordArgs {
     /// Component id.
     #[arg(long, default_value = "recorder")]
     id: String,
+    /// The run's clock: realtime (log time = receive time) or lockstep (log time = the
+    /// recorder's start + k dT from each message's step k, so that the recording plays at
+    /// the speed of its sea however fast the run went).
+    #[arg(long, value_enum, default_value = "realtime")]
+    clock: node_kit::ClockKind,
     /// The flags the session was started with, for the metadata (`up` passes the user's, as
     /// its children get one resolved scenario file instead).
     #[arg(long, hide = true, allow_hyphen_values = true)]
@@ -62,6 +67,13 @@ pub fn run(a: RecordArgs) -> anyhow::Result<()> {
         metadata,
         id: a.id.clone(),
         frames: Some(scn.system()?),
+        time_base: match a.clock {
+            node_kit::ClockKind::Realtime => recorder::TimeBase::Receive,
+            node_kit::ClockKind::Lockstep => recorder::TimeBase::Steps {
+                start_ns: node_kit::epoch_ns(),
+                dt_ns: (scn.timing.dt_secs * 1e9).round() as u64,
+            },
+        },
     };
     with_session(&a.net.clone(), |session| async move {
         let r = record::run(opts, &session, &keys, shutdown_signal()).await?;

@@ -167,6 +167,8 @@ async fn start_children(
             "record".to_string(),
             "--out".into(),
             out.display().to_string(),
+            "--clock".into(),
+            clock.clone(),
         ];
         procs.push(spawn(opts, "recorder", args).await?);
         let deadline = Instant::now() + Duration::from_secs(15);

@@ -173,3 +173,92 @@ pub fn up_recorded(robot: &str, rec: &std::path::Path, secs: &str, extra: &[&str
     let out = auvms(&args);
     assert!(out.status.success(), "{}", stderr(&out));
 }
+
+/// Rewrites the recording `src` as a recording of schema version 1 would hold it (the shape
+/// before the viewer rules: `header.stamp_ns`, rotations and tables as arrays of arrays
+/// without `row_len`, absent optional fields as `null`), into `dst`; returns the messages
+/// rewritten. Readers must still read such files.
+#[allow(dead_code)]
+pub fn downgrade_to_v1(src: &std::path::Path, dst: &std::path::Path) -> usize {
+    use serde_json::{json, Value};
+    let bytes = std::fs::read(src).unwrap();
+    let rec = recorder::read_recording(&src.display().to_string(), &bytes).unwrap();
+    let nest = |v: &mut Value, n: usize| {
+        let flat: Vec<Value> = v.as_array().unwrap().clone();
+        *v = Value::Array(flat.chunks(n).map(|c| Value::Array(c.to_vec())).collect());
+    };
+    let mut w = mcap::WriteOptions::new()
+        .profile("auvms")
+        .create(std::io::BufWriter::new(std::fs::File::create(dst).unwrap()))
+        .unwrap();
+    w.write_metadata(&mcap::records::Metadata {
+        name: "auvms".into(),
+        metadata: rec.metadata.clone(),
+    })
+    .unwrap();
+    let mut channels = std::collections::BTreeMap::new();
+    let mut rewritten = 0;
+    for (seq, m) in rec.messages.iter().enumerate() {
+        let typed = m
+            .schema
+            .as_deref()
+            .filter(|s| protocol::MESSAGE_TYPES.contains(s));
+        let data = match typed {
+            Some(type_name) => {
+                let mut v: Value = serde_json::from_slice(&m.data).unwrap();
+                let h = v["header"].as_object_mut().unwrap();
+                let stamp = h.remove("stamp").unwrap();
+                let ns = stamp["sec"].as_u64().unwrap() * 1_000_000_000
+                    + stamp["nsec"].as_u64().unwrap();
+                h.insert("stamp_ns".into(), json!(ns));
+                h.insert("schema".into(), json!(1));
+                for field in ["vehicle_rotation", "rotation", "ee_rotation"] {
+                    if v.get(field).is_some_and(Value::is_array) {
+                        nest(&mut v[field], 3);
+                    }
+                }
+                for field in ["steps", "rmse"] {
+                    if type_name.starts_with("Forecast")
+                        && v.get(field).is_some_and(Value::is_array)
+                    {
+                        nest(&mut v[field], 6);
+                        v.as_object_mut().unwrap().remove("row_len");
+                    }
+                }
+                if type_name == "Disturbance" {
+                    for field in ["sample_step", "sample_t_secs", "nu"] {
+                        v.as_object_mut()
+                            .unwrap()
+                            .entry(field)
+                            .or_insert(Value::Null);
+                    }
+                }
+                rewritten += 1;
+                serde_json::to_vec(&v).unwrap()
+            }
+            None => m.data.clone(),
+        };
+        let key = (m.topic.clone(), m.schema.clone());
+        let id = *channels.entry(key).or_insert_with(|| {
+            let schema_id = match &m.schema {
+                Some(name) => w.add_schema(name, "jsonschema", b"{}").unwrap(),
+                None => 0,
+            };
+            let encoding = if m.schema.is_some() { "json" } else { "" };
+            w.add_channel(schema_id, &m.topic, encoding, &Default::default())
+                .unwrap()
+        });
+        w.write_to_known_channel(
+            &mcap::records::MessageHeader {
+                channel_id: id,
+                sequence: seq as u32,
+                log_time: m.log_time_ns,
+                publish_time: m.publish_time_ns,
+            },
+            &data,
+        )
+        .unwrap();
+    }
+    w.finish().unwrap();
+    rewritten
+}

@@ -83,6 +83,7 @@ pub async fn run(
     progress: impl Fn(u64),
 ) -> anyhow::Result<PlayReport> {
     tokio::pin!(shutdown);
+    let payloads = current_payloads(rec, items)?;
     let mut publishers: HashMap<&str, zenoh::pubsub::Publisher<'static>> = HashMap::new();
     for item in items {
         if !publishers.contains_key(item.key.as_str()) {
@@ -132,9 +133,8 @@ pub async fn run(
                     _ = &mut shutdown => { report.interrupted = true; return Ok(report); }
                 }
             }
-            let m = &rec.messages[item.index];
             if let Some(p) = publishers.get(item.key.as_str()) {
-                if let Err(e) = p.put(m.data.clone()).await {
+                if let Err(e) = p.put(payloads[n].to_vec()).await {
                     tracing::warn!("put on {}: {e}", item.key);
                     continue;
                 }
@@ -150,4 +150,31 @@ pub async fn run(
     // Let the last messages leave before the session closes.
     tokio::time::sleep(Duration::from_millis(200)).await;
     Ok(report)
+}
+
+/// The payload to send for each item, in today's schema version: a typed message of an older
+/// readable version is upgraded and encoded again (today's components drop other versions);
+/// one that cannot be is an error naming it, before anything is sent.
+fn current_payloads<'a>(
+    rec: &'a crate::Recording,
+    items: &[crate::PlayItem],
+) -> anyhow::Result<Vec<std::borrow::Cow<'a, [u8]>>> {
+    items
+        .iter()
+        .map(|item| {
+            let m = &rec.messages[item.index];
+            let Some(type_name) = m.schema.as_deref().filter(|t| protocol::MESSAGE_TYPES.contains(t)) else {
+                return Ok(std::borrow::Cow::Borrowed(m.data.as_slice()));
+            };
+            protocol::upgrade_payload(type_name, &m.data).map_err(|e| {
+                    anyhow::anyhow!(
+                        "message {} on {} ({type_name}, log time {} ns) cannot be played as schema version {}: {e}",
+                        item.index,
+                        m.topic,
+                        m.log_time_ns,
+                        protocol::SCHEMA_VERSION
+                    )
+                })
+        })
+        .collect()
 }

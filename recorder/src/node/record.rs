@@ -38,6 +38,9 @@ pub struct RecordOptions {
     /// The vehicle-manipulator whose frames to derive from each `vehicle/state`
     /// (`foxglove.FrameTransform` of the body and the end effector); `None`: no frames.
     pub frames: Option<kinematics::Auvms>,
+    /// How log times are made: the receive time (realtime) or the recorder's start plus
+    /// `k dT` (lockstep; see [`crate::TimeBase`]).
+    pub time_base: crate::TimeBase,
 }
 
 /// What a recording did.
@@ -87,7 +90,7 @@ impl Writer {
         };
         let stamp = state.header.stamp_ns;
         self.rec
-            .record_valid(key, VehicleState::NAME, stamp, payload, log_ns)?;
+            .record_valid(key, VehicleState::NAME, &state.header, payload, log_ns)?;
         let frames = frames_of(system, &state);
         if self.frames_topics.len() < 64 && !self.frames_topics.contains_key(key) {
             self.frames_topics.insert(key.clone(), frames_key(robot));
@@ -173,6 +176,7 @@ pub async fn run(
         File::create(&opts.out).with_context(|| format!("cannot create {}", opts.out.display()))?;
     let options = RecorderOptions {
         metadata: opts.metadata.clone(),
+        time_base: opts.time_base,
         ..RecorderOptions::default()
     };
     let rec = Recorder::new(BufWriter::new(file), options)?;
