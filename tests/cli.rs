@@ -4,6 +4,8 @@
 #![allow(clippy::expect_used, clippy::unwrap_used)]
 
 mod common;
+#[path = "../protocol/tests/support/viewer.rs"]
+mod viewer;
 
 use std::fs;
 use std::path::Path;
@@ -411,4 +413,24 @@ fn report_rejects_missing_foreign_and_corrupt_files_clearly() {
     bytes[8] = 0x33;
     fs::write(&foreign, &bytes).expect("write");
     assert_fails(&["report", foreign_s], &["corrupt at byte 8"]);
+}
+
+#[test]
+fn every_schema_auvms_schema_prints_opens_in_a_viewer() {
+    let o = auvms(&["schema"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let doc: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    assert_eq!(doc["schema_version"], protocol::SCHEMA_VERSION);
+    let types = doc["types"].as_object().unwrap();
+    assert_eq!(types.len(), protocol::MESSAGE_TYPES.len());
+    for (name, schema) in types {
+        let breaches = protocol::viewer_rule_violations(schema);
+        assert!(breaches.is_empty(), "{name}: {breaches:#?}");
+        let defs = viewer::message_definition(schema).unwrap_or_else(|e| panic!("{name}: {e}"));
+        let header = defs[viewer::ROOT]
+            .iter()
+            .find(|f| f.name == "header")
+            .expect(name);
+        assert!(header.is_complex, "{name}: header is an object");
+    }
 }

@@ -92,7 +92,7 @@ pub fn frame_transform_schema() -> serde_json::Value {
                 "type": "object",
                 "title": "time",
                 "properties": {
-                    "sec": { "type": "integer", "minimum": 0 },
+                    "sec": { "type": "integer", "minimum": 0, "maximum": u32::MAX },
                     "nsec": { "type": "integer", "minimum": 0, "maximum": 999_999_999 }
                 },
                 "required": ["sec", "nsec"]
