@@ -270,7 +270,7 @@ mod tests {
         assert!(err(&[(0, 0.1), (0, 0.2)]).contains("two different disturbance samples for step 0"));
         assert!(err(&[]).contains("nothing to replay"));
         // A step number from a corrupt file costs nothing: an error, not an allocation.
-        assert!(err(&[(0, 0.1), (u64::MAX / 2, 0.2)]).contains("are missing"));
+        assert!(err(&[(0, 0.1), (protocol::MAX_SAFE_INTEGER - 1, 0.2)]).contains("are missing"));
     }
 
     #[test]
