@@ -46,6 +46,9 @@ pub enum Topic<'a> {
     SimTruth,
     /// `sim/summary`: the simulator's summary at the end of a run.
     SimSummary,
+    /// `recorder/status`: the recorder's status (written, dropped, write failures, a full
+    /// disk), once a second and at once on a failure.
+    RecorderStatus,
     /// `frames`: the frames a recording derives from each state (in files only).
     Frames,
     /// `alive/<component>/<id>`: the liveliness token of one component.
@@ -72,6 +75,7 @@ impl<'a> Topic<'a> {
             Self::ForecastScore(id) => format!("forecast-score/{id}"),
             Self::SimTruth => "sim/truth".into(),
             Self::SimSummary => "sim/summary".into(),
+            Self::RecorderStatus => "recorder/status".into(),
             Self::Frames => "frames".into(),
             Self::Alive { component, id } => format!("alive/{component}/{id}"),
         }
@@ -90,6 +94,7 @@ impl<'a> Topic<'a> {
             "planner/switch" => Self::PlannerSwitch,
             "sim/truth" => Self::SimTruth,
             "sim/summary" => Self::SimSummary,
+            "recorder/status" => Self::RecorderStatus,
             "frames" => Self::Frames,
             r => {
                 if let Some(id) = r.strip_prefix("forecast/") {
@@ -131,6 +136,7 @@ impl<'a> Topic<'a> {
             Self::ForecastScore(_) => crate::ForecastScore::NAME,
             Self::SimTruth => crate::SimTruth::NAME,
             Self::SimSummary => crate::SimSummary::NAME,
+            Self::RecorderStatus => crate::RecorderStatus::NAME,
             Self::PlannerSwitch | Self::Frames | Self::Alive { .. } => return None,
         })
     }
@@ -244,6 +250,11 @@ impl Keys {
         self.key(Topic::SimSummary)
     }
 
+    /// [`Topic::RecorderStatus`].
+    pub fn recorder_status(&self) -> String {
+        self.key(Topic::RecorderStatus)
+    }
+
     /// [`Topic::Frames`].
     pub fn frames(&self) -> String {
         self.key(Topic::Frames)
@@ -302,6 +313,7 @@ mod tests {
             Topic::ForecastScore("x"),
             Topic::SimTruth,
             Topic::SimSummary,
+            Topic::RecorderStatus,
             Topic::Frames,
             Topic::Alive {
                 component: "planner",

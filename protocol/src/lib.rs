@@ -10,10 +10,12 @@
 pub mod foxglove;
 pub mod keys;
 mod messages;
+mod recorder_status;
 mod validate;
 
 pub use keys::{validate_chunk, Keys, Topic};
 pub use messages::*;
+pub use recorder_status::{RecorderStatus, MAX_RECORDER_ERROR_BYTES};
 pub use validate::{DropCounter, DropKind, SeqTracker};
 
 /// The version of the message schemas; a message with another version is dropped.
@@ -120,6 +122,7 @@ message_types!(
     SimSummary,
     SwitchRequest,
     SwitchReply,
+    RecorderStatus,
 );
 
 /// Encodes a message as JSON.
@@ -177,6 +180,7 @@ mod key_type_tests {
         assert_eq!(type_of_key(&k.forecast("ar2")), Some("Forecast"));
         assert_eq!(type_of_key(&k.forecast_score("ar2")), Some("ForecastScore"));
         assert_eq!(type_of_key(&k.sim_summary()), Some("SimSummary"));
+        assert_eq!(type_of_key(&k.recorder_status()), Some("RecorderStatus"));
         assert_eq!(type_of_key("auvms/spir/forecast/a/b"), None);
         assert_eq!(type_of_key("other/spir/target"), None);
         assert!(schema_of("Forecast").is_some());
