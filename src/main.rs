@@ -31,6 +31,7 @@ enum Command {
     /// Print the JSON Schema of every message type (for clients in other languages).
     Schema,
     Record(record::RecordArgs),
+    Recover(recover::RecoverArgs),
     Report(report::ReportArgs),
     Play(play::PlayArgs),
     Evaluate(evaluate::EvaluateArgs),
@@ -58,6 +59,7 @@ fn main() -> ExitCode {
         Command::Switch(a) => switch::run(a),
         Command::Schema => schema::run(),
         Command::Record(a) => record::run(a),
+        Command::Recover(a) => recover::run(a),
         Command::Report(a) => report::run(a),
         Command::Play(a) => play::run(a),
         Command::Evaluate(a) => evaluate::run(a),

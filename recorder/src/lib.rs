@@ -136,6 +136,9 @@ pub struct RecordStats {
     pub chunks_closed: u64,
     /// Of the messages, derived frame transforms.
     pub frames: u64,
+    /// Of the messages, those in chunks closed and flushed to the output: what the output
+    /// holds if it fails now (every message once the recording is finished).
+    pub messages_in_closed_chunks: u64,
 }
 
 /// A recording in progress.
@@ -426,6 +429,7 @@ impl<W: Write + Seek> Recorder<W> {
             .flush()
             .map_err(|e| writer_error(&self.output, e))?;
         self.stats.chunks_closed += 1;
+        self.stats.messages_in_closed_chunks = self.stats.messages;
         self.chunk_started_ns = None;
         self.chunk_bytes = 0;
         Ok(())
@@ -447,6 +451,7 @@ impl<W: Write + Seek> Recorder<W> {
         self.writer
             .finish()
             .map_err(|e| writer_error(&self.output, e))?;
+        self.stats.messages_in_closed_chunks = self.stats.messages;
         Ok((self.stats, self.writer.into_inner().into_inner()))
     }
 }

@@ -179,6 +179,46 @@ fn a_disk_full_while_a_chunk_header_is_written_leaves_the_file_read_to_the_chunk
 }
 
 #[test]
+fn the_messages_counted_in_closed_chunks_are_in_the_file_when_the_disk_fills() {
+    let reference = recording(STEPS);
+    let total = read_recording("ref.mcap", &reference)
+        .unwrap()
+        .messages
+        .len() as u64;
+    let mut checked = 0;
+    for capacity in (2_000..reference.len()).step_by(997) {
+        let mut disk = Disk::new(capacity, Fill::Grow, ErrorKind::StorageFull);
+        let mut rec = Recorder::new(&mut disk, session_options()).unwrap();
+        let failed = session(&mut rec, STEPS).is_err() || rec.tick(u64::MAX).is_err();
+        let stats = rec.stats();
+        if !failed {
+            // Every chunk fitted: the summary does not.
+            assert!(rec.finish().is_err(), "capacity {capacity}: the disk fills");
+        } else {
+            drop(rec);
+        }
+        let read = match read_recording("full-disk.mcap", &disk.data) {
+            Ok(r) => r.messages.len() as u64,
+            Err(ReadError::NotMcap(_) | ReadError::Foreign(_)) => 0,
+            Err(e) => panic!("capacity {capacity}: {e}"),
+        };
+        // What the recorder reports as written is in the file; what it accepted after the
+        // last closed chunk may be (a chunk whose close failed after its last byte) or not.
+        assert!(
+            stats.messages_in_closed_chunks <= read && read <= stats.messages,
+            "capacity {capacity}: {stats:?}, {read} in the file"
+        );
+        checked += 1;
+    }
+    assert!(checked > 20, "{checked}");
+    let mut rec = Recorder::new(Cursor::new(Vec::new()), session_options()).unwrap();
+    session(&mut rec, STEPS).unwrap();
+    let (stats, _) = rec.finish().unwrap();
+    assert_eq!(stats.messages_in_closed_chunks, stats.messages);
+    assert_eq!(stats.messages, total);
+}
+
+#[test]
 fn a_disk_full_error_says_so_with_the_bytes_written() {
     let (data, error) = record_on(20_000, Fill::Grow, ErrorKind::StorageFull);
     let e = error.unwrap();

@@ -11,6 +11,7 @@ pub mod predict;
 pub mod predictor;
 pub mod ps;
 pub mod record;
+pub mod recover;
 pub mod report;
 pub mod schema;
 pub mod sweep;

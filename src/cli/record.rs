@@ -66,10 +66,30 @@ pub fn run(a: RecordArgs) -> anyhow::Result<()> {
     with_session(&a.net.clone(), |session| async move {
         let r = record::run(opts, &session, &keys, shutdown_signal()).await?;
         let s = r.stats;
-        eprintln!(
-            "recorded {} messages ({} raw, {} derived frames, {} bytes, {} channels) into {}; {} dropped",
-            s.messages, s.raw_messages, s.frames, s.bytes, s.channels, out.display(), r.dropped
-        );
+        let out = out.display();
+        match &r.failure {
+            None => eprintln!(
+                "recorded {} messages ({} raw, {} derived frames, {} bytes, {} channels) into \
+                 {out}; {} dropped, {} not written",
+                s.messages, s.raw_messages, s.frames, s.bytes, s.channels, r.dropped, r.unwritten
+            ),
+            // Not an error of the process: the run went on, and the file is readable.
+            Some(f) => eprintln!(
+                "recorded {} messages into {out}, then the recording failed{}: {} messages \
+                 could not be written ({} after the failure or refused, {} dropped); the \
+                 file is readable to its last complete chunk, and `auvms recover {out} \
+                 FIXED.mcap` makes it complete",
+                s.messages_in_closed_chunks,
+                if f.disk_full {
+                    " (the disk is full)"
+                } else {
+                    ""
+                },
+                r.unwritten + r.dropped,
+                r.unwritten,
+                r.dropped
+            ),
+        }
         Ok(())
     })
 }

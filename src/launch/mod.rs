@@ -2,6 +2,7 @@
 //! lists the live components; `switch` changes the planner's predictor.
 
 pub mod ps;
+pub mod recorder_watch;
 pub mod switch;
 pub mod up;
 

@@ -18,6 +18,7 @@ use node_kit::ClockKind;
 use vehicle_sim::metrics::percentile;
 
 use super::ps::ps;
+use super::recorder_watch::{RecorderWatch, RecordingHealth};
 use crate::lab::closed_loop::RunMetrics;
 
 /// The result of `up`, with the fields of `sweep --json` and the runtime's own.
@@ -42,6 +43,9 @@ pub struct UpMetrics {
     pub latency_max_us: f64,
     /// Simulated ticks per second of wall time (the simulator's run, startup excluded).
     pub ticks_per_sec: f64,
+    /// The recording's errors (a full disk, dropped messages), from the recorder's status.
+    #[serde(flatten)]
+    pub recording: RecordingHealth,
 }
 
 /// One predictor to start: its spec and id.
@@ -237,6 +241,7 @@ struct Monitor {
     last_truth: Option<SimTruth>,
     missed: u64,
     score_line: BTreeMap<String, f64>,
+    recording: RecorderWatch,
 }
 
 impl Monitor {
@@ -267,6 +272,18 @@ impl Monitor {
         }
     }
 
+    /// A recorder's status; a failure is shown at once (above the live line, or on stderr).
+    fn recorder(&mut self, bytes: &[u8], bar: &ProgressBar) {
+        if let Some(warning) = self.recording.take(bytes) {
+            let line = format!("auvms up: {warning}");
+            if bar.is_hidden() {
+                eprintln!("{line}");
+            } else {
+                bar.println(line);
+            }
+        }
+    }
+
     /// The live summary line.
     fn line(&self) -> String {
         let p99 = percentile(&mut self.solve_us.clone(), 99.0);
@@ -287,8 +304,12 @@ impl Monitor {
         } else {
             scores.join(", ")
         };
+        let rec = self
+            .recording
+            .note()
+            .map_or_else(String::new, |n| format!(" | {n}"));
         format!(
-            "err {pos:.3} mm {ang:.4} deg | solve p99 {p99:.1} us | source {src} | missed {} | fallbacks {fb} | 1-step forecast RMSE {scores}",
+            "err {pos:.3} mm {ang:.4} deg | solve p99 {p99:.1} us | source {src} | missed {} | fallbacks {fb} | 1-step forecast RMSE {scores}{rec}",
             self.missed
         )
     }
@@ -324,6 +345,7 @@ impl Monitor {
             latency_p99_us: sm.latency_p99_us,
             latency_max_us: sm.latency_max_us,
             ticks_per_sec: sm.ticks as f64 / sm.wall_secs,
+            recording: self.recording.health(),
         }
     }
 }
@@ -351,6 +373,7 @@ pub async fn run(
     let truths = subscribe(session, keys.sim_truth()).await?;
     let summaries = subscribe(session, keys.sim_summary()).await?;
     let scores = subscribe(session, keys.forecast_score_all()).await?;
+    let recorders = subscribe(session, keys.recorder_status()).await?;
     let mut procs = start_children(&opts, session, keys).await?;
     let bar = if opts.live {
         let b = ProgressBar::new(opts.steps);
@@ -371,6 +394,7 @@ pub async fn run(
             s = statuses.recv_async() => if let Ok(s) = s { mon.status(&s.payload().to_bytes()); },
             s = truths.recv_async() => if let Ok(s) = s { mon.truth(&s.payload().to_bytes(), &bar) },
             s = scores.recv_async() => if let Ok(s) = s { mon.score(&s.payload().to_bytes()) },
+            s = recorders.recv_async() => if let Ok(s) = s { mon.recorder(&s.payload().to_bytes(), &bar) },
             s = summaries.recv_async() => if let Ok(s) = s {
                 if let Ok(sm) = decode::<SimSummary>(&s.payload().to_bytes()) {
                     // The planner's last statuses may still be on their way.
@@ -408,8 +432,20 @@ pub async fn run(
         tokio::time::sleep(Duration::from_millis(300)).await;
     }
     stop_all(&mut procs, Duration::from_secs(10)).await;
+    // The recorder's last status, sent as it stopped, has its final counts.
+    while let Ok(Some(s)) = recorders.try_recv() {
+        mon.recorder(&s.payload().to_bytes(), &bar);
+    }
     if let Some(out) = &opts.record {
-        eprintln!("recorded the session into {}", out.display());
+        match mon.recording.note() {
+            None => eprintln!("recorded the session into {}", out.display()),
+            Some(note) => eprintln!(
+                "recorded the session into {} ({note}; `auvms recover {} FIXED.mcap` makes a \
+                 cut-off file complete)",
+                out.display(),
+                out.display()
+            ),
+        }
     }
     if let Some(f) = failure {
         bail!("{f}");

@@ -2,3 +2,7 @@
 
 pub mod play;
 pub mod record;
+mod status;
+mod writer;
+
+pub use status::OutputFailure;

@@ -1,26 +1,29 @@
 //! `auvms record`: every sample on the selected key expressions into an MCAP file. The Zenoh
-//! callback only copies the payload into a bounded channel (a full channel is a counted drop,
+//! callback only hands the payload to a bounded channel (a full channel is a counted drop,
 //! never silent); a writer thread owns the file, closes a chunk at least once a second, and
-//! writes the summary and index when the process is told to stop (SIGINT, SIGTERM).
+//! writes the summary and index when the process is told to stop (SIGINT, SIGTERM). The
+//! recorder's status (`recorder/status`) goes out once a second and at once when the output
+//! fails; a failed output (a full disk) does not stop the process, which counts what it can
+//! no longer write until it is told to stop.
 
 use std::collections::BTreeMap;
 use std::collections::HashMap;
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::mpsc::{sync_channel, Receiver, RecvTimeoutError, SyncSender};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{sync_channel, SyncSender};
 use std::sync::Arc;
-use std::thread::JoinHandle;
 use std::time::Duration;
 
 use crate::{RecordStats, Recorder, RecorderOptions};
 use anyhow::Context;
-use protocol::{Keys, Message, Topic, VehicleState};
+use protocol::Keys;
 
-use node_kit::epoch_ns;
+use node_kit::{epoch_ns, Source};
 
-use crate::frames::frames_of;
+use super::status::{OutputFailure, Shared};
+use super::writer::{Item, Writer};
 
 /// Options of the recorder process.
 #[derive(Debug, Clone)]
@@ -41,12 +44,19 @@ pub struct RecordOptions {
 }
 
 /// What a recording did.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct RecordReport {
-    /// Written.
+    /// Accepted by the recorder (all of it in the file unless the output failed; then the
+    /// file holds the messages of its complete chunks, `stats.messages_in_closed_chunks`).
     pub stats: RecordStats,
     /// Dropped because the writer fell behind.
     pub dropped: u64,
+    /// Reached the writer but not written: after the output failed (with what the chunk
+    /// open then held), or refused (a payload too large).
+    pub unwritten: u64,
+    /// The output's failure, if it failed (a full disk): the file is then readable to its
+    /// last complete chunk, and `auvms recover` makes it complete.
+    pub failure: Option<OutputFailure>,
 }
 
 /// The default file name: `recordings/<robot>-<UTC time>.mcap`.
@@ -57,89 +67,17 @@ pub fn default_path(robot: &str) -> PathBuf {
     PathBuf::from("recordings").join(format!("{robot}-{t}.mcap"))
 }
 
-/// The key the frames derived from a robot's states are recorded under.
-fn frames_key(robot: &str) -> String {
-    format!("auvms/{robot}/{}", Topic::Frames.path())
-}
-
-type Item = (Arc<str>, zenoh::bytes::ZBytes, u64);
-type FileRecorder = Recorder<BufWriter<File>>;
-
-/// The writer thread's side: the recorder, and the frames derived from each state.
-struct Writer {
-    rec: FileRecorder,
-    system: Option<kinematics::Auvms>,
-    /// The frames topic of each state key, made once (for a bounded number of keys).
-    frames_topics: HashMap<Arc<str>, String>,
-}
-
-impl Writer {
-    fn write(&mut self, key: &Arc<str>, payload: &[u8], log_ns: u64) -> anyhow::Result<()> {
-        let (Some(system), Some((robot, Topic::VehicleState))) = (&self.system, Topic::parse(key))
-        else {
-            self.rec.record(key, payload, log_ns)?;
-            return Ok(());
-        };
-        // A state: decoded once, for its channel and for its frames.
-        let Ok(state) = protocol::decode::<VehicleState>(payload) else {
-            self.rec.record(key, payload, log_ns)?; // its raw channel
-            return Ok(());
-        };
-        let stamp = state.header.stamp_ns;
-        self.rec
-            .record_valid(key, VehicleState::NAME, stamp, payload, log_ns)?;
-        let frames = frames_of(system, &state);
-        if self.frames_topics.len() < 64 && !self.frames_topics.contains_key(key) {
-            self.frames_topics.insert(key.clone(), frames_key(robot));
-        }
-        match self.frames_topics.get(key) {
-            Some(t) => self.rec.record_frames(t, &frames, stamp, log_ns)?,
-            None => self
-                .rec
-                .record_frames(&frames_key(robot), &frames, stamp, log_ns)?,
-        }
-        Ok(())
-    }
-
-    /// Writes what arrives on `rx` until `stop` (and what was queued before it), closing a
-    /// chunk when one has been open long enough; then the summary and index.
-    fn spawn(
-        mut self,
-        rx: Receiver<Item>,
-        stop: Arc<AtomicBool>,
-    ) -> anyhow::Result<JoinHandle<anyhow::Result<RecordStats>>> {
-        let body = move || -> anyhow::Result<RecordStats> {
-            loop {
-                match rx.recv_timeout(Duration::from_millis(100)) {
-                    Ok((key, payload, log_ns)) => self.write(&key, &payload.to_bytes(), log_ns)?,
-                    Err(RecvTimeoutError::Timeout) if stop.load(Ordering::Acquire) => break,
-                    Err(RecvTimeoutError::Timeout) => self.rec.tick(epoch_ns())?,
-                    Err(RecvTimeoutError::Disconnected) => break,
-                }
-            }
-            while let Ok((key, payload, log_ns)) = rx.try_recv() {
-                self.write(&key, &payload.to_bytes(), log_ns)?;
-            }
-            let (stats, mut w) = self.rec.finish()?;
-            std::io::Write::flush(&mut w)?;
-            Ok(stats)
-        };
-        let thread = std::thread::Builder::new().name("mcap-writer".into());
-        thread.spawn(body).context("cannot start the writer thread")
-    }
-}
-
 /// The subscriber's callback: hands over the key (shared through a bounded cache) and the
 /// payload as received (reference-counted, not copied); a full queue is a counted drop.
 fn hand_over(
     tx: SyncSender<Item>,
-    dropped: Arc<AtomicU64>,
+    shared: Arc<Shared>,
 ) -> impl FnMut(zenoh::sample::Sample) + Send + Sync + 'static {
     // Keys seen so far, shared: a key is allocated once, not once per message.
     let mut known: HashMap<String, Arc<str>> = HashMap::new();
     move |sample| {
         let key = sample.key_expr().as_str();
-        let shared = match known.get(key) {
+        let shared_key = match known.get(key) {
             Some(k) => k.clone(),
             None => {
                 let k: Arc<str> = Arc::from(key);
@@ -151,15 +89,16 @@ fn hand_over(
             }
         };
         if tx
-            .try_send((shared, sample.payload().clone(), epoch_ns()))
+            .try_send((shared_key, sample.payload().clone(), epoch_ns()))
             .is_err()
         {
-            dropped.fetch_add(1, Ordering::Relaxed);
+            shared.dropped.fetch_add(1, Ordering::Relaxed);
         }
     }
 }
 
-/// Records until `shutdown`.
+/// Records until `shutdown`, publishing the recorder's status on `recorder/status` once a
+/// second and at once when the output fails.
 pub async fn run(
     opts: RecordOptions,
     session: &zenoh::Session,
@@ -169,25 +108,25 @@ pub async fn run(
     if let Some(dir) = opts.out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     }
-    let file =
-        File::create(&opts.out).with_context(|| format!("cannot create {}", opts.out.display()))?;
+    let file_name = opts.out.display().to_string();
+    let file = File::create(&opts.out).with_context(|| format!("cannot create {file_name}"))?;
     let options = RecorderOptions {
         metadata: opts.metadata.clone(),
         ..RecorderOptions::default()
     };
-    let rec = Recorder::new(BufWriter::new(file), options)?;
+    let rec = Recorder::new(BufWriter::new(file), options)
+        .with_context(|| format!("cannot start the recording in {file_name}"))?;
+    let source = Source::new(&opts.id)?;
+    let status_key = keys.recorder_status();
+    let status_out = node_kit::data_publisher(session, status_key).await?;
     let (tx, rx) = sync_channel::<Item>(opts.queue.max(1));
-    let dropped = Arc::new(AtomicU64::new(0));
+    let shared = Arc::new(Shared::default());
     let stop = Arc::new(AtomicBool::new(false));
-    let writer = Writer {
-        rec,
-        system: opts.frames.clone(),
-        frames_topics: HashMap::new(),
-    };
+    let writer = Writer::new(rec, file_name.clone(), opts.frames.clone(), shared.clone());
     let writer = writer.spawn(rx, stop.clone())?;
     let subscriber = session
         .declare_subscriber(opts.keys.clone())
-        .callback_mut(hand_over(tx, dropped.clone()))
+        .callback_mut(hand_over(tx, shared.clone()))
         .await
         .map_err(|e| anyhow::anyhow!("cannot subscribe to {}: {e}", opts.keys))?;
     let _token = session
@@ -195,17 +134,34 @@ pub async fn run(
         .declare_token(keys.alive("recorder", &opts.id))
         .await
         .map_err(|e| anyhow::anyhow!("liveliness token: {e}"))?;
-    shutdown.await;
+    let mut k = 0u64;
+    let mut every = tokio::time::interval(Duration::from_secs(1));
+    every.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    tokio::pin!(shutdown);
+    loop {
+        tokio::select! {
+            _ = &mut shutdown => break,
+            _ = every.tick() => {}
+            // At once: the rest of the system learns of a failed recording now.
+            _ = shared.failed_now.notified() => every.reset(),
+        }
+        node_kit::put(&status_out, &shared.status(&source, k, &file_name)).await;
+        k += 1;
+    }
     if let Err(e) = subscriber.undeclare().await {
         tracing::warn!("undeclaring the subscriber: {e}");
     }
     stop.store(true, Ordering::Release);
-    let joined = writer
+    let stats = writer
         .join()
-        .map_err(|_| anyhow::anyhow!("the writer thread panicked"))?;
+        .map_err(|_| anyhow::anyhow!("the writer thread of {file_name} panicked"))?;
+    // The last status, with the final counts.
+    node_kit::put(&status_out, &shared.status(&source, k, &file_name)).await;
     let report = RecordReport {
-        stats: joined?,
-        dropped: dropped.load(Ordering::Relaxed),
+        stats,
+        dropped: shared.dropped.load(Ordering::Relaxed),
+        unwritten: shared.unwritten.load(Ordering::Relaxed),
+        failure: shared.failure().cloned(),
     };
     if report.dropped > 0 {
         tracing::warn!(
