@@ -445,6 +445,13 @@ impl<W: Write + Seek> Recorder<W> {
         self.output.bytes_written()
     }
 
+    /// Gives the recording up and returns the output as it is, without the summary and index:
+    /// after the output has failed nothing more reaches it (what the mcap writer would still
+    /// write is refused). Its own buffer, if it has one, is the caller's to discard.
+    pub fn abandon(self) -> W {
+        self.writer.into_inner().into_inner()
+    }
+
     /// Writes the summary and index and returns the output.
     pub fn finish(mut self) -> Result<(RecordStats, W), RecorderError> {
         self.check_output()?;

@@ -195,7 +195,9 @@ fn the_messages_counted_in_closed_chunks_are_in_the_file_when_the_disk_fills() {
             // Every chunk fitted: the summary does not.
             assert!(rec.finish().is_err(), "capacity {capacity}: the disk fills");
         } else {
-            drop(rec);
+            // Given up as it is: nothing more reaches the disk.
+            let _ = rec.abandon();
+            assert_eq!(disk.calls_after_failure, 0, "capacity {capacity}");
         }
         let read = match read_recording("full-disk.mcap", &disk.data) {
             Ok(r) => r.messages.len() as u64,

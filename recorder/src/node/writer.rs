@@ -217,7 +217,10 @@ impl Writer {
             }
         }
         if self.failed {
-            return self.rec.stats();
+            let stats = self.rec.stats();
+            // Not even the buffer's last bytes: the file stays as it was when writing failed.
+            let (_file, _unwritten) = self.rec.abandon().into_parts();
+            return stats;
         }
         let stats = self.rec.stats();
         let file = self.file.clone();
