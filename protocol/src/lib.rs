@@ -10,6 +10,7 @@
 pub mod foxglove;
 pub mod keys;
 mod messages;
+mod recorder_status;
 pub mod schema;
 mod upgrade;
 mod validate;
@@ -17,6 +18,7 @@ pub mod wire;
 
 pub use keys::{validate_chunk, Keys, Topic};
 pub use messages::*;
+pub use recorder_status::{RecorderStatus, MAX_RECORDER_ERROR_BYTES};
 pub use schema::viewer_rule_violations;
 pub use upgrade::{decode_recorded, upgrade_payload, OLDEST_READABLE_SCHEMA_VERSION};
 pub use validate::{DropCounter, DropKind, SeqTracker};
@@ -140,6 +142,7 @@ message_types!(
     SimSummary,
     SwitchRequest,
     SwitchReply,
+    RecorderStatus,
 );
 
 /// Encodes a message as JSON.
@@ -179,6 +182,15 @@ pub fn decode<M: Message>(bytes: &[u8]) -> Result<M, DecodeError> {
     Ok(msg)
 }
 
+/// The message types whose `header.k` is not a control step (a count of their own, or none):
+/// a recording in lockstep logs them at the newest step's time, not at `start + k dT`.
+pub const STEPLESS_TYPES: &[&str] = &["RecorderStatus", "SwitchRequest", "SwitchReply"];
+
+/// Whether `header.k` of the named type is the control step the message belongs to.
+pub fn header_k_is_step(type_name: &str) -> bool {
+    !STEPLESS_TYPES.contains(&type_name)
+}
+
 /// The message type carried on a key of this protocol (`auvms/<robot>/...`), if any.
 pub fn type_of_key(key: &str) -> Option<&'static str> {
     Topic::parse(key).and_then(|(_, t)| t.type_name())
@@ -203,6 +215,7 @@ mod key_type_tests {
         assert_eq!(type_of_key(&k.forecast("ar2")), Some("Forecast"));
         assert_eq!(type_of_key(&k.forecast_score("ar2")), Some("ForecastScore"));
         assert_eq!(type_of_key(&k.sim_summary()), Some("SimSummary"));
+        assert_eq!(type_of_key(&k.recorder_status()), Some("RecorderStatus"));
         assert_eq!(type_of_key("auvms/spir/forecast/a/b"), None);
         assert_eq!(type_of_key("other/spir/target"), None);
         assert!(schema_of("Forecast").is_some());

@@ -142,6 +142,9 @@ pub struct RecordStats {
     pub chunks_closed: u64,
     /// Of the messages, derived frame transforms.
     pub frames: u64,
+    /// Of the messages, those in chunks closed and flushed to the output: what the output
+    /// holds if it fails now (every message once the recording is finished).
+    pub messages_in_closed_chunks: u64,
 }
 
 /// A recording in progress.
@@ -323,13 +326,8 @@ impl<W: Write + Seek> Recorder<W> {
     ) -> Result<(), RecorderError> {
         self.admit(key, payload)?;
         let channel_id = self.typed_channel(key, type_name)?;
-        self.write(
-            channel_id,
-            header.stamp_ns,
-            payload,
-            receive_ns,
-            Some(header.k),
-        )
+        let step = protocol::header_k_is_step(type_name).then_some(header.k);
+        self.write(channel_id, header.stamp_ns, payload, receive_ns, step)
     }
 
     /// Writes one message (log time from the [`LogClock`], of `step` or the newest step) and
@@ -442,6 +440,7 @@ impl<W: Write + Seek> Recorder<W> {
             .flush()
             .map_err(|e| writer_error(&self.output, e))?;
         self.stats.chunks_closed += 1;
+        self.stats.messages_in_closed_chunks = self.stats.messages;
         self.chunk_started_ns = None;
         self.chunk_bytes = 0;
         Ok(())
@@ -457,12 +456,20 @@ impl<W: Write + Seek> Recorder<W> {
         self.output.bytes_written()
     }
 
+    /// Gives the recording up and returns the output as it is, without the summary and index:
+    /// after the output has failed nothing more reaches it (what the mcap writer would still
+    /// write is refused). Its own buffer, if it has one, is the caller's to discard.
+    pub fn abandon(self) -> W {
+        self.writer.into_inner().into_inner()
+    }
+
     /// Writes the summary and index and returns the output.
     pub fn finish(mut self) -> Result<(RecordStats, W), RecorderError> {
         self.check_output()?;
         self.writer
             .finish()
             .map_err(|e| writer_error(&self.output, e))?;
+        self.stats.messages_in_closed_chunks = self.stats.messages;
         Ok((self.stats, self.writer.into_inner().into_inner()))
     }
 }
