@@ -114,6 +114,12 @@ impl Arm {
         }
     }
 
+    /// The transform of every link (`A_1 .. A_6`, frame i in frame i-1) at joint angles
+    /// `q_rad`: their product in order is [`Self::forward`].
+    pub fn link_transforms(&self, q_rad: &[f64; JOINTS]) -> [Transform; JOINTS] {
+        std::array::from_fn(|i| self.link(i, q_rad[i]))
+    }
+
     /// Forward kinematics: the end-effector frame {E} in the base frame {O}.
     pub fn forward(&self, q_rad: &[f64; JOINTS]) -> Transform {
         let mut t = Transform::identity();

@@ -48,6 +48,22 @@ pub enum Topic<'a> {
     SimSummary,
     /// `frames`: the frames a recording derives from each state (in files only).
     Frames,
+    /// `log/<component>/<id>`: the log lines of one process.
+    Log {
+        /// The component (`planner`, `predictor`, ...).
+        component: &'a str,
+        /// Its id.
+        id: &'a str,
+    },
+    /// `scene`: the arm and the hull as a `foxglove.SceneUpdate` (in files only).
+    Scene,
+    /// `target-pose`: the target as a `foxglove.PoseInFrame` (in files only).
+    TargetPose,
+    /// `forecast-path/<id>`: the vehicle path a forecast predicts, as a
+    /// `foxglove.PosesInFrame` (in files only).
+    ForecastPath(&'a str),
+    /// `logs`: every process's log lines as `foxglove.Log` (in files only).
+    Logs,
     /// `alive/<component>/<id>`: the liveliness token of one component.
     Alive {
         /// The component (`planner`, `predictor`, ...).
@@ -73,6 +89,11 @@ impl<'a> Topic<'a> {
             Self::SimTruth => "sim/truth".into(),
             Self::SimSummary => "sim/summary".into(),
             Self::Frames => "frames".into(),
+            Self::Log { component, id } => format!("log/{component}/{id}"),
+            Self::Scene => "scene".into(),
+            Self::TargetPose => "target-pose".into(),
+            Self::ForecastPath(id) => format!("forecast-path/{id}"),
+            Self::Logs => "logs".into(),
             Self::Alive { component, id } => format!("alive/{component}/{id}"),
         }
     }
@@ -91,14 +112,25 @@ impl<'a> Topic<'a> {
             "sim/truth" => Self::SimTruth,
             "sim/summary" => Self::SimSummary,
             "frames" => Self::Frames,
+            "scene" => Self::Scene,
+            "target-pose" => Self::TargetPose,
+            "logs" => Self::Logs,
             r => {
                 if let Some(id) = r.strip_prefix("forecast/") {
                     Self::Forecast(one_chunk(id)?)
                 } else if let Some(id) = r.strip_prefix("forecast-score/") {
                     Self::ForecastScore(one_chunk(id)?)
+                } else if let Some(id) = r.strip_prefix("forecast-path/") {
+                    Self::ForecastPath(one_chunk(id)?)
                 } else if let Some(rest) = r.strip_prefix("alive/") {
                     let (component, id) = rest.split_once('/')?;
                     Self::Alive {
+                        component: one_chunk(component)?,
+                        id: one_chunk(id)?,
+                    }
+                } else if let Some(rest) = r.strip_prefix("log/") {
+                    let (component, id) = rest.split_once('/')?;
+                    Self::Log {
                         component: one_chunk(component)?,
                         id: one_chunk(id)?,
                     }
@@ -131,7 +163,14 @@ impl<'a> Topic<'a> {
             Self::ForecastScore(_) => crate::ForecastScore::NAME,
             Self::SimTruth => crate::SimTruth::NAME,
             Self::SimSummary => crate::SimSummary::NAME,
-            Self::PlannerSwitch | Self::Frames | Self::Alive { .. } => return None,
+            Self::Log { .. } => crate::LogLine::NAME,
+            Self::PlannerSwitch
+            | Self::Frames
+            | Self::Scene
+            | Self::TargetPose
+            | Self::ForecastPath(_)
+            | Self::Logs
+            | Self::Alive { .. } => return None,
         })
     }
 }
@@ -249,6 +288,11 @@ impl Keys {
         self.key(Topic::Frames)
     }
 
+    /// [`Topic::Log`].
+    pub fn log(&self, component: &str, id: &str) -> String {
+        self.key(Topic::Log { component, id })
+    }
+
     /// [`Topic::Alive`].
     pub fn alive(&self, component: &str, id: &str) -> String {
         self.key(Topic::Alive { component, id })
@@ -303,6 +347,14 @@ mod tests {
             Topic::SimTruth,
             Topic::SimSummary,
             Topic::Frames,
+            Topic::Log {
+                component: "planner",
+                id: "p",
+            },
+            Topic::Scene,
+            Topic::TargetPose,
+            Topic::ForecastPath("x"),
+            Topic::Logs,
             Topic::Alive {
                 component: "planner",
                 id: "p",
@@ -312,6 +364,16 @@ mod tests {
         }
         assert_eq!(Topic::parse_path("forecast/"), None);
         assert_eq!(Topic::parse_path("alive/planner"), None);
+        assert_eq!(Topic::parse_path("log/planner"), None);
+        assert_eq!(Topic::parse_path("forecast-path/a/b"), None);
+        assert_eq!(
+            Topic::Log {
+                component: "a",
+                id: "b"
+            }
+            .type_name(),
+            Some("LogLine")
+        );
         for bad in ["", "a/b", "a*", "x y", "$z", "q?"] {
             assert!(Keys::new(bad).is_err(), "{bad}");
         }

@@ -9,10 +9,12 @@
 
 pub mod foxglove;
 pub mod keys;
+mod log;
 mod messages;
 mod validate;
 
 pub use keys::{validate_chunk, Keys, Topic};
+pub use log::{LogLine, LOG_LEVELS, MAX_LOG_MESSAGE_BYTES, MAX_LOG_NAME_BYTES};
 pub use messages::*;
 pub use validate::{DropCounter, DropKind, SeqTracker};
 
@@ -120,6 +122,7 @@ message_types!(
     SimSummary,
     SwitchRequest,
     SwitchReply,
+    LogLine,
 );
 
 /// Encodes a message as JSON.

@@ -93,7 +93,7 @@ fn bad_payloads_are_classified() {
 #[test]
 fn every_type_has_a_json_schema_that_names_its_fields() {
     let all = schemas();
-    assert_eq!(all.len(), 12);
+    assert_eq!(all.len(), 13);
     for (name, schema) in &all {
         let props = schema["properties"]
             .as_object()
