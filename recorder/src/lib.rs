@@ -17,6 +17,7 @@ use std::collections::{BTreeMap, HashMap};
 use std::io::{Seek, Write};
 use std::sync::Arc;
 
+pub mod derive;
 pub mod frames;
 #[cfg(feature = "node")]
 pub mod node;
@@ -24,6 +25,8 @@ mod output;
 mod play;
 mod read;
 mod recover;
+pub mod scene;
+pub use derive::{DeriveStats, Derived, Deriver};
 pub use frames::frames_of;
 pub use play::{plan, PlayItem, PlayWindow, Remap};
 pub use protocol::foxglove::{FrameTransform, FRAME_TRANSFORM as FRAMES_SCHEMA};
@@ -136,6 +139,8 @@ pub struct RecordStats {
     pub chunks_closed: u64,
     /// Of the messages, derived frame transforms.
     pub frames: u64,
+    /// Of the messages, derived for viewers (`foxglove.*`: frames, scene, poses, logs).
+    pub derived: u64,
 }
 
 /// A recording in progress.
@@ -145,9 +150,9 @@ pub struct Recorder<W: Write + Seek> {
     schemas: HashMap<&'static str, u16>,
     typed: HashMap<String, (u16, &'static str)>,
     raw: HashMap<String, u16>,
-    frames: HashMap<String, u16>,
-    frames_schema: Option<u16>,
-    scratch: Vec<u8>,
+    /// Derived channels by topic, and their schemas by name.
+    derived: HashMap<String, u16>,
+    derived_schemas: HashMap<&'static str, u16>,
     sequence: u32,
     chunk_started_ns: Option<u64>,
     chunk_interval_ns: u64,
@@ -202,9 +207,8 @@ impl<W: Write + Seek> Recorder<W> {
             schemas: HashMap::new(),
             typed: HashMap::new(),
             raw: HashMap::new(),
-            frames: HashMap::new(),
-            frames_schema: None,
-            scratch: Vec::with_capacity(512),
+            derived: HashMap::new(),
+            derived_schemas: HashMap::new(),
             sequence: 0,
             chunk_started_ns: None,
             chunk_interval_ns: opts.chunk_interval_ns.max(1),
@@ -351,20 +355,22 @@ impl<W: Write + Seek> Recorder<W> {
         Ok(())
     }
 
-    fn frames_channel(&mut self, topic: &str) -> Result<u16, RecorderError> {
-        if let Some(id) = self.frames.get(topic) {
+    /// The channel of derived messages of schema `schema` (a Foxglove one) on `topic`.
+    fn derived_channel(&mut self, topic: &str, schema: &'static str) -> Result<u16, RecorderError> {
+        if let Some(id) = self.derived.get(topic) {
             return Ok(*id);
         }
-        let schema_id = match self.frames_schema {
-            Some(id) => id,
+        let schema_id = match self.derived_schemas.get(schema) {
+            Some(id) => *id,
             None => {
-                let bytes = serde_json::to_vec(&protocol::foxglove::frame_transform_schema())
-                    .unwrap_or_default();
+                let value =
+                    protocol::foxglove::schema_of(schema).unwrap_or(serde_json::Value::Null);
+                let bytes = serde_json::to_vec(&value).unwrap_or_default();
                 let id = self
                     .writer
-                    .add_schema(FRAMES_SCHEMA, "jsonschema", &bytes)
+                    .add_schema(schema, "jsonschema", &bytes)
                     .map_err(|e| writer_error(&self.output, e))?;
-                self.frames_schema = Some(id);
+                self.derived_schemas.insert(schema, id);
                 id
             }
         };
@@ -374,9 +380,22 @@ impl<W: Write + Seek> Recorder<W> {
             .writer
             .add_channel(schema_id, topic, "json", &meta)
             .map_err(|e| writer_error(&self.output, e))?;
-        self.frames.insert(topic.to_string(), id);
+        self.derived.insert(topic.to_string(), id);
         self.stats.channels += 1;
         Ok(id)
+    }
+
+    /// Records one message derived for viewers ([`Derived`], from a [`Deriver`]) on its
+    /// topic, a channel of derived data that no Zenoh key carries, published at its stamp.
+    pub fn record_derived(&mut self, d: &Derived, log_time_ns: u64) -> Result<(), RecorderError> {
+        self.admit(&d.topic, &d.json)?;
+        let channel_id = self.derived_channel(&d.topic, d.schema)?;
+        self.write(channel_id, d.stamp_ns, &d.json, log_time_ns)?;
+        self.stats.derived += 1;
+        if d.schema == FRAMES_SCHEMA {
+            self.stats.frames += 1;
+        }
+        Ok(())
     }
 
     /// Records frame transforms (`foxglove.FrameTransform`, one message each) on `topic`, a
@@ -389,24 +408,20 @@ impl<W: Write + Seek> Recorder<W> {
         log_time_ns: u64,
     ) -> Result<(), RecorderError> {
         self.check_output()?;
-        let channel_id = self.frames_channel(topic)?;
-        let mut buf = std::mem::take(&mut self.scratch);
-        let mut result = Ok(());
+        self.derived_channel(topic, FRAMES_SCHEMA)?;
         for f in frames {
-            buf.clear();
-            if serde_json::to_writer(&mut buf, f).is_err() {
+            let Ok(json) = serde_json::to_vec(f) else {
                 continue; // plain numbers and strings: cannot fail
-            }
-            result = self
-                .admit(topic, &buf)
-                .and_then(|()| self.write(channel_id, publish_time_ns, &buf, log_time_ns));
-            if result.is_err() {
-                break;
-            }
-            self.stats.frames += 1;
+            };
+            let d = Derived {
+                topic: topic.to_string(),
+                schema: FRAMES_SCHEMA,
+                json,
+                stamp_ns: publish_time_ns,
+            };
+            self.record_derived(&d, log_time_ns)?;
         }
-        self.scratch = buf;
-        result
+        Ok(())
     }
 
     /// Closes the open chunk if it has been open for the chunk interval by `now_ns` (call it

@@ -1,7 +1,7 @@
 //! Playback plans: which recorded messages to send again, on which key, and when. Pure: the
 //! caller selects keys (a key-expression match it owns) and does the sending and sleeping.
 
-use crate::{Recording, FRAMES_SCHEMA};
+use crate::Recording;
 
 /// One message to send again.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -83,7 +83,9 @@ pub fn plan(
         .iter()
         .enumerate()
         .filter(|(_, m)| {
-            m.schema.as_deref() != Some(FRAMES_SCHEMA)
+            !m.schema
+                .as_deref()
+                .is_some_and(protocol::foxglove::is_foxglove_schema)
                 && m.publish_time_ns >= lo
                 && m.publish_time_ns < hi
                 && select(&m.topic)
@@ -129,7 +131,11 @@ mod tests {
             messages: vec![
                 msg("auvms/spir/b", Some("B"), 2_000_000_000),
                 msg("auvms/spir/a", Some("A"), 1_000_000_000),
-                msg("auvms/spir/frames", Some(FRAMES_SCHEMA), 1_000_000_000),
+                msg(
+                    "auvms/spir/frames",
+                    Some(crate::FRAMES_SCHEMA),
+                    1_000_000_000,
+                ),
                 msg("auvms/spirit/a", None, 1_500_000_000),
                 msg("auvms/spir/a", Some("A"), 3_000_000_000),
             ],

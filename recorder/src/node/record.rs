@@ -14,13 +14,11 @@ use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::Duration;
 
-use crate::{RecordStats, Recorder, RecorderOptions};
+use crate::{Derived, Deriver, RecordStats, Recorder, RecorderOptions};
 use anyhow::Context;
-use protocol::{Keys, Message, Topic, VehicleState};
+use protocol::Keys;
 
 use node_kit::epoch_ns;
-
-use crate::frames::frames_of;
 
 /// Options of the recorder process.
 #[derive(Debug, Clone)]
@@ -35,8 +33,9 @@ pub struct RecordOptions {
     pub metadata: BTreeMap<String, String>,
     /// Component id (liveliness token `alive/recorder/<id>`).
     pub id: String,
-    /// The vehicle-manipulator whose frames to derive from each `vehicle/state`
-    /// (`foxglove.FrameTransform` of the body and the end effector); `None`: no frames.
+    /// The vehicle-manipulator whose views to derive for Foxglove ([`Deriver`]: the frames of
+    /// the body and of every link, the arm's scene, the target pose, the forecast paths, the
+    /// log lines); `None`: nothing derived.
     pub frames: Option<kinematics::Auvms>,
 }
 
@@ -57,46 +56,25 @@ pub fn default_path(robot: &str) -> PathBuf {
     PathBuf::from("recordings").join(format!("{robot}-{t}.mcap"))
 }
 
-/// The key the frames derived from a robot's states are recorded under.
-fn frames_key(robot: &str) -> String {
-    format!("auvms/{robot}/{}", Topic::Frames.path())
-}
-
 type Item = (Arc<str>, zenoh::bytes::ZBytes, u64);
 type FileRecorder = Recorder<BufWriter<File>>;
 
-/// The writer thread's side: the recorder, and the frames derived from each state.
+/// The writer thread's side: the recorder, and what it derives for viewers from each sample.
 struct Writer {
     rec: FileRecorder,
-    system: Option<kinematics::Auvms>,
-    /// The frames topic of each state key, made once (for a bounded number of keys).
-    frames_topics: HashMap<Arc<str>, String>,
+    deriver: Option<Deriver>,
+    derived: Vec<Derived>,
 }
 
 impl Writer {
     fn write(&mut self, key: &Arc<str>, payload: &[u8], log_ns: u64) -> anyhow::Result<()> {
-        let (Some(system), Some((robot, Topic::VehicleState))) = (&self.system, Topic::parse(key))
-        else {
-            self.rec.record(key, payload, log_ns)?;
-            return Ok(());
-        };
-        // A state: decoded once, for its channel and for its frames.
-        let Ok(state) = protocol::decode::<VehicleState>(payload) else {
-            self.rec.record(key, payload, log_ns)?; // its raw channel
-            return Ok(());
-        };
-        let stamp = state.header.stamp_ns;
-        self.rec
-            .record_valid(key, VehicleState::NAME, stamp, payload, log_ns)?;
-        let frames = frames_of(system, &state);
-        if self.frames_topics.len() < 64 && !self.frames_topics.contains_key(key) {
-            self.frames_topics.insert(key.clone(), frames_key(robot));
-        }
-        match self.frames_topics.get(key) {
-            Some(t) => self.rec.record_frames(t, &frames, stamp, log_ns)?,
-            None => self
-                .rec
-                .record_frames(&frames_key(robot), &frames, stamp, log_ns)?,
+        self.rec.record(key, payload, log_ns)?;
+        if let Some(deriver) = &mut self.deriver {
+            self.derived.clear();
+            deriver.derive(key, payload, &mut self.derived);
+            for d in &self.derived {
+                self.rec.record_derived(d, log_ns)?;
+            }
         }
         Ok(())
     }
@@ -181,8 +159,8 @@ pub async fn run(
     let stop = Arc::new(AtomicBool::new(false));
     let writer = Writer {
         rec,
-        system: opts.frames.clone(),
-        frames_topics: HashMap::new(),
+        deriver: opts.frames.clone().map(Deriver::new),
+        derived: Vec::new(),
     };
     let writer = writer.spawn(rx, stop.clone())?;
     let subscriber = session
