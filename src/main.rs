@@ -38,13 +38,21 @@ enum Command {
 
 fn main() -> ExitCode {
     node_kit::cap_zenoh_threads();
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
-        )
-        .with_writer(std::io::stderr)
-        .init();
+    // Standard error shows what RUST_LOG selects (warnings by default); the log layer
+    // publishes INFO and above on the robot's log key once a node attaches its publisher.
+    {
+        use tracing_subscriber::prelude::*;
+        let stderr_filter = tracing_subscriber::EnvFilter::try_from_default_env()
+            .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn"));
+        tracing_subscriber::registry()
+            .with(
+                tracing_subscriber::fmt::layer()
+                    .with_writer(std::io::stderr)
+                    .with_filter(stderr_filter),
+            )
+            .with(node_kit::log::layer())
+            .init();
+    }
     let result = match Cli::parse().command {
         Command::Sweep(a) => sweep::run(a),
         Command::Predict(a) => predict::run(a),

@@ -4,6 +4,7 @@
 mod args;
 mod clock;
 mod inbox;
+pub mod log;
 mod publish;
 mod session;
 

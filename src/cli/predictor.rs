@@ -45,7 +45,9 @@ pub fn run(a: PredictorArgs) -> anyhow::Result<()> {
         dt_secs: scn.timing.dt_secs,
         clock: a.clock,
     };
+    let log_id = opts.id.clone();
     with_session(&a.net.clone(), |session| async move {
+        let _logs = node_kit::log::publish_logs(&session, &keys, "predictor", &log_id).await?;
         let n = node::run(opts, &session, &keys, shutdown_signal()).await?;
         tracing::info!(forecasts = n, "predictor done");
         Ok(())

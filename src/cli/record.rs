@@ -64,6 +64,7 @@ pub fn run(a: RecordArgs) -> anyhow::Result<()> {
         frames: Some(scn.system()?),
     };
     with_session(&a.net.clone(), |session| async move {
+        let _logs = node_kit::log::publish_logs(&session, &keys, "recorder", &a.id).await?;
         let r = record::run(opts, &session, &keys, shutdown_signal()).await?;
         let s = r.stats;
         eprintln!(

@@ -108,6 +108,7 @@ pub fn run(a: UpArgs) -> anyhow::Result<()> {
         record,
     };
     with_session(&net, |session| async move {
+        let _logs = node_kit::log::publish_logs(&session, &keys, "up", "up").await?;
         let started = Instant::now();
         let result = up::run(opts, &session, &keys, shutdown_signal()).await;
         let Some(m) = result? else {

@@ -63,7 +63,9 @@ pub fn run(a: SimArgs) -> anyhow::Result<()> {
         startup_timeout: Duration::from_secs_f64(a.startup_timeout.max(0.0)),
         spin: Duration::from_micros(a.spin_us),
     };
+    let log_id = opts.id.clone();
     with_session(&a.net.clone(), |session| async move {
+        let _logs = node_kit::log::publish_logs(&session, &keys, "vehicle-sim", &log_id).await?;
         let summary = node::run(opts, &session, &keys, shutdown_signal()).await?;
         tracing::info!(
             ticks = summary.ticks,
