@@ -94,11 +94,25 @@ fn an_up_session_is_recorded_and_read_by_independent_readers() {
         );
     }
     assert_eq!(per_topic.get("auvms/rec/sim/summary"), Some(&1));
-    // Frames for Foxglove's 3D panel, derived from each state: body and end effector in {I}.
-    // The end effector's agrees with the simulator's own truth (noise is off).
-    assert_eq!(per_topic.get("auvms/rec/frames"), Some(&600));
+    // Frames for Foxglove's 3D panel, derived from each state: one chain from map to the end
+    // effector through the body, the arm base and the six links. The end effector composed
+    // through the chain agrees with the simulator's own truth (noise is off).
+    assert_eq!(per_topic.get("auvms/rec/frames"), Some(&2000));
+    let parents = [
+        ("world", "map"),
+        ("body", "world"),
+        ("arm_base", "body"),
+        ("link1", "arm_base"),
+        ("link2", "link1"),
+        ("link3", "link2"),
+        ("link4", "link3"),
+        ("link5", "link4"),
+        ("link6", "link5"),
+        ("end_effector", "link6"),
+    ];
     let mut ee_truth = std::collections::BTreeMap::new();
-    let mut ee_frames = std::collections::BTreeMap::new();
+    let mut chains =
+        std::collections::BTreeMap::<u64, std::collections::BTreeMap<String, _>>::new();
     for m in mcap::MessageStream::new(&bytes).unwrap() {
         let m = m.unwrap();
         let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
@@ -109,29 +123,45 @@ fn an_up_session_is_recorded_and_read_by_independent_readers() {
                 m.channel.schema.as_ref().unwrap().name,
                 "foxglove.FrameTransform"
             );
-            let parent = if v["child_frame_id"] == "world" {
-                "map"
-            } else {
-                "world"
-            };
-            assert_eq!(v["parent_frame_id"], parent);
-            let q = &v["rotation"];
-            let norm: f64 = ["x", "y", "z", "w"]
+            let child = v["child_frame_id"].as_str().unwrap().to_string();
+            let parent = parents
                 .iter()
-                .map(|c| q[c].as_f64().unwrap().powi(2))
-                .sum();
+                .find(|(c, _)| *c == child)
+                .expect("a known frame")
+                .1;
+            assert_eq!(v["parent_frame_id"], parent, "{child}");
+            let q = &v["rotation"];
+            let c = |o: &serde_json::Value, n: &str| o[n].as_f64().unwrap();
+            let norm: f64 = ["x", "y", "z", "w"].iter().map(|n| c(q, n).powi(2)).sum();
             assert!((norm - 1.0).abs() < 1e-12, "unit quaternion: {norm}");
-            if v["child_frame_id"] == "end_effector" {
-                ee_frames.insert(m.publish_time, v["translation"].clone());
-            }
+            let rotation = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+                c(q, "w"),
+                c(q, "x"),
+                c(q, "y"),
+                c(q, "z"),
+            ));
+            let t = &v["translation"];
+            let translation = nalgebra::Vector3::new(c(t, "x"), c(t, "y"), c(t, "z"));
+            chains.entry(m.publish_time).or_default().insert(
+                child,
+                nalgebra::Isometry3::from_parts(translation.into(), rotation),
+            );
         }
     }
-    assert_eq!(ee_frames.len(), 200);
-    for (t, p) in &ee_frames {
+    assert_eq!(chains.len(), 200);
+    for (t, frames) in &chains {
+        assert_eq!(frames.len(), parents.len());
+        // end_effector in world: link by link, up to the body in world.
+        let ee = parents[1..]
+            .iter()
+            .rev()
+            .fold(nalgebra::Isometry3::identity(), |acc, (child, _)| {
+                frames[*child] * acc
+            });
         let truth = &ee_truth[t];
-        for (i, c) in ["x", "y", "z"].iter().enumerate() {
-            let d = p[c].as_f64().unwrap() - truth[i].as_f64().unwrap();
-            assert!(d.abs() < 1e-9, "at {t}: {c} differs by {d} m");
+        for i in 0..3 {
+            let d = ee.translation.vector[i] - truth[i].as_f64().unwrap();
+            assert!(d.abs() < 1e-9, "at {t}: axis {i} differs by {d} m");
         }
     }
     assert!(summary.channels.len() >= 10);

@@ -40,7 +40,10 @@ with open(sys.argv[1], "rb") as f:
             continue
         if schema.id not in validators:
             s = json.loads(schema.data)
-            assert "$ref" not in json.dumps(s), schema.name
+            # The hand-written Foxglove schemas are self-contained (the wire types' are the
+            # schema generator's business).
+            if schema.name.startswith("foxglove."):
+                assert "$ref" not in json.dumps(s), schema.name
             validators[schema.id] = jsonschema.Draft202012Validator(s)
         validators[schema.id].validate(json.loads(message.data))
         schemas[schema.name] += 1
@@ -108,7 +111,11 @@ fn an_up_recording_has_the_scene_and_the_layout_names_only_its_channels() {
         .args(["-c", CHECK, rec.to_str().unwrap()])
         .output()
         .unwrap();
-    assert!(py.status.success(), "{}", String::from_utf8_lossy(&py.stderr));
+    assert!(
+        py.status.success(),
+        "{}",
+        String::from_utf8_lossy(&py.stderr)
+    );
     let counts: serde_json::Value = serde_json::from_slice(&py.stdout).unwrap();
     let topics: BTreeMap<String, u64> = serde_json::from_value(counts["topics"].clone()).unwrap();
     let schemas: BTreeMap<String, u64> = serde_json::from_value(counts["schemas"].clone()).unwrap();
@@ -127,7 +134,10 @@ fn an_up_recording_has_the_scene_and_the_layout_names_only_its_channels() {
     // One path per forecast, but the one made after the last step (no state follows it).
     let (forecasts, paths) = (n("forecast/ar2"), n("forecast-path/ar2"));
     assert!(forecasts >= 200, "{topics:?}");
-    assert!(paths + 1 >= forecasts && paths <= forecasts, "{paths} paths of {forecasts}");
+    assert!(
+        paths + 1 >= forecasts && paths <= forecasts,
+        "{paths} paths of {forecasts}"
+    );
     assert_eq!(schemas["foxglove.PosesInFrame"], paths);
     // Each process's log lines on its own key, and each also as a foxglove.Log.
     let lines: u64 = topics
@@ -141,6 +151,9 @@ fn an_up_recording_has_the_scene_and_the_layout_names_only_its_channels() {
     assert_eq!(schemas["foxglove.Log"], lines);
     // Every topic of the layout is a channel of the recording.
     for t in layout_topics(&layout) {
-        assert!(topics.contains_key(&t), "the layout names {t}, not in the recording: {topics:?}");
+        assert!(
+            topics.contains_key(&t),
+            "the layout names {t}, not in the recording: {topics:?}"
+        );
     }
 }

@@ -70,7 +70,22 @@ pub fn plan(
     select: impl Fn(&str) -> bool,
     remap: &[Remap],
 ) -> Vec<PlayItem> {
-    let Some(t0) = rec.messages.iter().map(|m| m.publish_time_ns).min() else {
+    // The run's clock starts at its first message; log lines are stamped on wall time (in
+    // lockstep another clock), so they do not move the start.
+    let on_run_clock = |m: &&crate::RecordedMessage| {
+        !m.schema.as_deref().is_some_and(|s| {
+            protocol::foxglove::is_foxglove_schema(s)
+                || s == <protocol::LogLine as protocol::Message>::NAME
+        })
+    };
+    let Some(t0) = rec
+        .messages
+        .iter()
+        .filter(on_run_clock)
+        .map(|m| m.publish_time_ns)
+        .min()
+        .or_else(|| rec.messages.iter().map(|m| m.publish_time_ns).min())
+    else {
         return Vec::new();
     };
     let secs_ns = |s: f64| (s.max(0.0) * 1e9).round() as u64;
