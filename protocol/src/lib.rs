@@ -9,6 +9,7 @@
 
 pub mod foxglove;
 pub mod keys;
+mod log;
 mod messages;
 mod recorder_status;
 pub mod schema;
@@ -17,6 +18,7 @@ mod validate;
 pub mod wire;
 
 pub use keys::{validate_chunk, Keys, Topic};
+pub use log::{LogLine, LOG_LEVELS, MAX_LOG_MESSAGE_BYTES, MAX_LOG_NAME_BYTES};
 pub use messages::*;
 pub use recorder_status::{RecorderStatus, MAX_RECORDER_ERROR_BYTES};
 pub use schema::viewer_rule_violations;
@@ -143,6 +145,7 @@ message_types!(
     SwitchRequest,
     SwitchReply,
     RecorderStatus,
+    LogLine,
 );
 
 /// Encodes a message as JSON.
@@ -184,7 +187,7 @@ pub fn decode<M: Message>(bytes: &[u8]) -> Result<M, DecodeError> {
 
 /// The message types whose `header.k` is not a control step (a count of their own, or none):
 /// a recording in lockstep logs them at the newest step's time, not at `start + k dT`.
-pub const STEPLESS_TYPES: &[&str] = &["RecorderStatus", "SwitchRequest", "SwitchReply"];
+pub const STEPLESS_TYPES: &[&str] = &["RecorderStatus", "LogLine", "SwitchRequest", "SwitchReply"];
 
 /// Whether `header.k` of the named type is the control step the message belongs to.
 pub fn header_k_is_step(type_name: &str) -> bool {

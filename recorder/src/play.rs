@@ -1,7 +1,7 @@
 //! Playback plans: which recorded messages to send again, on which key, and when. Pure: the
 //! caller selects keys (a key-expression match it owns) and does the sending and sleeping.
 
-use crate::{Recording, FRAMES_SCHEMA};
+use crate::Recording;
 
 /// One message to send again.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -70,7 +70,22 @@ pub fn plan(
     select: impl Fn(&str) -> bool,
     remap: &[Remap],
 ) -> Vec<PlayItem> {
-    let Some(t0) = rec.messages.iter().map(|m| m.publish_time_ns).min() else {
+    // The run's clock starts at its first message; log lines are stamped on wall time (in
+    // lockstep another clock), so they do not move the start.
+    let on_run_clock = |m: &&crate::RecordedMessage| {
+        !m.schema.as_deref().is_some_and(|s| {
+            protocol::foxglove::is_foxglove_schema(s)
+                || s == <protocol::LogLine as protocol::Message>::NAME
+        })
+    };
+    let Some(t0) = rec
+        .messages
+        .iter()
+        .filter(on_run_clock)
+        .map(|m| m.publish_time_ns)
+        .min()
+        .or_else(|| rec.messages.iter().map(|m| m.publish_time_ns).min())
+    else {
         return Vec::new();
     };
     let secs_ns = |s: f64| (s.max(0.0) * 1e9).round() as u64;
@@ -83,7 +98,9 @@ pub fn plan(
         .iter()
         .enumerate()
         .filter(|(_, m)| {
-            m.schema.as_deref() != Some(FRAMES_SCHEMA)
+            !m.schema
+                .as_deref()
+                .is_some_and(protocol::foxglove::is_foxglove_schema)
                 && m.publish_time_ns >= lo
                 && m.publish_time_ns < hi
                 && select(&m.topic)
@@ -129,7 +146,11 @@ mod tests {
             messages: vec![
                 msg("auvms/spir/b", Some("B"), 2_000_000_000),
                 msg("auvms/spir/a", Some("A"), 1_000_000_000),
-                msg("auvms/spir/frames", Some(FRAMES_SCHEMA), 1_000_000_000),
+                msg(
+                    "auvms/spir/frames",
+                    Some(crate::FRAMES_SCHEMA),
+                    1_000_000_000,
+                ),
                 msg("auvms/spirit/a", None, 1_500_000_000),
                 msg("auvms/spir/a", Some("A"), 3_000_000_000),
             ],

@@ -38,8 +38,9 @@ pub struct RecordOptions {
     pub metadata: BTreeMap<String, String>,
     /// Component id (liveliness token `alive/recorder/<id>`).
     pub id: String,
-    /// The vehicle-manipulator whose frames to derive from each `vehicle/state`
-    /// (`foxglove.FrameTransform` of the body and the end effector); `None`: no frames.
+    /// The vehicle-manipulator whose views to derive for Foxglove ([`Deriver`]: the frames of
+    /// the body and of every link, the arm's scene, the target pose, the forecast paths, the
+    /// log lines); `None`: nothing derived.
     pub frames: Option<kinematics::Auvms>,
     /// How log times are made: the receive time (realtime) or the recorder's start plus
     /// `k dT` (lockstep; see [`crate::TimeBase`]).

@@ -1,10 +1,9 @@
 //! The recorder's writer thread: it owns the file, writes what the subscriber hands over,
-//! derives the frames, closes a chunk at least once a second, and writes the summary and
+//! derives what viewers show (frames, scene, poses, logs: [`crate::Deriver`]), closes a chunk at least once a second, and writes the summary and
 //! index at the end. At the first failed write (a full disk) it logs the error at once, tells
 //! the status publisher, and from then on only counts what it receives: the process goes on
 //! to the end of the run, and the file stays readable to its last complete chunk.
 
-use std::collections::HashMap;
 use std::fs::File;
 use std::io::BufWriter;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -13,34 +12,23 @@ use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
+use super::status::Shared;
+use crate::{Derived, Deriver, RecordStats, Recorder, RecorderError};
 use anyhow::Context;
 use node_kit::epoch_ns;
-use protocol::{Message, Topic, VehicleState};
-
-use super::status::Shared;
-use crate::frames::frames_of;
-use crate::{RecordStats, Recorder, RecorderError};
 
 /// What the subscriber hands over: the key (shared), the payload, the receive time in ns.
 pub(crate) type Item = (Arc<str>, zenoh::bytes::ZBytes, u64);
 type FileRecorder = Recorder<BufWriter<File>>;
 
-/// Frames derived from each state (body and end effector in `world`, `world` in `map`).
-const FRAMES_PER_STATE: u64 = 3;
-
-/// The key the frames derived from a robot's states are recorded under.
-fn frames_key(robot: &str) -> String {
-    format!("auvms/{robot}/{}", Topic::Frames.path())
-}
-
-/// The writer thread's side: the recorder, and the frames derived from each state.
+/// The writer thread's side: the recorder, and what it derives for viewers from each sample.
 pub(crate) struct Writer {
     rec: FileRecorder,
     /// The file, for messages.
     file: String,
-    system: Option<kinematics::Auvms>,
-    /// The frames topic of each state key, made once (for a bounded number of keys).
-    frames_topics: HashMap<Arc<str>, String>,
+    deriver: Option<Deriver>,
+    /// The messages derived from the current sample (reused).
+    derived: Vec<Derived>,
     shared: Arc<Shared>,
     /// Whether the output has failed: nothing more is written.
     failed: bool,
@@ -59,49 +47,37 @@ impl Writer {
         Self {
             rec,
             file,
-            system,
-            frames_topics: HashMap::new(),
+            deriver: system.map(Deriver::new),
+            derived: Vec::new(),
             shared,
             failed: false,
             last_refusal_log: None,
         }
     }
 
-    /// Writes one sample; returns how many messages it meant to write (the sample, and the
-    /// frames of a state) and the first error.
+    /// Writes one sample and what is derived from it; returns how many messages it meant to
+    /// write and the first error.
     fn write(
         &mut self,
         key: &Arc<str>,
         payload: &[u8],
         log_ns: u64,
     ) -> (u64, Result<(), RecorderError>) {
-        let (Some(system), Some((robot, Topic::VehicleState))) = (&self.system, Topic::parse(key))
-        else {
-            return (1, self.rec.record(key, payload, log_ns));
-        };
-        // A state: decoded once, for its channel and for its frames.
-        let Ok(state) = protocol::decode::<VehicleState>(payload) else {
-            return (1, self.rec.record(key, payload, log_ns)); // its raw channel
-        };
-        let stamp = state.header.stamp_ns;
-        let frames = frames_of(system, &state);
-        let intended = 1 + FRAMES_PER_STATE;
-        if let Err(e) =
-            self.rec
-                .record_valid(key, VehicleState::NAME, &state.header, payload, log_ns)
-        {
-            return (intended, Err(e));
+        if let Err(e) = self.rec.record(key, payload, log_ns) {
+            return (1, Err(e));
         }
-        if self.frames_topics.len() < 64 && !self.frames_topics.contains_key(key) {
-            self.frames_topics.insert(key.clone(), frames_key(robot));
-        }
-        let result = match self.frames_topics.get(key) {
-            Some(t) => self.rec.record_frames(t, &frames, stamp, log_ns),
-            None => self
-                .rec
-                .record_frames(&frames_key(robot), &frames, stamp, log_ns),
+        let Some(deriver) = &mut self.deriver else {
+            return (1, Ok(()));
         };
-        (intended, result)
+        self.derived.clear();
+        deriver.derive(key, payload, &mut self.derived);
+        let intended = 1 + self.derived.len() as u64;
+        for d in &self.derived {
+            if let Err(e) = self.rec.record_derived(d, log_ns) {
+                return (intended, Err(e));
+            }
+        }
+        (intended, Ok(()))
     }
 
     /// Takes one sample: written, or (once the output has failed) counted.
