@@ -18,6 +18,7 @@ use std::io::{Seek, Write};
 use std::sync::Arc;
 
 pub mod frames;
+pub mod live;
 #[cfg(feature = "node")]
 pub mod node;
 mod output;

@@ -1,4 +1,7 @@
-//! The recorder's Zenoh processes (feature `node`): `auvms record` and `auvms play`.
+//! The recorder's Zenoh processes (feature `node`): `auvms record` and `auvms play`; with
+//! the feature `view`, `auvms view` (the live view over the Foxglove WebSocket protocol).
 
 pub mod play;
 pub mod record;
+#[cfg(feature = "view")]
+pub mod view;
