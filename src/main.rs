@@ -34,6 +34,7 @@ enum Command {
     Report(report::ReportArgs),
     Play(play::PlayArgs),
     Evaluate(evaluate::EvaluateArgs),
+    View(view::ViewArgs),
 }
 
 fn main() -> ExitCode {
@@ -41,7 +42,13 @@ fn main() -> ExitCode {
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
+                // The live view's WebSocket server logs every bad message a viewer sends:
+                // a peer could flood the log, so those are off unless RUST_LOG asks.
+                .unwrap_or_else(|_| {
+                    tracing_subscriber::EnvFilter::new(
+                        "warn,foxglove::websocket::connected_client=off",
+                    )
+                }),
         )
         .with_writer(std::io::stderr)
         .init();
@@ -61,6 +68,7 @@ fn main() -> ExitCode {
         Command::Report(a) => report::run(a),
         Command::Play(a) => play::run(a),
         Command::Evaluate(a) => evaluate::run(a),
+        Command::View(a) => view::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

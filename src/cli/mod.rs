@@ -17,6 +17,7 @@ pub mod sweep;
 pub mod switch;
 pub mod up;
 pub mod vehicle_sim;
+pub mod view;
 
 use std::path::{Path, PathBuf};
 

@@ -41,6 +41,13 @@ pub struct UpArgs {
     /// Do not record the session.
     #[arg(long, conflicts_with = "record")]
     no_record: bool,
+    /// Serve the run live over the Foxglove WebSocket protocol on ADDR [default ADDR:
+    /// 127.0.0.1:8765] for Foxglove or Lichtblick (Open connection -> Foxglove WebSocket): the
+    /// channels a recording holds, subscribe-only, with NO authentication (keep it on
+    /// loopback unless the network is trusted). See `auvms view --help`.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1,
+          default_missing_value = recorder::node::view::DEFAULT_ADDR)]
+    foxglove: Option<std::net::SocketAddr>,
 }
 
 /// Runs `auvms up`.
@@ -90,6 +97,20 @@ pub fn run(a: UpArgs) -> anyhow::Result<()> {
     let config_file = dir.path().join("scenario.toml");
     std::fs::write(&config_file, toml::to_string(&scn)?)
         .with_context(|| format!("cannot write {}", config_file.display()))?;
+    if let Some(addr) = a.foxglove {
+        if addr.port() == 0 {
+            anyhow::bail!(
+                "--foxglove {addr}: give the port the viewer is to connect to (port 0 is only \
+                 for `auvms view`, which prints the port it took)"
+            );
+        }
+        if !addr.ip().is_loopback() {
+            eprintln!(
+                "warning: the live view listens on {addr} without authentication: anyone who \
+                 reaches it sees the run"
+            );
+        }
+    }
     let record = (!a.no_record).then(|| {
         (a.record.clone()).unwrap_or_else(|| recorder::node::record::default_path(&net.robot))
     });
@@ -106,6 +127,7 @@ pub fn run(a: UpArgs) -> anyhow::Result<()> {
         steps: scn.steps() as u64,
         live: !a.quiet,
         record,
+        foxglove: a.foxglove,
     };
     with_session(&net, |session| async move {
         let started = Instant::now();

@@ -96,6 +96,9 @@ pub struct UpOptions {
     pub live: bool,
     /// Record the session into this file (the recorder starts first).
     pub record: Option<PathBuf>,
+    /// Serve the session live over the Foxglove WebSocket protocol on this address (the live
+    /// view starts before the components, like the recorder).
+    pub foxglove: Option<std::net::SocketAddr>,
 }
 
 /// A child process of `up`.
@@ -153,8 +156,35 @@ async fn stop_all(procs: &mut [Proc], grace: Duration) {
     }
 }
 
-/// Starts every child: the recorder first (and waits for its token, so that nothing of the
-/// run is missed), the predictors, the planner, the simulator.
+/// Waits until `component` has its liveliness token (for at most 15 s), failing at once if
+/// its process `proc` has exited.
+async fn wait_for_token(
+    session: &zenoh::Session,
+    keys: &Keys,
+    component: &str,
+    proc: &mut Proc,
+    hint: &str,
+) -> anyhow::Result<()> {
+    let deadline = Instant::now() + Duration::from_secs(15);
+    loop {
+        let live = ps(session, keys, Duration::from_millis(200)).await?;
+        if live.iter().any(|(c, _)| c == component) {
+            return Ok(());
+        }
+        if let Ok(Some(status)) = proc.child.try_wait() {
+            bail!(
+                "the {} exited ({status}) before it started: see its error above ({hint})",
+                proc.name
+            );
+        }
+        if Instant::now() > deadline {
+            bail!("the {} did not start within 15 s ({hint})", proc.name);
+        }
+    }
+}
+
+/// Starts every child: the recorder and the live view first (and waits for their tokens, so
+/// that nothing of the run is missed), the predictors, the planner, the simulator.
 async fn start_children(
     opts: &UpOptions,
     session: &zenoh::Session,
@@ -168,19 +198,18 @@ async fn start_children(
             "--out".into(),
             out.display().to_string(),
         ];
-        procs.push(spawn(opts, "recorder", args).await?);
-        let deadline = Instant::now() + Duration::from_secs(15);
-        loop {
-            let live = ps(session, keys, Duration::from_millis(200)).await?;
-            if live.iter().any(|(c, _)| c == "recorder") {
-                break;
-            }
-            if Instant::now() > deadline {
-                bail!(
-                    "the recorder did not start within 15 s (pass --no-record to run without it)"
-                );
-            }
-        }
+        let mut p = spawn(opts, "recorder", args).await?;
+        let hint = "pass --no-record to run without it";
+        wait_for_token(session, keys, "recorder", &mut p, hint).await?;
+        procs.push(p);
+    }
+    if let Some(addr) = opts.foxglove {
+        let args = vec!["view".to_string(), "--foxglove".into(), addr.to_string()];
+        let mut p = spawn(opts, "live view", args).await?;
+        let hint = "pass --foxglove HOST:PORT with a free port, or leave --foxglove out";
+        wait_for_token(session, keys, "view", &mut p, hint).await?;
+        procs.push(p);
+        eprintln!("{}", recorder::node::view::connect_line(addr));
     }
     let predictor_steps = (opts.horizon + 2).to_string();
     for p in &opts.predictors {
