@@ -25,9 +25,8 @@ use tokio_tungstenite::tungstenite::Message;
 /// under its current name (the same messages as `foxglove.websocket.v1`).
 const SUBPROTOCOL: &str = "foxglove.sdk.v1";
 
-type Ws = tokio_tungstenite::WebSocketStream<
-    tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>,
->;
+type Ws =
+    tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>;
 
 fn runtime() -> tokio::runtime::Runtime {
     tokio::runtime::Builder::new_multi_thread()
@@ -63,7 +62,9 @@ fn wait(p: &mut Proc, timeout: Duration) -> std::process::ExitStatus {
 async fn connect(port: u16, timeout: Duration) -> Ws {
     let until = Instant::now() + timeout;
     loop {
-        let mut req = format!("ws://127.0.0.1:{port}").into_client_request().unwrap();
+        let mut req = format!("ws://127.0.0.1:{port}")
+            .into_client_request()
+            .unwrap();
         req.headers_mut()
             .insert("sec-websocket-protocol", SUBPROTOCOL.parse().unwrap());
         match tokio_tungstenite::connect_async(req).await {
@@ -80,6 +81,31 @@ async fn connect(port: u16, timeout: Duration) -> Ws {
             Err(_) => tokio::time::sleep(Duration::from_millis(100)).await,
         }
     }
+}
+
+/// Connects a client that reads as little as it can: a receive buffer of a few KiB, so that
+/// the server's socket and then its queue for this client fill once it stops reading.
+async fn connect_stuck(port: u16) -> Ws {
+    let socket = tokio::net::TcpSocket::new_v4().unwrap();
+    socket.set_recv_buffer_size(4096).unwrap();
+    let addr: std::net::SocketAddr = format!("127.0.0.1:{port}").parse().unwrap();
+    let stream = tokio::time::timeout(Duration::from_secs(5), socket.connect(addr))
+        .await
+        .expect("connected within 5 s")
+        .unwrap();
+    let mut req = format!("ws://127.0.0.1:{port}")
+        .into_client_request()
+        .unwrap();
+    req.headers_mut()
+        .insert("sec-websocket-protocol", SUBPROTOCOL.parse().unwrap());
+    let (ws, _) = tokio::time::timeout(
+        Duration::from_secs(5),
+        tokio_tungstenite::client_async(req, tokio_tungstenite::MaybeTlsStream::Plain(stream)),
+    )
+    .await
+    .expect("handshake within 5 s")
+    .unwrap();
+    ws
 }
 
 /// A channel as advertised.
@@ -132,7 +158,10 @@ impl Seen {
                     assert!(b.len() >= 13, "a messageData frame of {} bytes", b.len());
                     let sub = u32::from_le_bytes(b[1..5].try_into().unwrap());
                     let t = u64::from_le_bytes(b[5..13].try_into().unwrap());
-                    self.data.entry(sub).or_default().push((t, b[13..].to_vec()));
+                    self.data
+                        .entry(sub)
+                        .or_default()
+                        .push((t, b[13..].to_vec()));
                 }
             }
             _ => {}
@@ -169,7 +198,9 @@ async fn subscribe(ws: &mut Ws, subs: &[(u32, u64)]) {
         .map(|(id, ch)| serde_json::json!({ "id": id, "channelId": ch }))
         .collect();
     let msg = serde_json::json!({ "op": "subscribe", "subscriptions": subscriptions });
-    ws.send(Message::Text(msg.to_string().into())).await.unwrap();
+    ws.send(Message::Text(msg.to_string().into()))
+        .await
+        .unwrap();
 }
 
 /// Checks the advertised channel of `topic`: the recording's schema name, encodings and
@@ -188,20 +219,17 @@ fn check_typed(seen: &Seen, topic: &str, type_name: &str) {
     assert_eq!(Some(schema), protocol::schema_of(type_name), "{topic}");
 }
 
-/// Subscribes to the state and the frames and checks that at least 20 of each arrive within
-/// 2 s, decoded: states at their header stamp, frames of the body, end effector and map.
-async fn states_and_frames_flow(ws: &mut Ws, seen: &mut Seen, robot: &str, first_sub: u32) {
-    let state_topic = format!("auvms/{robot}/vehicle/state");
-    let frames_topic = format!("auvms/{robot}/frames");
-    let (s_sub, f_sub) = (first_sub, first_sub + 1);
-    subscribe(
-        ws,
-        &[
-            (s_sub, seen.channels[&state_topic].id),
-            (f_sub, seen.channels[&frames_topic].id),
-        ],
-    )
-    .await;
+/// Subscribes to the state and the frames with subscription ids 1 and 2.
+async fn subscribe_states_and_frames(ws: &mut Ws, seen: &Seen, robot: &str) -> (u32, u32) {
+    let state = &seen.channels[&format!("auvms/{robot}/vehicle/state")];
+    let frames = &seen.channels[&format!("auvms/{robot}/frames")];
+    subscribe(ws, &[(1, state.id), (2, frames.id)]).await;
+    (1, 2)
+}
+
+/// Checks that at least 20 states and 20 frames arrive on their subscriptions within 2 s,
+/// decoded: states at their header stamp, frames of the body, end effector and map.
+async fn states_and_frames_flow(ws: &mut Ws, seen: &mut Seen, (s_sub, f_sub): (u32, u32)) {
     let got = read_until(ws, seen, Duration::from_secs(2), |s| {
         s.count(s_sub) >= 20 && s.count(f_sub) >= 20
     })
@@ -218,7 +246,10 @@ async fn states_and_frames_flow(ws: &mut Ws, seen: &mut Seen, robot: &str, first
         assert_eq!(*t, s.header.stamp_ns, "log time is the header stamp");
         ks.push(s.header.k);
     }
-    assert!(ks.windows(2).all(|w| w[0] < w[1]), "states in order: {ks:?}");
+    assert!(
+        ks.windows(2).all(|w| w[0] < w[1]),
+        "states in order: {ks:?}"
+    );
     let mut children = BTreeSet::new();
     for (t, payload) in &seen.data[&f_sub] {
         let f: FrameTransform = serde_json::from_slice(payload).unwrap();
@@ -295,7 +326,7 @@ fn up_foxglove_serves_every_channel_and_garbage_does_not_disturb_the_loop() {
     let mut up = Proc(
         Command::new(env!("CARGO_BIN_EXE_auvms"))
             .args(["up", "--clock", "realtime", "--quiet", "--no-record"])
-            .args(["--duration", "12", "--robot", robot, "--listen", &listen])
+            .args(["--duration", "15", "--robot", robot, "--listen", &listen])
             .args(["--foxglove", &addr, "--json", json.to_str().unwrap()])
             .current_dir(common::workspace_root())
             .stdin(Stdio::null())
@@ -329,14 +360,23 @@ fn up_foxglove_serves_every_channel_and_garbage_does_not_disturb_the_loop() {
                 check_typed(&seen, topic, ty);
             }
         }
-        states_and_frames_flow(&mut good, &mut seen, robot, 1).await;
-
-        // A client that subscribes to everything and never reads, and one that sends garbage.
-        let mut stuck = connect(port, Duration::from_secs(5)).await;
-        let subs: Vec<(u32, u64)> = (seen.channels.values().enumerate())
+        let subs = subscribe_states_and_frames(&mut good, &seen, robot).await;
+        // A client that subscribes to everything and then never reads.
+        let mut stuck = connect_stuck(port).await;
+        let mut stuck_seen = Seen::default();
+        let advertised = read_until(&mut stuck, &mut stuck_seen, Duration::from_secs(5), |s| {
+            topics.iter().all(|(t, _)| s.channels.contains_key(t))
+        })
+        .await;
+        assert!(advertised, "the second client saw every channel within 5 s");
+        let all: Vec<(u32, u64)> = (stuck_seen.channels.values().enumerate())
             .map(|(i, c)| (i as u32 + 1, c.id))
             .collect();
-        subscribe(&mut stuck, &subs).await;
+        subscribe(&mut stuck, &all).await;
+
+        states_and_frames_flow(&mut good, &mut seen, subs).await;
+
+        // A client that sends garbage.
         let mut bad = connect(port, Duration::from_secs(5)).await;
         let garbage = tokio::spawn(async move {
             send_garbage(&mut bad, 100).await;
@@ -347,7 +387,7 @@ fn up_foxglove_serves_every_channel_and_garbage_does_not_disturb_the_loop() {
             channels: seen.channels.clone(),
             ..Seen::default()
         };
-        states_and_frames_flow(&mut good, &mut again, robot, 11).await;
+        states_and_frames_flow(&mut good, &mut again, subs).await;
         let _bad = tokio::time::timeout(Duration::from_secs(20), garbage)
             .await
             .expect("the garbage was sent within 20 s")
@@ -356,7 +396,7 @@ fn up_foxglove_serves_every_channel_and_garbage_does_not_disturb_the_loop() {
             channels: seen.channels.clone(),
             ..Seen::default()
         };
-        states_and_frames_flow(&mut good, &mut after, robot, 21).await;
+        states_and_frames_flow(&mut good, &mut after, subs).await;
         drop(stuck);
     });
     let status = wait(&mut up, Duration::from_secs(60));
@@ -433,9 +473,14 @@ fn view_joins_a_running_system_and_delivers_its_state() {
             s.channels.contains_key(&state_topic) && s.channels.contains_key(&frames_topic)
         })
         .await;
-        assert!(ok, "state advertised within 20 s: {:?}", seen.channels.keys());
+        assert!(
+            ok,
+            "state advertised within 20 s: {:?}",
+            seen.channels.keys()
+        );
         check_typed(&seen, &state_topic, "VehicleState");
-        states_and_frames_flow(&mut ws, &mut seen, robot, 1).await;
+        let subs = subscribe_states_and_frames(&mut ws, &seen, robot).await;
+        states_and_frames_flow(&mut ws, &mut seen, subs).await;
     });
     // Stopped with SIGINT, it says what it sent and exits cleanly.
     // SAFETY: kill(2) on our own child.
@@ -450,16 +495,26 @@ fn view_joins_a_running_system_and_delivers_its_state() {
 
 #[test]
 fn help_says_there_is_no_authentication_and_up_refuses_port_0() {
-    let help = common::stdout(&common::auvms(&["view", "--help"]));
+    // Help text as one line (clap wraps it to the terminal's width).
+    let help_of = |cmd: &str| {
+        let text = common::stdout(&common::auvms(&[cmd, "--help"]));
+        text.split_whitespace().collect::<Vec<_>>().join(" ")
+    };
+    let help = help_of("view");
     assert!(help.contains("NO authentication"), "{help}");
     assert!(help.contains("127.0.0.1:8765"), "{help}");
-    let help = common::stdout(&common::auvms(&["up", "--help"]));
+    let help = help_of("up");
     assert!(help.contains("--foxglove [<ADDR>]"), "{help}");
     assert!(help.contains("NO authentication"), "{help}");
-    let out = common::auvms(&["up", "--foxglove", "127.0.0.1:0", "--duration", "1"]);
+    let out = common::auvms(&["up", "--foxglove", "127.0.0.1:0", "--duration", "5"]);
+    let err = common::stderr(&out);
     assert!(!out.status.success());
-    assert!(common::stderr(&out).contains("--foxglove 127.0.0.1:0"));
+    assert!(
+        err.contains("--foxglove 127.0.0.1:0: give the port"),
+        "{err}"
+    );
     let out = common::auvms(&["view", "--foxglove", "not-an-address"]);
+    let err = common::stderr(&out);
     assert!(!out.status.success());
-    assert!(common::stderr(&out).contains("--foxglove"));
+    assert!(err.contains("--foxglove"), "{err}");
 }

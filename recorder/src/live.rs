@@ -18,9 +18,9 @@ use crate::{FrameTransform, FRAMES_SCHEMA};
 /// The default of [`LiveLimits::max_channels`].
 pub const DEFAULT_MAX_CHANNELS: usize = 256;
 
-/// The default of [`LiveLimits::max_payload_bytes`]: 256 KiB (the largest message of a run,
+/// The default of [`LiveLimits::max_payload_bytes`]: 64 KiB (the largest message of a run,
 /// a forecast of a long horizon, is a few KiB).
-pub const DEFAULT_MAX_PAYLOAD_BYTES: usize = 256 * 1024;
+pub const DEFAULT_MAX_PAYLOAD_BYTES: usize = 64 * 1024;
 
 /// The bounds of a live view.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

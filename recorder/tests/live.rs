@@ -120,7 +120,10 @@ fn the_live_view_has_the_channels_payloads_and_frames_of_a_recording() {
         rec.record(&keys.arm_command(), &c, stamp).unwrap();
     }
     let c = view.counts();
-    assert_eq!((c.messages, c.frames, c.channels, c.dropped()), (10, 15, 3, 0));
+    assert_eq!(
+        (c.messages, c.frames, c.channels, c.dropped()),
+        (10, 15, 3, 0)
+    );
 
     // The same channels as the file's, by the mcap crate's reader.
     let (_, out) = rec.finish().unwrap();
@@ -184,7 +187,11 @@ fn junk_is_counted_and_dropped_and_makes_no_channel() {
         );
     }
     assert!(viewer.channels.is_empty(), "junk made a channel");
-    for key in ["auvms/spir/no-such-topic", "elsewhere/spir/vehicle/state", ""] {
+    for key in [
+        "auvms/spir/no-such-topic",
+        "elsewhere/spir/vehicle/state",
+        "",
+    ] {
         assert_eq!(
             viewer.feed(&mut view, key, &encode(&state(0))),
             Err(LiveDrop::UnknownKey)
@@ -197,7 +204,9 @@ fn junk_is_counted_and_dropped_and_makes_no_channel() {
     );
     // Within the limit: the state and its frames (2 channels), a command (3); then a
     // second robot's state is beyond the limit.
-    viewer.feed(&mut view, &state_key, &encode(&state(1))).unwrap();
+    viewer
+        .feed(&mut view, &state_key, &encode(&state(1)))
+        .unwrap();
     viewer
         .feed(&mut view, &keys.arm_command(), &encode(&command(1)))
         .unwrap();
@@ -207,7 +216,9 @@ fn junk_is_counted_and_dropped_and_makes_no_channel() {
         Err(LiveDrop::OverChannelLimit)
     );
     // Known channels still flow.
-    viewer.feed(&mut view, &state_key, &encode(&state(2))).unwrap();
+    viewer
+        .feed(&mut view, &state_key, &encode(&state(2)))
+        .unwrap();
     let c = view.counts();
     assert_eq!(
         (c.invalid, c.unknown_key, c.oversize, c.over_channel_limit),

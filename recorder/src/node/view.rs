@@ -31,8 +31,10 @@ use crate::live::{ChannelSpec, LiveCounts, LiveDrop, LiveLimits, LiveMessage, Li
 /// The address the live view listens on unless told otherwise.
 pub const DEFAULT_ADDR: &str = "127.0.0.1:8765";
 
-/// The default of [`ViewOptions::client_backlog`].
-pub const DEFAULT_CLIENT_BACKLOG: usize = 1024;
+/// The default of [`ViewOptions::client_backlog`]: about 1.5 s of a run's messages, so that a
+/// stuck viewer holds at most 256 x [`crate::live::DEFAULT_MAX_PAYLOAD_BYTES`] (16 MiB) in
+/// the view, besides what its socket buffers.
+pub const DEFAULT_CLIENT_BACKLOG: usize = 256;
 
 /// Options of the live view.
 #[derive(Debug, Clone)]
