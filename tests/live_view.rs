@@ -152,17 +152,15 @@ impl Seen {
                     _ => {}
                 }
             }
-            Message::Binary(b) => {
-                // messageData: opcode 0x01, subscription id u32 LE, log time u64 LE, payload.
-                if b.first() == Some(&0x01) {
-                    assert!(b.len() >= 13, "a messageData frame of {} bytes", b.len());
-                    let sub = u32::from_le_bytes(b[1..5].try_into().unwrap());
-                    let t = u64::from_le_bytes(b[5..13].try_into().unwrap());
-                    self.data
-                        .entry(sub)
-                        .or_default()
-                        .push((t, b[13..].to_vec()));
-                }
+            // messageData: opcode 0x01, subscription id u32 LE, log time u64 LE, payload.
+            Message::Binary(b) if b.first() == Some(&0x01) => {
+                assert!(b.len() >= 13, "a messageData frame of {} bytes", b.len());
+                let sub = u32::from_le_bytes(b[1..5].try_into().unwrap());
+                let t = u64::from_le_bytes(b[5..13].try_into().unwrap());
+                self.data
+                    .entry(sub)
+                    .or_default()
+                    .push((t, b[13..].to_vec()));
             }
             _ => {}
         }

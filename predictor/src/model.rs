@@ -70,7 +70,7 @@ pub fn forecast_from_model(
     let ch = model.validate()?;
     let p = model.order;
     let got = newest_oldest_first.len();
-    if got < p * ch || got % ch != 0 {
+    if got < p * ch || !got.is_multiple_of(ch) {
         return Err(PredictorError::HistoryTooShort {
             order: p,
             channels: ch,
