@@ -35,23 +35,31 @@ enum Command {
     Report(report::ReportArgs),
     Play(play::PlayArgs),
     Evaluate(evaluate::EvaluateArgs),
+    View(view::ViewArgs),
 }
 
 fn main() -> ExitCode {
     node_kit::cap_zenoh_threads();
     // Standard error shows what RUST_LOG selects (warnings by default); the log layer
     // publishes INFO and above on the robot's log key once a node attaches its publisher.
+    // The live view's WebSocket server logs every bad message a viewer sends: a peer could
+    // flood the log, so those are off on standard error unless RUST_LOG asks, and never
+    // published.
     {
         use tracing_subscriber::prelude::*;
-        let stderr_filter = tracing_subscriber::EnvFilter::try_from_default_env()
-            .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn"));
+        let stderr_filter =
+            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
+                tracing_subscriber::EnvFilter::new("warn,foxglove::websocket::connected_client=off")
+            });
+        let not_the_viewers =
+            tracing_subscriber::filter::filter_fn(|m| !m.target().starts_with("foxglove"));
         tracing_subscriber::registry()
             .with(
                 tracing_subscriber::fmt::layer()
                     .with_writer(std::io::stderr)
                     .with_filter(stderr_filter),
             )
-            .with(node_kit::log::layer())
+            .with(node_kit::log::layer().with_filter(not_the_viewers))
             .init();
     }
     let result = match Cli::parse().command {
@@ -71,6 +79,7 @@ fn main() -> ExitCode {
         Command::Report(a) => report::run(a),
         Command::Play(a) => play::run(a),
         Command::Evaluate(a) => evaluate::run(a),
+        Command::View(a) => view::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

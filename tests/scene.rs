@@ -40,10 +40,9 @@ with open(sys.argv[1], "rb") as f:
             continue
         if schema.id not in validators:
             s = json.loads(schema.data)
-            # The hand-written Foxglove schemas are self-contained (the wire types' are the
-            # schema generator's business).
-            if schema.name.startswith("foxglove."):
-                assert "$ref" not in json.dumps(s), schema.name
+            # Every schema is self-contained (the viewer rules; tests/recording.rs checks
+            # them all on a recorded session).
+            assert "$ref" not in json.dumps(s), schema.name
             validators[schema.id] = jsonschema.Draft202012Validator(s)
         validators[schema.id].validate(json.loads(message.data))
         schemas[schema.name] += 1

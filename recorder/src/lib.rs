@@ -19,6 +19,7 @@ use std::sync::Arc;
 
 pub mod derive;
 pub mod frames;
+pub mod live;
 #[cfg(feature = "node")]
 pub mod node;
 mod output;

@@ -1,4 +1,5 @@
-//! The recorder's Zenoh processes (feature `node`): `auvms record` and `auvms play`.
+//! The recorder's Zenoh processes (feature `node`): `auvms record` and `auvms play`; with
+//! the feature `view`, `auvms view` (the live view over the Foxglove WebSocket protocol).
 
 pub mod play;
 pub mod record;
@@ -6,3 +7,5 @@ mod status;
 mod writer;
 
 pub use status::OutputFailure;
+#[cfg(feature = "view")]
+pub mod view;
