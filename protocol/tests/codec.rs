@@ -4,7 +4,7 @@
 
 use protocol::{
     decode, encode, schemas, ArmCommand, DecodeError, Forecast, Header, VehicleState,
-    SCHEMA_VERSION,
+    MESSAGE_TYPES, SCHEMA_VERSION,
 };
 
 fn header() -> Header {
@@ -93,7 +93,8 @@ fn bad_payloads_are_classified() {
 #[test]
 fn every_type_has_a_json_schema_that_names_its_fields() {
     let all = schemas();
-    assert_eq!(all.len(), 13);
+    assert_eq!(all.len(), MESSAGE_TYPES.len());
+    assert_eq!(all.len(), 14);
     for (name, schema) in &all {
         let props = schema["properties"]
             .as_object()

@@ -137,16 +137,14 @@ fn examples() -> Vec<(&'static str, Value)> {
             disk_full: true,
             error: Some("No space left on device".into()),
         }),
-        j(&RecorderStatus {
-            header: header(1),
-            file: "run.mcap".into(),
-            messages_written: 10,
-            messages_dropped: 1,
-            messages_unwritten: 2,
-            bytes_written: 4096,
-            write_failures: 1,
-            disk_full: true,
-            error: Some("No space left on device".into()),
+        j(&LogLine {
+            header: header(0),
+            level: "INFO".into(),
+            target: "planner".into(),
+            message: "started".into(),
+            file: Some("planner/src/node.rs".into()),
+            line: Some(42),
+            dropped: 0,
         }),
         j(&SwitchReply {
             header: header(0),
@@ -313,4 +311,21 @@ fn version_one_messages_are_read_by_upgrading_them() {
         upgrade_payload("VehicleState", &now).unwrap(),
         std::borrow::Cow::Borrowed(_)
     ));
+}
+
+#[test]
+fn every_derived_foxglove_schema_follows_the_viewer_rules() {
+    use protocol::foxglove::*;
+    for name in [
+        FRAME_TRANSFORM,
+        SCENE_UPDATE,
+        POSE_IN_FRAME,
+        POSES_IN_FRAME,
+        LOG,
+    ] {
+        let schema = schema_of(name).unwrap_or_else(|| panic!("{name}"));
+        let breaches = viewer_rule_violations(&schema);
+        assert!(breaches.is_empty(), "{name}: {breaches:#?}");
+        viewer::message_definition(&schema).unwrap_or_else(|e| panic!("{name}: {e}"));
+    }
 }

@@ -180,7 +180,7 @@ pub fn scene_update_schema() -> serde_json::Value {
         serde_json::json!({
             "type": "array",
             "description": format!("{title} (auvms writes none)"),
-            "items": { "type": "object" }
+            "items": { "type": "object", "properties": {} }
         })
     };
     let array = |items: serde_json::Value| serde_json::json!({ "type": "array", "items": items });
@@ -196,7 +196,7 @@ pub fn scene_update_schema() -> serde_json::Value {
                 "title": "duration",
                 "type": "object",
                 "properties": {
-                    "sec": { "type": "integer" },
+                    "sec": { "type": "integer", "minimum": i32::MIN, "maximum": i32::MAX },
                     "nsec": { "type": "integer", "minimum": 0, "maximum": 999_999_999 }
                 },
                 "required": ["sec", "nsec"]
