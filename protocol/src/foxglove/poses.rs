@@ -162,7 +162,6 @@ pub fn poses_in_frame_schema() -> serde_json::Value {
 
 /// The JSON Schema of [`Log`].
 pub fn log_schema() -> serde_json::Value {
-    let level = |title: &str, value: u8| serde_json::json!({ "title": title, "const": value });
     serde_json::json!({
         "$schema": "https://json-schema.org/draft/2020-12/schema",
         "title": LOG,
@@ -172,15 +171,10 @@ pub fn log_schema() -> serde_json::Value {
             "timestamp": time_schema(),
             "level": {
                 "title": "foxglove.LogLevel",
-                "description": "Log level",
-                "oneOf": [
-                    level("UNKNOWN", 0),
-                    level("DEBUG", 1),
-                    level("INFO", 2),
-                    level("WARNING", 3),
-                    level("ERROR", 4),
-                    level("FATAL", 5)
-                ]
+                "description": "Log level: 0 UNKNOWN, 1 DEBUG, 2 INFO, 3 WARNING, 4 ERROR, 5 FATAL (one integer type, as every viewer parses it)",
+                "type": "integer",
+                "minimum": 0,
+                "maximum": 5
             },
             "message": { "type": "string" },
             "name": { "type": "string" },
