@@ -87,7 +87,7 @@ pub(crate) fn rows_of(field: &str, row_len: u32, flat: Vec<f64>) -> Result<Vec<[
             "{field}: row_len {row_len}, expected 6 ([u v w p q r])"
         ));
     }
-    if flat.len() % 6 != 0 {
+    if !flat.len().is_multiple_of(6) {
         return Err(format!(
             "{field}: {} numbers is not a whole number of rows of 6",
             flat.len()
