@@ -255,7 +255,12 @@ async fn states_and_frames_flow(ws: &mut Ws, seen: &mut Seen, (s_sub, f_sub): (u
         assert_eq!(*t, stamp);
         children.insert(f.child_frame_id.to_string());
     }
-    let want: BTreeSet<String> = ["world", "body", "end_effector"].map(String::from).into();
+    // The whole chain of frames a recording has: world, the body, the arm's base and links,
+    // the end effector.
+    let mut want: BTreeSet<String> = ["world", "body", "arm_base", "end_effector"]
+        .map(String::from)
+        .into();
+    want.extend((1..=6).map(|i| format!("link{i}")));
     assert_eq!(children, want);
 }
 
