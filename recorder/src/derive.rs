@@ -11,7 +11,7 @@
 //! | `log/<component>/<id>` | `logs` | `foxglove.Log` |
 //!
 //! Every cache is bounded: [`MAX_ROBOTS`] robots, [`MAX_FORECAST_STREAMS`] forecast streams per
-//! robot, one waiting forecast per stream, [`MAX_PATH_STEPS`] steps per path; what is beyond a
+//! robot, [`MAX_WAITING_PER_STREAM`] waiting forecasts per stream, [`MAX_PATH_STEPS`] steps per path; what is beyond a
 //! bound is counted in [`DeriveStats`] and derives nothing. A payload that does not decode
 //! derives nothing (the recorder keeps it on its raw channel).
 
@@ -26,6 +26,11 @@ use crate::frames::{frames_of, pose_of};
 pub const MAX_ROBOTS: usize = 8;
 /// Forecast streams per robot whose paths are derived; a further stream's are not (counted).
 pub const MAX_FORECAST_STREAMS: usize = 16;
+
+/// Forecasts of one stream that may wait for the state of their first step (messages of
+/// different publishers may reach the recorder out of order); beyond it the oldest is
+/// dropped and counted.
+pub const MAX_WAITING_PER_STREAM: usize = 8;
 /// The most forecast steps a path integrates (a longer forecast's path stops there).
 pub const MAX_PATH_STEPS: usize = 256;
 /// The scene is sent again once this much of the states' clock has passed since it was last
@@ -56,7 +61,8 @@ pub struct DeriveStats {
     pub robots_over_bound: u64,
     /// Forecasts of a stream beyond [`MAX_FORECAST_STREAMS`].
     pub streams_over_bound: u64,
-    /// Forecasts replaced, while waiting for their state, by a newer one of the same stream.
+    /// Forecasts dropped while waiting for their state: the oldest of a stream with
+    /// [`MAX_WAITING_PER_STREAM`] waiting.
     pub forecasts_superseded: u64,
     /// Forecasts that derived no path: every step before the newest state, a step `dt_secs`
     /// out of range, or a path that left the finite numbers.
@@ -67,7 +73,7 @@ pub struct DeriveStats {
 struct RobotView {
     state: Option<VehicleState>,
     /// Per stream id, the newest forecast that waits for a state of its first step.
-    waiting: BTreeMap<String, Forecast>,
+    waiting: BTreeMap<String, std::collections::VecDeque<Forecast>>,
     /// The stream ids seen (at most [`MAX_FORECAST_STREAMS`]).
     streams: std::collections::BTreeSet<String>,
     scene_sent_ns: Option<u64>,
@@ -256,20 +262,17 @@ impl Deriver {
             view.scene_sent_ns = Some(stamp);
         }
         // The forecasts that waited for a state of their first step.
-        let ready: Vec<String> = view
-            .waiting
-            .iter()
-            .filter(|(_, f)| f.start_step <= s.header.k)
-            .map(|(id, _)| id.clone())
-            .collect();
         let mut unusable = 0;
-        for id in ready {
-            if let Some(f) = view.waiting.remove(&id) {
-                if !path(robot, &id, &s, &f, out) {
-                    unusable += 1;
+        for (id, queue) in view.waiting.iter_mut() {
+            while queue.front().is_some_and(|f| f.start_step <= s.header.k) {
+                if let Some(f) = queue.pop_front() {
+                    if !path(robot, id, &s, &f, out) {
+                        unusable += 1;
+                    }
                 }
             }
         }
+        view.waiting.retain(|_, q| !q.is_empty());
         view.state = Some(s);
         stats.forecasts_unusable += unusable;
     }
@@ -292,9 +295,12 @@ impl Deriver {
                 }
             }
             _ => {
-                if view.waiting.insert(id.to_string(), f).is_some() {
+                let queue = view.waiting.entry(id.to_string()).or_default();
+                if queue.len() >= MAX_WAITING_PER_STREAM {
+                    queue.pop_front();
                     self.stats.forecasts_superseded += 1;
                 }
+                queue.push_back(f);
             }
         }
     }

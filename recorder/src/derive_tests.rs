@@ -207,29 +207,41 @@ fn streams_and_robots_are_bounded_and_a_waiting_forecast_is_superseded() {
     }
     assert_eq!(topics.len(), MAX_FORECAST_STREAMS);
     assert_eq!(d.stats().streams_over_bound, 4);
-    // Two forecasts ahead of the state: the newer replaces the older.
-    on(
-        &mut d,
-        "auvms/r/forecast/p0",
-        &encode(&forecast(6, 6, row.clone())),
-    );
-    on(
-        &mut d,
-        "auvms/r/forecast/p0",
-        &encode(&forecast(7, 7, row.clone())),
-    );
-    assert_eq!(d.stats().forecasts_superseded, 1);
+    // Forecasts ahead of the state wait for it (messages of different publishers may
+    // arrive out of order), at most MAX_WAITING_PER_STREAM of them: the oldest beyond it
+    // is dropped and counted.
+    for k in 6..6 + MAX_WAITING_PER_STREAM as u64 + 2 {
+        on(
+            &mut d,
+            "auvms/r/forecast/p0",
+            &encode(&forecast(k, k, row.clone())),
+        );
+    }
+    assert_eq!(d.stats().forecasts_superseded, 2);
+    // The state of step 9 makes the paths of the waiting forecasts of steps 8 and 9, that of
+    // step 12 those of 10 to 12, that of step 15 those of 13 to 15 (each forecast has rows
+    // at or after its state's step).
+    let paths = |out: Vec<Derived>| {
+        out.iter()
+            .filter(|m| m.schema == foxglove::POSES_IN_FRAME)
+            .count()
+    };
     let out = on(
         &mut d,
         "auvms/r/vehicle/state",
-        &encode(&state_at(7, [0.0; 6])),
+        &encode(&state_at(9, [0.0; 6])),
     );
-    assert_eq!(
-        out.iter()
-            .filter(|m| m.schema == foxglove::POSES_IN_FRAME)
-            .count(),
-        1
-    );
+    assert_eq!(paths(out), 2);
+    for k in [12, 15] {
+        let out = on(
+            &mut d,
+            "auvms/r/vehicle/state",
+            &encode(&state_at(k, [0.0; 6])),
+        );
+        assert_eq!(paths(out), 3, "state {k}");
+    }
+    assert_eq!(d.stats().forecasts_superseded, 2);
+    assert_eq!(d.stats().forecasts_unusable, 0, "every waiting forecast made a path");
     for r in 0..MAX_ROBOTS + 2 {
         on(
             &mut d,
