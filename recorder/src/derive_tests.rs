@@ -241,7 +241,11 @@ fn streams_and_robots_are_bounded_and_a_waiting_forecast_is_superseded() {
         assert_eq!(paths(out), 3, "state {k}");
     }
     assert_eq!(d.stats().forecasts_superseded, 2);
-    assert_eq!(d.stats().forecasts_unusable, 0, "every waiting forecast made a path");
+    assert_eq!(
+        d.stats().forecasts_unusable,
+        0,
+        "every waiting forecast made a path"
+    );
     for r in 0..MAX_ROBOTS + 2 {
         on(
             &mut d,
