@@ -4,7 +4,10 @@
 It subscribes to the newest disturbance sample of every step (auvms/<robot>/disturbance),
 forecasts the following steps by linear extrapolation of the last two samples (damped), and
 publishes the forecast on its own key, auvms/<robot>/forecast/<id>, in the documented JSON
-format (`auvms schema` prints every type's JSON Schema). It declares the liveliness token
+format (`auvms schema` prints every type's JSON Schema). With each forecast it sends the model
+that made it, a per-axis linear recursion (`recursion`), so that a planner that receives the
+forecast late (this predictor on a topside host) runs the model on its own newest samples
+instead of shifting the forecast (ARCHITECTURE.md, "Models over the tether"). It declares the liveliness token
 auvms/<robot>/alive/predictor/<id>, so the planner can be switched to it:
 
     python3 examples/python_predictor.py --connect tcp/127.0.0.1:7447 --id python-lin
@@ -22,7 +25,7 @@ import time
 
 import zenoh
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 
 
 def main():
@@ -46,7 +49,8 @@ def main():
     publisher = session.declare_publisher(f"{prefix}/forecast/{args.id}")
     # Below 2**53, like every integer on the wire (a viewer reads it as a JavaScript number).
     incarnation = (time.time_ns() ^ (os.getpid() << 32)) & ((1 << 53) - 1)
-    state = {"seq": 0, "prev": None, "last": None, "last_step": None, "last_forecast": None}
+    state = {"seq": 0, "prev": None, "last": None, "last_step": None, "last_forecast": None,
+             "sample_step": None, "recursion": None}
     lock = threading.Lock()
 
     def forecast(k):
@@ -78,8 +82,20 @@ def main():
             if k != state["last_step"]:
                 if msg.get("nu") is not None:
                     state["prev"], state["last"] = state["last"], msg["nu"]
+                    state["sample_step"] = msg.get("sample_step")
                 state["last_step"] = k
                 state["last_forecast"] = forecast(k)
+                # The damped extrapolation is the recursion y[s+1] = (1 + d) y[s] - d y[s-1]
+                # on every axis: order 2, the coefficients axis after axis, and the step of
+                # the newest sample it used.
+                d = args.damping
+                state["recursion"] = None
+                if state["prev"] is not None and state["sample_step"] is not None:
+                    state["recursion"] = {
+                        "order": 2,
+                        "coefficients": [1.0 + d, -d] * 6,
+                        "fit_step": state["sample_step"],
+                    }
             out = {
                 "header": {
                     "schema": SCHEMA_VERSION,
@@ -96,6 +112,8 @@ def main():
                 "row_len": 6,
                 "steps": [x for row in state["last_forecast"] for x in row],
             }
+            if state["recursion"] is not None:
+                out["recursion"] = state["recursion"]
             state["seq"] += 1
             publisher.put(json.dumps(out))
 

@@ -4,7 +4,7 @@ use std::process::ExitCode;
 
 use auvms::cli::{self, *};
 use auvms::scenario::ConfigError;
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 
 /// Keep an underwater vehicle-manipulator's end effector still while waves move the vehicle:
 /// AR forecasts of the vehicle's body velocity and an MPC of the arm's joint velocities
@@ -62,12 +62,30 @@ fn main() -> ExitCode {
             .with(node_kit::log::layer().with_filter(not_the_viewers))
             .init();
     }
-    let result = match Cli::parse().command {
+    let matches = Cli::command().get_matches();
+    let cli = match Cli::from_arg_matches(&matches) {
+        Ok(c) => c,
+        Err(e) => e.exit(),
+    };
+    let result = match cli.command {
         Command::Sweep(a) => sweep::run(a),
         Command::Predict(a) => predict::run(a),
         Command::Plot(a) => plot::run(a),
         Command::Bench(a) => bench::run(a),
-        Command::Up(a) => up::run(a),
+        Command::Up(mut a) => {
+            // The planner starts on the first predictor flag given, of either kind.
+            let first = |id: &str| {
+                (matches.subcommand_matches("up"))
+                    .and_then(|m| m.indices_of(id))
+                    .and_then(|mut i| i.next())
+            };
+            a.remote_first = match (first("remote_predictors"), first("predictors")) {
+                (Some(r), Some(p)) => r < p,
+                (Some(_), None) => true,
+                _ => false,
+            };
+            up::run(a)
+        }
         Command::VehicleSim(a) => vehicle_sim::run(a),
         Command::Predictor(a) => cli::predictor::run(a),
         Command::Planner(a) => cli::planner::run(a),
@@ -83,6 +101,9 @@ fn main() -> ExitCode {
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
+        Err(e) if e.downcast_ref::<cli::Interrupted>().is_some() => {
+            ExitCode::from(cli::EXIT_INTERRUPTED)
+        }
         Err(e) => {
             let config_hint = e.downcast_ref::<ConfigError>().is_some();
             eprintln!("error: {e:#}");

@@ -12,12 +12,35 @@ use vehicle_sim::MotionSeries;
 
 use crate::scenario::Scenario;
 
-/// Reads the recording at `path` (tolerantly: see [`recorder::read_recording`]); returns the
-/// name errors use for it, and the recording.
+/// Reads the recording at `path` (tolerantly: see [`recorder::read_recording`]) with the
+/// further parts of its session (`<name>.1.mcap`, ...: [`recorder::session_parts`]), one after
+/// the other; returns the name errors use for it, and the recording (the first part's
+/// metadata; complete when every part is).
 pub fn read_recording_file(path: &std::path::Path) -> anyhow::Result<(String, Recording)> {
-    let name = path.display().to_string();
-    let bytes = std::fs::read(path).with_context(|| format!("cannot read {name}"))?;
-    let rec = recorder::read_recording(&name, &bytes)?;
+    let parts = recorder::session_parts(path, |p| p.is_file());
+    let mut name = path.display().to_string();
+    let mut rec: Option<Recording> = None;
+    for part in &parts {
+        let part_name = part.display().to_string();
+        let bytes = std::fs::read(part).with_context(|| format!("cannot read {part_name}"))?;
+        let next = recorder::read_recording(&part_name, &bytes)?;
+        match rec.as_mut() {
+            None => rec = Some(next),
+            Some(r) => {
+                r.messages.extend(next.messages);
+                r.complete &= next.complete;
+                for (k, v) in next.metadata {
+                    r.metadata.entry(k).or_insert(v);
+                }
+            }
+        }
+    }
+    match parts.len() - 1 {
+        0 => {}
+        1 => name = format!("{name} (and its further part)"),
+        more => name = format!("{name} (and its {more} further parts)"),
+    }
+    let rec = rec.with_context(|| format!("cannot read {name}"))?;
     Ok((name, rec))
 }
 

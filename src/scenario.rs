@@ -313,6 +313,12 @@ impl Scenario {
                 0,
                 1000,
             ),
+            (
+                "runtime.model_stale_periods",
+                r.model_stale_periods,
+                0,
+                1000,
+            ),
             ("runtime.score_window", r.score_window as u64, 1, 1_000_000),
             (
                 "runtime.score_every_steps",

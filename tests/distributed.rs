@@ -373,6 +373,7 @@ fn a_forecast_shorter_than_the_horizon_is_dropped_and_counted() {
                     start_step: d.header.k,
                     dt_secs: 0.05,
                     steps: vec![[0.0; 6]],
+                    recursion: None,
                 };
                 let _ = p.put(protocol::encode(&f)).wait();
             })

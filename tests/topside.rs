@@ -1,7 +1,9 @@
 //! Topside: the predictor on a "topside" host, the planner and simulator "onboard", two Linux
-//! network namespaces joined by a veth pair, and 20 ms of one-way delay on the link (a small
-//! delaying TCP relay in this test: these kernels lack netem). The planner shifts the late
-//! forecasts to the current step; the test prints what that latency costs in accuracy.
+//! network namespaces joined by a veth pair, and 20, 50 or 100 ms of one-way delay on the link
+//! (a small delaying TCP relay in this test: these kernels lack netem). The predictor sends its
+//! model with each forecast; the planner re-anchors it on its own newest samples (or, with
+//! re-anchoring off, shifts the late forecast as before). The test checks and prints what each
+//! costs against the predictor onboard.
 //!
 //! Skips with a printed reason where namespaces cannot be made, except under CI=true.
 
@@ -203,10 +205,37 @@ fn wait_exit(p: &mut Proc, timeout: Duration) -> bool {
     false
 }
 
-/// One realtime run with the predictor topside behind `delay`; returns (summary, report).
+/// Where the predictor runs, and how the planner treats its late forecasts.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Placement {
+    /// In the onboard namespace, beside the planner.
+    Onboard,
+    /// Topside behind the delay; the planner re-anchors the model of a late forecast.
+    TopsideReanchored,
+    /// Topside behind the delay; the planner only shifts (re-anchoring off:
+    /// `runtime.model_stale_periods = 0`), as before models went over the tether.
+    TopsideShifted,
+}
+
+/// The reference scenario with re-anchoring off.
+fn shift_only_config(dir: &std::path::Path) -> std::path::PathBuf {
+    let text = std::fs::read_to_string(common::workspace_root().join("configs/reference.toml"))
+        .expect("configs/reference.toml");
+    let line = text
+        .lines()
+        .find(|l| l.starts_with("model_stale_periods"))
+        .expect("configs/reference.toml sets runtime.model_stale_periods");
+    let path = dir.join("shift-only.toml");
+    std::fs::write(&path, text.replace(line, "model_stale_periods = 0")).unwrap();
+    path
+}
+
+/// One realtime run of `model` placed as `placement`, behind `delay` one way when topside, on
+/// the sea `motion` (the built-in one if `None`); returns (summary, report).
 fn topside_run(
     hosts: &Hosts,
-    delay: Duration,
+    (model, placement, delay): (&str, Placement, Duration),
+    motion: Option<&std::path::Path>,
     seconds: u32,
     tag: &str,
 ) -> (serde_json::Value, serde_json::Value) {
@@ -215,56 +244,79 @@ fn topside_run(
     let report = dir.path().join("report.json");
     let robot = format!("top{tag}");
     let stop = Arc::new(AtomicBool::new(false));
-    let mut planner = in_ns(
-        &hosts.onboard,
-        &[
-            "planner",
-            "--robot",
-            &robot,
-            "--listen",
-            "tcp/10.201.0.1:7447",
-            "--predictor",
-            "topside-ar2",
-            "--report-json",
-            report.to_str().unwrap(),
-        ],
-    );
-    let relay_port = relay(
-        hosts.topside.clone(),
-        "10.201.0.1:7447".parse().unwrap(),
-        delay,
-        stop.clone(),
-    );
-    let _predictor = in_ns(
-        &hosts.topside,
-        &[
+    let mut sea: Vec<String> = Vec::new();
+    if let Some(m) = motion {
+        sea = vec!["--motion".into(), m.display().to_string()];
+    }
+    let sea: Vec<&str> = sea.iter().map(String::as_str).collect();
+    let config = shift_only_config(dir.path());
+    let mut planner_args = vec![
+        "planner",
+        "--robot",
+        &robot,
+        "--listen",
+        "tcp/10.201.0.1:7447",
+        "--predictor",
+        "the-predictor",
+        "--report-json",
+        report.to_str().unwrap(),
+    ];
+    if placement == Placement::TopsideShifted {
+        planner_args.extend(["--config", config.to_str().unwrap()]);
+    }
+    planner_args.extend(&sea);
+    let mut planner = in_ns(&hosts.onboard, &planner_args);
+    let predictor_args = |connect: String| -> Vec<String> {
+        [
             "predictor",
             "--robot",
             &robot,
             "--model",
-            "ar2",
+            model,
             "--id",
-            "topside-ar2",
+            "the-predictor",
             "--mode",
             "client",
             "--connect",
-            &format!("tcp/127.0.0.1:{relay_port}"),
-        ],
-    );
-    let mut sim = in_ns(
-        &hosts.onboard,
-        &[
-            "vehicle-sim",
-            "--robot",
-            &robot,
-            "--connect",
-            "tcp/10.201.0.1:7447",
-            "--duration",
-            &seconds.to_string(),
-            "--summary-json",
-            summary.to_str().unwrap(),
-        ],
-    );
+            &connect,
+        ]
+        .iter()
+        .map(|a| a.to_string())
+        .collect()
+    };
+    let _predictor = if placement == Placement::Onboard {
+        let args = predictor_args("tcp/10.201.0.1:7447".into());
+        in_ns(
+            &hosts.onboard,
+            &args.iter().map(String::as_str).collect::<Vec<_>>(),
+        )
+    } else {
+        let relay_port = relay(
+            hosts.topside.clone(),
+            "10.201.0.1:7447".parse().unwrap(),
+            delay,
+            stop.clone(),
+        );
+        let args = predictor_args(format!("tcp/127.0.0.1:{relay_port}"));
+        in_ns(
+            &hosts.topside,
+            &args.iter().map(String::as_str).collect::<Vec<_>>(),
+        )
+    };
+    let duration = seconds.to_string();
+    let mut sim_args = vec![
+        "vehicle-sim",
+        "--robot",
+        &robot,
+        "--connect",
+        "tcp/10.201.0.1:7447",
+        "--duration",
+        &duration,
+        "--summary-json",
+        summary.to_str().unwrap(),
+    ];
+    sim_args.extend(&sea);
+    let mut sim = in_ns(&hosts.onboard, &sim_args);
     assert!(
         wait_exit(&mut sim, Duration::from_secs(u64::from(seconds) + 60)),
         "the simulator finished"
@@ -282,11 +334,95 @@ fn topside_run(
         serde_json::from_str(&std::fs::read_to_string(&summary).expect("summary written")).unwrap();
     let r: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&report).expect("report written")).unwrap();
+    assert_eq!(
+        s["ticks"],
+        u64::from(seconds) * 20,
+        "{placement:?} {delay:?}"
+    );
+    assert_eq!(s["limit_violations"], 0, "{placement:?} {delay:?}");
     (s, r)
 }
 
+fn count(r: &serde_json::Value, field: &str) -> u64 {
+    r[field].as_u64().unwrap_or(0)
+}
+
+/// The figures of one sea: onboard AR(2) and last value, and AR(2) topside shifted and
+/// re-anchored at 20, 50 and 100 ms one way, N = 3, realtime; checked, printed as a table row.
+fn one_sea(hosts: &Hosts, sea: &str, motion: Option<&std::path::Path>, seconds: u32) {
+    let ticks = u64::from(seconds) * 20;
+    let mm = |s: &serde_json::Value| s["pos_mean_mm"].as_f64().unwrap();
+    let (onboard, onboard_r) = topside_run(
+        hosts,
+        ("ar2", Placement::Onboard, Duration::ZERO),
+        motion,
+        seconds,
+        "on",
+    );
+    let (last, _) = topside_run(
+        hosts,
+        ("last", Placement::Onboard, Duration::ZERO),
+        motion,
+        seconds,
+        "last",
+    );
+    assert!(
+        count(&onboard_r, "fresh_ticks") * 10 >= ticks * 9,
+        "onboard forecasts arrive in time: {onboard_r}"
+    );
+    let mut row = format!("| {sea} | {:.3} | {:.3} |", mm(&onboard), mm(&last));
+    for ms in [20u64, 50, 100] {
+        let delay = Duration::from_millis(ms);
+        let (shifted, shifted_r) = topside_run(
+            hosts,
+            ("ar2", Placement::TopsideShifted, delay),
+            motion,
+            seconds,
+            &format!("s{ms}"),
+        );
+        let (re, re_r) = topside_run(
+            hosts,
+            ("ar2", Placement::TopsideReanchored, delay),
+            motion,
+            seconds,
+            &format!("r{ms}"),
+        );
+        println!("{sea}, {ms} ms one way: shifted {shifted_r}\n  re-anchored {re_r}");
+        assert!(
+            count(&re_r, "reanchored_ticks") * 10 >= ticks * 9,
+            "{ms} ms: late forecasts re-anchored: {re_r}"
+        );
+        assert_eq!(
+            count(&shifted_r, "reanchored_ticks"),
+            0,
+            "re-anchoring off: {shifted_r}"
+        );
+        assert!(
+            mm(&re) < mm(&shifted),
+            "{sea}, {ms} ms: re-anchored {:.3} mm beats shifted {:.3} mm",
+            mm(&re),
+            mm(&shifted)
+        );
+        if ms == 20 {
+            assert!(
+                mm(&re) <= 1.05 * mm(&onboard),
+                "{sea}, 20 ms: re-anchored topside {:.3} mm within 5 % of onboard {:.3} mm",
+                mm(&re),
+                mm(&onboard)
+            );
+        }
+        row.push_str(&format!(" {:.3} | {:.3} |", mm(&shifted), mm(&re)));
+    }
+    println!(
+        "| sea | AR(2) onboard | last onboard | 20 ms shifted | 20 ms re-anchored | 50 ms shifted | \
+         50 ms re-anchored | 100 ms shifted | 100 ms re-anchored |\n|---|---|---|---|---|---|---|---|---|\n{row}"
+    );
+}
+
+/// Topside across namespaces at 20, 50 and 100 ms one way on the built-in sea (and, with
+/// `AUVMS_TOPSIDE_SEAS=all`, on the two shared series: the README's table).
 #[test]
-fn a_topside_predictor_behind_20_ms_of_delay() {
+fn a_topside_predictor_sends_its_model_and_pays_at_every_delay() {
     let ci = std::env::var("CI").is_ok_and(|v| v == "true");
     remove_leftovers();
     let hosts = match Hosts::new() {
@@ -298,31 +434,15 @@ fn a_topside_predictor_behind_20_ms_of_delay() {
         }
     };
     let seconds = 20;
-    let (near, near_report) = topside_run(&hosts, Duration::ZERO, seconds, "a");
-    let (far, far_report) = topside_run(&hosts, Duration::from_millis(20), seconds, "b");
-    for (s, r) in [(&near, &near_report), (&far, &far_report)] {
-        assert_eq!(s["ticks"], u64::from(seconds) * 20);
-        assert_eq!(s["limit_violations"], 0);
-        let used = r["used_sources"]["topside-ar2"].as_u64().unwrap_or(0);
-        assert!(
-            used * 10 >= u64::from(seconds) * 20 * 9,
-            "the topside forecasts were used: {r}"
-        );
+    one_sea(&hosts, "built-in", None, seconds);
+    if std::env::var("AUVMS_TOPSIDE_SEAS").is_ok_and(|v| v == "all") {
+        for (sea, file) in [
+            ("synthetic-sea-seed1", "synthetic-sea-seed1.csv"),
+            ("Morro Bay", "morro-bay-small-vehicle.csv"),
+        ] {
+            if let Some(path) = common::shared_data(file) {
+                one_sea(&hosts, sea, Some(&path), seconds);
+            }
+        }
     }
-    let near_mm = near["pos_mean_mm"].as_f64().unwrap();
-    let far_mm = far["pos_mean_mm"].as_f64().unwrap();
-    let shifted = far_report["shifted_ticks"].as_u64().unwrap();
-    println!(
-        "topside AR(2), N=3, {seconds} s realtime: no delay {near_mm:.3} mm ({} shifted ticks); \
-         20 ms one-way {far_mm:.3} mm ({shifted} of {} ticks on a forecast shifted to the current step)",
-        near_report["shifted_ticks"], far_report["steps"]
-    );
-    assert!(
-        shifted * 10 >= u64::from(seconds) * 20 * 9,
-        "late forecasts were shifted: {far_report}"
-    );
-    assert!(
-        far_mm.is_finite() && far_mm > near_mm,
-        "latency costs accuracy"
-    );
 }

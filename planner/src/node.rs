@@ -34,8 +34,10 @@ pub struct PlannerNodeOptions {
     pub predictor: String,
     /// Realtime: how long to wait for the forecast of the current step.
     pub forecast_wait: Duration,
-    /// A forecast older than this many periods is stale.
+    /// A forecast without its model older than this many periods is stale.
     pub stale_periods: u64,
+    /// A forecast with its model may be re-anchored up to this many periods late.
+    pub model_stale_periods: u64,
     /// Forecasts per horizon step in the shadow score's window.
     pub score_window: usize,
     /// Publish scores every this many steps.
@@ -55,7 +57,11 @@ pub struct PlannerReport {
     pub safe_stops: u64,
     /// Messages dropped.
     pub dropped: u64,
-    /// Steps planned on a forecast shifted because it arrived late.
+    /// Steps planned on the selected stream's forecast for that step.
+    pub fresh_ticks: u64,
+    /// Steps planned on a late forecast's model re-anchored on the planner's own samples.
+    pub reanchored_ticks: u64,
+    /// Steps planned on a late forecast shifted (no usable model).
     pub shifted_ticks: u64,
     /// Steps per forecast source used.
     pub used_sources: std::collections::BTreeMap<String, u64>,

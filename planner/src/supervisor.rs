@@ -2,19 +2,32 @@
 //! explicit "now" (how long the step has waited), so that every rule has a unit test without a
 //! Zenoh session.
 //!
-//! For each step the planner takes the selected predictor's forecast for that step. When the
-//! clock waits for inputs (lockstep) it waits for it (deterministic); otherwise (realtime) it
-//! waits at most `forecast_wait`, then shifts the newest forecast to the current step,
-//! discarding what is past. When the selected predictor's liveliness token is gone, or its
-//! newest forecast is older than `stale_periods`, or too short after alignment, the step is
-//! planned on the supervisor's own last-value forecast, and on the selected stream again once
-//! it returns. A switch takes effect from the next step on, and only to a live predictor.
+//! For each step the planner takes the selected predictor's forecast for that step (`fresh`).
+//! When the clock waits for inputs (lockstep) it waits for it (deterministic); otherwise
+//! (realtime) it waits at most `forecast_wait`, then uses the newest forecast, late by some
+//! steps: if it carries its model (a linear recursion) and is at most `model_stale_periods`
+//! late, the model is run on the supervisor's own newest samples (`re-anchored`: the forecast
+//! the predictor would have made now with that model); otherwise, if it is at most
+//! `stale_periods` late, its past rows are dropped (`shifted`). When the selected predictor's
+//! liveliness token is gone, or its newest forecast is too old, or too short after alignment,
+//! the step is planned on the supervisor's own last-value forecast (`fallback`), and on the
+//! selected stream again once it returns. A switch takes effect from the next step on, and only
+//! to a live predictor.
 
-use std::collections::{BTreeSet, HashMap};
+use std::collections::{BTreeSet, HashMap, VecDeque};
 use std::time::Duration;
+
+use predictor::{forecast_from_model, LinearModel};
 
 /// The `used_source` of a step planned on the supervisor's own last-value forecast.
 pub const FALLBACK_SOURCE: &str = "fallback-last";
+
+/// Samples the supervisor keeps for re-anchoring: the highest model order it accepts (the
+/// wire's `MAX_RECURSION_ORDER`; the planner process checks that they agree).
+pub const SAMPLE_RING_LEN: usize = 64;
+
+/// Body-velocity axes of a sample.
+const AXES: usize = 6;
 
 /// The supervisor's rules.
 #[derive(Debug, Clone, PartialEq)]
@@ -23,10 +36,21 @@ pub struct SupervisorConfig {
     pub horizon: usize,
     /// Wait for the forecast of the step however long it takes (lockstep).
     pub waits_for_forecast: bool,
-    /// Otherwise: how long a step waits for its forecast before shifting an older one.
+    /// Otherwise: how long a step waits for its forecast before using an older one.
     pub forecast_wait: Duration,
-    /// A forecast more than this many steps old is stale.
+    /// A forecast without a model more than this many steps late is stale.
     pub stale_periods: u64,
+    /// A forecast with its model may be re-anchored up to this many steps late.
+    pub model_stale_periods: u64,
+}
+
+/// The model a forecast came with, as the supervisor keeps it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HeldModel {
+    /// The per-axis recursion (6 channels).
+    pub model: LinearModel,
+    /// The step of the newest sample the forecast used.
+    pub fit_step: u64,
 }
 
 /// A forecast as the supervisor keeps it.
@@ -38,6 +62,8 @@ pub struct HeldForecast {
     pub incarnation: u64,
     /// Body velocity rows from `start_step` on.
     pub rows: Vec<[f64; 6]>,
+    /// The model that made it, if it came with one.
+    pub model: Option<HeldModel>,
 }
 
 /// Why a step is planned on the fallback.
@@ -45,7 +71,7 @@ pub struct HeldForecast {
 pub enum FallbackReason {
     /// The selected predictor's liveliness token is gone (or never came).
     NotAlive,
-    /// Its newest forecast is missing or older than `stale_periods`.
+    /// Its newest forecast is missing or too late to use.
     Stale,
     /// Its forecast has fewer rows than the horizon needs after alignment.
     Short {
@@ -66,8 +92,39 @@ pub enum Choice {
         /// Steps shifted.
         shift: u64,
     },
+    /// The selected stream's newest model, run on the supervisor's own newest samples for a
+    /// forecast this many steps late.
+    Reanchor {
+        /// Steps late.
+        shift: u64,
+    },
     /// The supervisor's own last-value forecast.
     Fallback(FallbackReason),
+}
+
+/// How a step's forecast was made (`PlannerStatus.forecast_use`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ForecastUse {
+    /// The selected stream's forecast for this step.
+    Fresh,
+    /// A late forecast's model on the supervisor's newest samples.
+    Reanchored,
+    /// A late forecast with its past rows dropped.
+    Shifted,
+    /// The supervisor's last value.
+    Fallback,
+}
+
+impl ForecastUse {
+    /// As `PlannerStatus.forecast_use` spells it (one of the wire's `FORECAST_USES`).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Fresh => "fresh",
+            Self::Reanchored => "re-anchored",
+            Self::Shifted => "shifted",
+            Self::Fallback => "fallback",
+        }
+    }
 }
 
 /// What to do with a state of step k.
@@ -101,6 +158,59 @@ pub struct SwitchRefused {
     pub alive: String,
 }
 
+/// The newest disturbance samples, by step (at most [`SAMPLE_RING_LEN`]).
+#[derive(Debug, Clone, Default)]
+struct SampleRing {
+    samples: VecDeque<(u64, [f64; 6])>,
+}
+
+impl SampleRing {
+    /// Takes a sample newer than the newest; returns whether it was taken.
+    fn push(&mut self, step: u64, nu: [f64; 6]) -> bool {
+        if self.samples.back().is_some_and(|(last, _)| step <= *last) {
+            return false;
+        }
+        if self.samples.len() == SAMPLE_RING_LEN {
+            self.samples.pop_front();
+        }
+        self.samples.push_back((step, nu));
+        true
+    }
+
+    fn newest(&self) -> Option<&(u64, [f64; 6])> {
+        self.samples.back()
+    }
+
+    /// Writes the `p` samples of consecutive steps ending at `end` into `out` (oldest first,
+    /// `p * 6` values); `false` if the ring does not hold them all.
+    fn window(&self, end: u64, p: usize, out: &mut [f64]) -> bool {
+        let Some((newest, _)) = self.newest() else {
+            return false;
+        };
+        let (Some(back), true) = (newest.checked_sub(end), p > 0 && out.len() == p * AXES) else {
+            return false;
+        };
+        let len = self.samples.len();
+        let Some(last) = usize::try_from(back)
+            .ok()
+            .and_then(|b| len.checked_sub(b + 1))
+        else {
+            return false;
+        };
+        let Some(first) = (last + 1).checked_sub(p) else {
+            return false;
+        };
+        for (i, row) in out.chunks_exact_mut(AXES).enumerate() {
+            let (step, nu) = self.samples[first + i];
+            if step != end - (p - 1 - i) as u64 {
+                return false; // a gap: a sample never arrived
+            }
+            row.copy_from_slice(&nu);
+        }
+        true
+    }
+}
+
 /// The forecast supervisor.
 #[derive(Debug, Clone)]
 pub struct ForecastSupervisor {
@@ -108,7 +218,9 @@ pub struct ForecastSupervisor {
     selected: String,
     alive: BTreeSet<String>,
     latest: HashMap<String, HeldForecast>,
-    fallback: Option<(u64, [f64; 6])>,
+    samples: SampleRing,
+    /// Scratch for a re-anchoring's history (`SAMPLE_RING_LEN` samples).
+    history: Vec<f64>,
     source_changed: bool,
 }
 
@@ -120,7 +232,8 @@ impl ForecastSupervisor {
             selected: selected.to_string(),
             alive: BTreeSet::new(),
             latest: HashMap::new(),
-            fallback: None,
+            samples: SampleRing::default(),
+            history: vec![0.0; SAMPLE_RING_LEN * AXES],
             source_changed: true,
         }
     }
@@ -161,13 +274,27 @@ impl ForecastSupervisor {
         id == self.selected
     }
 
-    /// A disturbance sample of step `step`: the fallback holds the newest.
+    /// A disturbance sample of step `step`: kept if it is newer than the newest (the fallback
+    /// holds the newest; re-anchoring reads the newest [`SAMPLE_RING_LEN`]).
     pub fn sample(&mut self, step: u64, nu: [f64; 6]) -> bool {
-        let newer = self.fallback.is_none_or(|(last, _)| step > last);
-        if newer {
-            self.fallback = Some((step, nu));
-        }
-        newer
+        self.samples.push(step, nu)
+    }
+
+    /// Whether `f`'s model can be re-anchored `shift` steps late for step `k`: a 6-axis model
+    /// whose samples (up to `fit_step + shift`, known before step `k`) are all held.
+    fn can_reanchor(&self, f: &HeldForecast, k: u64, shift: u64) -> bool {
+        let Some(m) = &f.model else { return false };
+        let p = m.model.order;
+        let end = m.fit_step.checked_add(shift);
+        shift <= self.cfg.model_stale_periods
+            && m.model.validate() == Ok(AXES)
+            && p <= SAMPLE_RING_LEN
+            && end.is_some_and(|end| end < k && self.has_window(end, p))
+    }
+
+    fn has_window(&self, end: u64, p: usize) -> bool {
+        let mut probe = [0.0; SAMPLE_RING_LEN * AXES];
+        self.samples.window(end, p, &mut probe[..p * AXES])
     }
 
     /// What step `k` is planned on, after it has waited `waited` for its forecast.
@@ -191,8 +318,14 @@ impl ForecastSupervisor {
             return Choice::Wait;
         }
         match latest {
-            Some(f) if f.start_step < k && k - f.start_step <= self.cfg.stale_periods => {
+            Some(f) if f.start_step < k => {
                 let shift = k - f.start_step;
+                if self.can_reanchor(f, k, shift) {
+                    return Choice::Reanchor { shift };
+                }
+                if shift > self.cfg.stale_periods {
+                    return Choice::Fallback(FallbackReason::Stale);
+                }
                 let rows = f.rows.len().saturating_sub(shift as usize);
                 if rows >= n {
                     Choice::Use { shift }
@@ -204,27 +337,50 @@ impl ForecastSupervisor {
         }
     }
 
-    /// Writes the N rows of `choice` into `buf` (N x 6 values); returns the source used (the
-    /// selected id, or [`FALLBACK_SOURCE`]). `Wait` writes nothing.
-    pub fn fill(&self, choice: Choice, buf: &mut [f64]) -> &str {
-        let held = match choice {
-            Choice::Use { shift } => self.latest.get(&self.selected).map(|f| (f, shift)),
-            _ => None,
-        };
-        match held {
-            Some((f, shift)) => {
-                for (row, src) in buf.chunks_exact_mut(6).zip(&f.rows[shift as usize..]) {
+    /// Writes the N rows of `choice` into `buf` (N x 6 values); returns how they were made
+    /// (the source is the selected id unless [`ForecastUse::Fallback`]: [`FALLBACK_SOURCE`]).
+    /// `Wait` writes the fallback.
+    pub fn fill(&mut self, choice: Choice, buf: &mut [f64]) -> ForecastUse {
+        let f = self.latest.get(&self.selected);
+        match (choice, f) {
+            (Choice::Use { shift }, Some(f)) if f.rows.len() > shift as usize => {
+                for (row, src) in buf.chunks_exact_mut(AXES).zip(&f.rows[shift as usize..]) {
                     row.copy_from_slice(src);
                 }
-                &self.selected
-            }
-            None => {
-                let last = self.fallback.map_or([0.0; 6], |(_, nu)| nu);
-                for row in buf.chunks_exact_mut(6) {
-                    row.copy_from_slice(&last);
+                if shift == 0 {
+                    return ForecastUse::Fresh;
                 }
-                FALLBACK_SOURCE
+                return ForecastUse::Shifted;
             }
+            (Choice::Reanchor { shift }, Some(f)) => {
+                if let Some(m) = &f.model {
+                    let p = m.model.order.min(SAMPLE_RING_LEN);
+                    let hist = &mut self.history[..p * AXES];
+                    let steps = buf.len() / AXES;
+                    let ok = m.fit_step.checked_add(shift).is_some_and(|end| {
+                        self.samples.window(end, p, hist)
+                            && forecast_from_model(&m.model, hist, steps, buf).is_ok()
+                    });
+                    if ok {
+                        return ForecastUse::Reanchored;
+                    }
+                }
+            }
+            _ => {}
+        }
+        let last = self.samples.newest().map_or([0.0; 6], |(_, nu)| *nu);
+        for row in buf.chunks_exact_mut(AXES) {
+            row.copy_from_slice(&last);
+        }
+        ForecastUse::Fallback
+    }
+
+    /// The source of a step whose forecast was made as `used`: the selected id, or
+    /// [`FALLBACK_SOURCE`].
+    pub fn source_of(&self, used: ForecastUse) -> &str {
+        match used {
+            ForecastUse::Fallback => FALLBACK_SOURCE,
+            _ => &self.selected,
         }
     }
 
@@ -268,6 +424,7 @@ mod tests {
             waits_for_forecast: lockstep,
             forecast_wait: 25 * MS,
             stale_periods: 2,
+            model_stale_periods: 10,
         };
         let mut s = ForecastSupervisor::new(cfg, "ar2");
         s.alive("ar2");
@@ -281,6 +438,7 @@ mod tests {
             rows: (0..rows)
                 .map(|i| [start_step as f64 + i as f64; 6])
                 .collect(),
+            model: None,
         }
     }
 
@@ -290,7 +448,10 @@ mod tests {
         assert!(s.forecast("ar2", f(7, 5)));
         assert_eq!(s.choose(7, Duration::ZERO), Choice::Use { shift: 0 });
         let mut buf = [0.0; 18];
-        assert_eq!(s.fill(Choice::Use { shift: 0 }, &mut buf), "ar2");
+        assert_eq!(
+            s.fill(Choice::Use { shift: 0 }, &mut buf),
+            ForecastUse::Fresh
+        );
         assert_eq!((buf[0], buf[6], buf[12]), (7.0, 8.0, 9.0));
     }
 
@@ -301,7 +462,10 @@ mod tests {
         assert_eq!(s.choose(6, 10 * MS), Choice::Wait, "within the wait");
         assert_eq!(s.choose(6, 30 * MS), Choice::Use { shift: 1 });
         let mut buf = [0.0; 18];
-        s.fill(Choice::Use { shift: 1 }, &mut buf);
+        assert_eq!(
+            s.fill(Choice::Use { shift: 1 }, &mut buf),
+            ForecastUse::Shifted
+        );
         assert_eq!((buf[0], buf[12]), (6.0, 8.0), "the past row is discarded");
         assert_eq!(s.choose(7, 30 * MS), Choice::Use { shift: 2 });
         assert_eq!(
@@ -348,7 +512,8 @@ mod tests {
             "no wait, even in lockstep"
         );
         let mut buf = [0.0; 18];
-        assert_eq!(s.fill(c, &mut buf), FALLBACK_SOURCE);
+        let used = s.fill(c, &mut buf);
+        assert_eq!(s.source_of(used), FALLBACK_SOURCE);
         assert_eq!(buf, [0.5; 18], "last value held over the horizon");
         // Its forecasts were forgotten with it: the returning stream starts afresh.
         s.alive("ar2");
@@ -429,5 +594,151 @@ mod tests {
         assert_eq!(state_action(Some(4), 5), StateAction::Plan);
         assert_eq!(state_action(Some(5), 5), StateAction::Resend);
         assert_eq!(state_action(Some(6), 5), StateAction::Ignore);
+    }
+
+    /// A fixed 6-axis AR(2) model, different on each axis.
+    fn ar2() -> LinearModel {
+        let coefficients = (0..6)
+            .flat_map(|j| [1.6 - 0.05 * j as f64, -0.7 + 0.03 * j as f64])
+            .collect();
+        LinearModel {
+            order: 2,
+            coefficients,
+        }
+    }
+
+    /// The sea of step `s`.
+    fn sea(s: u64) -> [f64; 6] {
+        std::array::from_fn(|j| (0.3 * s as f64 + j as f64).sin() * 0.2)
+    }
+
+    /// The forecast an onboard predictor with `model` makes at step `k` (after sample k - 1),
+    /// carrying its model.
+    fn forecast_at(model: &LinearModel, k: u64, rows: usize) -> HeldForecast {
+        let p = model.order as u64;
+        let hist: Vec<f64> = (k - p..k).flat_map(sea).collect();
+        let mut out = vec![0.0; rows * 6];
+        forecast_from_model(model, &hist, rows, &mut out).expect("valid model");
+        HeldForecast {
+            start_step: k,
+            incarnation: 1,
+            rows: out
+                .chunks_exact(6)
+                .map(|c| std::array::from_fn(|i| c[i]))
+                .collect(),
+            model: Some(HeldModel {
+                model: model.clone(),
+                fit_step: k - 1,
+            }),
+        }
+    }
+
+    #[test]
+    fn a_late_forecast_with_its_model_is_re_anchored_on_the_newest_samples() {
+        let mut s = sup(false);
+        for step in 0..8 {
+            s.sample(step, sea(step));
+        }
+        s.forecast("ar2", forecast_at(&ar2(), 5, 5));
+        assert_eq!(s.choose(8, 10 * MS), Choice::Wait, "within the wait");
+        assert_eq!(s.choose(8, 30 * MS), Choice::Reanchor { shift: 3 });
+        let mut buf = [0.0; 18];
+        assert_eq!(
+            s.fill(Choice::Reanchor { shift: 3 }, &mut buf),
+            ForecastUse::Reanchored
+        );
+        let fresh = forecast_at(&ar2(), 8, 3);
+        assert_eq!(
+            buf.to_vec(),
+            fresh.rows.as_flattened().to_vec(),
+            "bit for bit"
+        );
+        // Beyond the shift's 2 steps, the model keeps it usable up to 10 steps late, as long
+        // as the samples are there.
+        assert_eq!(
+            s.choose(9, 30 * MS),
+            Choice::Fallback(FallbackReason::Stale),
+            "sample 8 missing: too late to shift"
+        );
+        for step in 8..15 {
+            s.sample(step, sea(step));
+        }
+        assert_eq!(s.choose(15, 30 * MS), Choice::Reanchor { shift: 10 });
+        s.sample(15, sea(15));
+        assert_eq!(
+            s.choose(16, 30 * MS),
+            Choice::Fallback(FallbackReason::Stale),
+            "11 steps late"
+        );
+    }
+
+    #[test]
+    fn a_model_that_cannot_be_re_anchored_is_shifted() {
+        let mut s = sup(false);
+        for step in 0..6 {
+            s.sample(step, sea(step));
+        }
+        // Its samples are not there: the newest sample the model would need is 5 + 1 = 6.
+        s.forecast("ar2", forecast_at(&ar2(), 5, 5));
+        assert_eq!(s.choose(7, 30 * MS), Choice::Use { shift: 2 });
+        // A model of 3 axes (a peer's mistake) is not run.
+        let mut bad = forecast_at(&ar2(), 6, 5);
+        bad.model = Some(HeldModel {
+            model: LinearModel {
+                order: 2,
+                coefficients: vec![1.0; 6],
+            },
+            fit_step: 5,
+        });
+        s.forecast("ar2", bad);
+        assert_eq!(s.choose(7, 30 * MS), Choice::Use { shift: 1 });
+        // A fit step after the samples known at the step (a sample from the future) is not.
+        let mut future = forecast_at(&ar2(), 6, 5);
+        if let Some(m) = future.model.as_mut() {
+            m.fit_step = 6;
+        }
+        s.sample(6, sea(6));
+        s.forecast("ar2", future);
+        assert_eq!(s.choose(7, 30 * MS), Choice::Use { shift: 1 });
+        // A gap in the samples (one never arrived) is not filled in.
+        let mut g = sup(false);
+        for step in [0, 1, 2, 4, 5, 6] {
+            g.sample(step, sea(step));
+        }
+        g.forecast("ar2", forecast_at(&ar2(), 3, 6));
+        assert_eq!(
+            g.choose(5, 30 * MS),
+            Choice::Use { shift: 2 },
+            "needs 3 and 4: 3 is missing"
+        );
+    }
+
+    /// A predictor whose forecasts arrive d steps late, with its model, gives the same forecasts
+    /// (and so the same commands) as an onboard predictor with the same coefficients whose
+    /// forecasts are on time, scripted step by step for d = 1 to 10.
+    #[test]
+    fn a_delayed_predictor_with_its_model_plans_as_the_same_model_onboard() {
+        let model = ar2();
+        for d in 1..=10u64 {
+            let (mut onboard, mut topside) = (sup(false), sup(false));
+            for k in 2..60u64 {
+                for s in [&mut onboard, &mut topside] {
+                    s.sample(k - 1, sea(k - 1));
+                }
+                onboard.forecast("ar2", forecast_at(&model, k, 5));
+                if k >= 2 + d {
+                    topside.forecast("ar2", forecast_at(&model, k - d, 5));
+                }
+                let (mut a, mut b) = ([0.0; 18], [0.0; 18]);
+                let ca = onboard.choose(k, 30 * MS);
+                assert_eq!(onboard.fill(ca, &mut a), ForecastUse::Fresh);
+                if k >= 2 + d {
+                    let cb = topside.choose(k, 30 * MS);
+                    assert_eq!(cb, Choice::Reanchor { shift: d }, "d {d} k {k}");
+                    assert_eq!(topside.fill(cb, &mut b), ForecastUse::Reanchored);
+                    assert_eq!(a, b, "d {d} k {k}: the same rows bit for bit");
+                }
+            }
+        }
     }
 }

@@ -11,7 +11,8 @@ use node_kit::{ClockKind, CommonArgs, Mode, Source};
 use planner::node::{run, PlannerNodeOptions};
 use planner::{ActiveSetSettings, Backend, ClarabelSettings, MpcConfig};
 use protocol::{
-    encode, ArmCommand, Disturbance, Forecast, Keys, PlannerStatus, Target, VehicleState,
+    encode, ArmCommand, Disturbance, Forecast, Keys, LinearRecursion, PlannerStatus, Target,
+    VehicleState,
 };
 use zenoh::handlers::FifoChannelHandler;
 use zenoh::pubsub::Subscriber;
@@ -69,6 +70,7 @@ fn options(clock: ClockKind) -> PlannerNodeOptions {
         predictor: "ar2".into(),
         forecast_wait: Duration::from_millis(25),
         stale_periods: 2,
+        model_stale_periods: 10,
         score_window: 200,
         score_every: 20,
         startup_timeout: Duration::from_secs(5),
@@ -146,12 +148,23 @@ impl Script {
     }
 
     async fn forecast(&self, start_step: u64, rows: usize, nu: [f64; 6]) {
+        self.forecast_with(start_step, rows, nu, None).await;
+    }
+
+    async fn forecast_with(
+        &self,
+        start_step: u64,
+        rows: usize,
+        nu: [f64; 6],
+        recursion: Option<LinearRecursion>,
+    ) {
         let f = Forecast {
             header: self.pred.header(start_step, start_step),
             model: "ar2".into(),
             start_step,
             dt_secs: 0.05,
             steps: vec![nu; rows],
+            recursion,
         };
         self.put(self.keys.forecast("ar2"), &f).await;
     }
@@ -376,4 +389,84 @@ async fn a_forecast_far_beyond_the_recent_samples_is_planned_as_last_value_and_c
         .all(|q| q.is_finite() && q.abs() <= 1.2 + 1e-9));
     stop.send(()).unwrap();
     tokio::time::timeout(WAIT, node).await.unwrap().unwrap();
+}
+
+/// An AR(1) recursion with coefficient `a` on every axis, fitted up to `fit_step`.
+fn ar1(a: f64, fit_step: u64) -> Option<LinearRecursion> {
+    Some(LinearRecursion {
+        order: 1,
+        coefficients: vec![a; 6],
+        fit_step,
+    })
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn realtime_re_anchors_a_late_model_and_refuses_a_bad_or_unstable_one() {
+    let (s, _token, stop, node) = start(ClockKind::Realtime).await;
+    let nu = [0.01, 0.0, 0.02, 0.0, 0.01, 0.0];
+    s.target().await;
+    for k in 1..=5 {
+        s.sample(k, nu).await;
+    }
+    // Step 4's forecast (fitted up to sample 3) with its model, 2 steps late for step 6.
+    s.forecast_with(4, 5, [0.0; 6], ar1(0.5, 3)).await;
+    tokio::time::sleep(Duration::from_millis(100)).await;
+    s.sample(6, nu).await;
+    s.put(s.keys.vehicle_state(), &s.state(6)).await;
+    let st = s.status().await;
+    assert_eq!(
+        (
+            st.header.k,
+            st.forecast_use.as_str(),
+            st.forecast_shift_steps
+        ),
+        (6, "re-anchored", 2)
+    );
+    assert_eq!((st.used_source.as_str(), st.reanchored_ticks), ("ar2", 1));
+    s.command().await;
+    // A model of the wrong order for its coefficients is refused with its forecast (counted):
+    // the step goes on with the forecast before it.
+    let mut bad = ar1(0.5, 5);
+    if let Some(r) = bad.as_mut() {
+        r.order = 2;
+    }
+    s.forecast_with(6, 5, [0.0; 6], bad).await;
+    // A non-finite coefficient cannot even be written as JSON: refused as malformed.
+    let f = Forecast {
+        header: s.pred.header(6, 6),
+        model: "ar2".into(),
+        start_step: 6,
+        dt_secs: 0.05,
+        steps: vec![[0.0; 6]; 5],
+        recursion: ar1(0.5, 5),
+    };
+    let text = String::from_utf8(encode(&f))
+        .unwrap()
+        .replace("\"coefficients\":[0.5", "\"coefficients\":[1e999");
+    s.session.put(s.keys.forecast("ar2"), text).await.unwrap();
+    tokio::time::sleep(Duration::from_millis(100)).await;
+    s.sample(7, nu).await;
+    s.put(s.keys.vehicle_state(), &s.state(7)).await;
+    let st = s.status().await;
+    assert_eq!((st.header.k, st.forecast_use.as_str()), (7, "re-anchored"));
+    assert_eq!(st.forecast_shift_steps, 3, "still step 4's model");
+    assert_eq!((st.dropped.invalid, st.dropped.malformed), (1, 1));
+    s.command().await;
+    // An unstable recursion (3x a step) runs beyond the guard's bound: last value, counted,
+    // and a command within the limits.
+    s.forecast_with(7, 5, [0.0; 6], ar1(3.0, 6)).await;
+    tokio::time::sleep(Duration::from_millis(100)).await;
+    s.sample(8, nu).await;
+    s.put(s.keys.vehicle_state(), &s.state(8)).await;
+    let st = s.status().await;
+    assert_eq!((st.header.k, st.forecast_use.as_str()), (8, "re-anchored"));
+    assert_eq!(st.guard_trips, 1, "{st:?}");
+    let c = s.command().await;
+    assert!(c
+        .qdot_rad_s
+        .iter()
+        .all(|q| q.is_finite() && q.abs() <= 1.2 + 1e-9));
+    stop.send(()).unwrap();
+    let report = tokio::time::timeout(WAIT, node).await.unwrap().unwrap();
+    assert_eq!((report.reanchored_ticks, report.shifted_ticks), (3, 0));
 }

@@ -1,14 +1,15 @@
 //! `auvms predictor`: one predictor as a Zenoh process (feature `node`). It takes each step's
 //! newest disturbance sample and publishes a forecast of the following steps on its own key,
 //! `forecast/<id>`, starting at the step it is for. A resent sample (same step) gets the same
-//! forecast again, so that the lockstep loop survives a lost message.
+//! forecast again, so that the lockstep loop survives a lost message. A forecast of a fitted
+//! linear model (the AR family) carries that model ([`protocol::LinearRecursion`]).
 
 use std::sync::{Arc, Mutex};
 
 use node_kit::{control_publisher, publish, Clock, ClockKind, Inbox, Source};
-use protocol::{Disturbance, DropKind, Forecast, Keys};
+use protocol::{Disturbance, DropKind, Forecast, Keys, LinearRecursion};
 
-use crate::{Predictor, PredictorSpec};
+use crate::{LinearModel, Predictor, PredictorSpec};
 
 /// Options of a predictor process: the predictor's own configuration.
 #[derive(Debug, Clone)]
@@ -34,6 +35,8 @@ struct State {
     inbox: Inbox<1>,
     clock: Clock,
     buf: Vec<f64>,
+    /// The fitted model, reused from forecast to forecast.
+    model: LinearModel,
     last: Option<Forecast>,
     published: u64,
     /// Whether the predictor forecast from a fitted model at the last sample (logged on change).
@@ -80,6 +83,21 @@ impl State {
             tracing::error!("forecast failed: {e}");
             return None;
         }
+        // The model goes with the forecast, so that a planner that gets it late can run it on
+        // its own newest samples instead of shifting it.
+        let recursion = match d.sample_step {
+            Some(fit_step) if self.pred.model_into(&mut self.model) => {
+                u32::try_from(self.model.order)
+                    .ok()
+                    .filter(|p| *p <= protocol::MAX_RECURSION_ORDER)
+                    .map(|order| LinearRecursion {
+                        order,
+                        coefficients: self.model.coefficients.clone(),
+                        fit_step,
+                    })
+            }
+            _ => None,
+        };
         let f = Forecast {
             header: self
                 .src
@@ -90,6 +108,7 @@ impl State {
             steps: (self.buf.chunks_exact(6))
                 .map(|c| std::array::from_fn(|i| c[i]))
                 .collect(),
+            recursion,
         };
         self.published += 1;
         self.last = Some(f.clone());
@@ -113,6 +132,7 @@ pub async fn run(
         inbox: Inbox::default(),
         clock: Clock::start(opts.clock, opts.dt_secs),
         buf: vec![0.0; opts.steps * 6],
+        model: LinearModel::default(),
         last: None,
         published: 0,
         fitted: false,

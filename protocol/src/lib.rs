@@ -31,8 +31,10 @@ pub use wire::{Stamp, MAX_SAFE_INTEGER};
 ///
 /// Version 2: every schema follows the viewer rules of [`schema`] (`header.stamp {sec, nsec}`,
 /// flat rotations and tables, absent optional fields). Version 1 had `header.stamp_ns`,
-/// arrays of arrays and `null` optional fields.
-pub const SCHEMA_VERSION: u32 = 2;
+/// arrays of arrays and `null` optional fields. Version 3 added a forecast's model
+/// (`Forecast.recursion`, optional) and how each step's forecast was made
+/// (`PlannerStatus.forecast_use` and its counters).
+pub const SCHEMA_VERSION: u32 = 3;
 
 /// Why a payload could not be taken.
 #[derive(Debug, thiserror::Error, Clone, PartialEq)]

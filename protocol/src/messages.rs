@@ -124,6 +124,53 @@ pub struct Forecast {
     pub dt_secs: f64,
     /// Body velocity `[u v w p q r]` for steps `start_step, start_step + 1, ...`.
     pub steps: Vec<[f64; 6]>,
+    /// The model that made the forecast, when it is a per-axis linear recursion (the AR
+    /// family): a planner that receives the forecast late recomputes it from this model and
+    /// its own newest samples (ARCHITECTURE.md, "Models over the tether").
+    pub recursion: Option<LinearRecursion>,
+}
+
+/// The most samples back a [`LinearRecursion`] may read (its `order`).
+pub const MAX_RECURSION_ORDER: u32 = 64;
+
+/// A per-axis linear recursion (the model of an AR-family forecast): axis `j` predicts the
+/// sample after `s` as `sum_i coefficients[j * order + i] * sample(s - i)` for `i` in
+/// `0..order`, predictions feeding the following ones. Applied to the samples up to
+/// `fit_step` it gives the forecast it came with; applied to the samples up to
+/// `fit_step + d` it gives the forecast `d` steps later, as if made with the same model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct LinearRecursion {
+    /// Samples back each prediction reads, 1 to [`MAX_RECURSION_ORDER`].
+    #[schemars(range(min = 1, max = 64))]
+    pub order: u32,
+    /// `6 * order` coefficients, axis after axis (`[u v w p q r]`): axis `j`'s coefficient of
+    /// the sample `i + 1` steps back is `coefficients[j * order + i]`.
+    pub coefficients: Vec<f64>,
+    /// The step of the newest disturbance sample the forecast (and the fit) used.
+    pub fit_step: u64,
+}
+
+impl LinearRecursion {
+    /// Checks the order, the number of coefficients and that each is finite.
+    pub fn validate(&self) -> Result<(), DecodeError> {
+        if self.order == 0 || self.order > MAX_RECURSION_ORDER {
+            return Err(DecodeError::Invalid(format!(
+                "recursion order {} (1 to {MAX_RECURSION_ORDER})",
+                self.order
+            )));
+        }
+        let want = 6 * self.order as usize;
+        if self.coefficients.len() != want {
+            return Err(DecodeError::Invalid(format!(
+                "recursion of order {} with {} coefficients (6 axes x {} = {want})",
+                self.order,
+                self.coefficients.len(),
+                self.order
+            )));
+        }
+        finite("recursion.coefficients", self.coefficients.iter().copied())
+    }
 }
 
 /// [`Forecast`] as it is on the wire.
@@ -144,6 +191,9 @@ pub struct ForecastWire {
     /// Body velocity `[u v w p q r]` for steps `start_step, start_step + 1, ...`, row after
     /// row: step `start_step + i`, axis `j` is `steps[i * row_len + j]` (m/s, rad/s).
     pub steps: Vec<f64>,
+    /// The model that made the forecast, for the AR family (absent otherwise).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub recursion: Option<LinearRecursion>,
 }
 
 impl From<Forecast> for ForecastWire {
@@ -155,6 +205,7 @@ impl From<Forecast> for ForecastWire {
             dt_secs: f.dt_secs,
             row_len: 6,
             steps: crate::wire::flatten_rows(&f.steps),
+            recursion: f.recursion,
         }
     }
 }
@@ -168,6 +219,7 @@ impl TryFrom<ForecastWire> for Forecast {
             model: w.model,
             start_step: w.start_step,
             dt_secs: w.dt_secs,
+            recursion: w.recursion,
         })
     }
 }
@@ -190,7 +242,10 @@ impl Validate for Forecast {
                 "a forecast needs at least one step".into(),
             ));
         }
-        Ok(())
+        match &self.recursion {
+            Some(r) => r.validate(),
+            None => Ok(()),
+        }
     }
 }
 
@@ -261,6 +316,9 @@ impl DropCounts {
     }
 }
 
+/// The values of [`PlannerStatus::forecast_use`].
+pub const FORECAST_USES: [&str; 4] = ["fresh", "re-anchored", "shifted", "fallback"];
+
 /// The planner's status for one step (`planner/status`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
@@ -275,8 +333,14 @@ pub struct PlannerStatus {
     pub used_source: String,
     /// Whether this step used the planner's own last-value fallback.
     pub fallback: bool,
-    /// How far the used forecast was shifted to reach this step (0 = on time).
+    /// How far the used forecast was late for this step (0 = on time), whether it was shifted
+    /// or re-anchored.
     pub forecast_shift_steps: u64,
+    /// How the step's forecast was made ([`FORECAST_USES`]): `fresh` (the selected stream's
+    /// forecast for this step), `re-anchored` (a late forecast's model run on the planner's own
+    /// newest samples), `shifted` (a late forecast without a usable model, its past rows
+    /// dropped) or `fallback` (the planner's own last value).
+    pub forecast_use: String,
     /// Which path produced the command: active-set, clarabel, clarabel-fallback, safe-stop.
     pub plan_source: String,
     /// Status of the first backend.
@@ -289,6 +353,12 @@ pub struct PlannerStatus {
     pub step_time_us: f64,
     /// Steps planned so far.
     pub steps: u64,
+    /// Steps planned on a fresh forecast so far.
+    pub fresh_ticks: u64,
+    /// Steps planned on a re-anchored forecast so far.
+    pub reanchored_ticks: u64,
+    /// Steps planned on a shifted forecast so far.
+    pub shifted_ticks: u64,
     /// Steps that used the fallback forecast so far.
     pub fallback_ticks: u64,
     /// Steps that ended in the safe command so far.
@@ -302,7 +372,15 @@ pub struct PlannerStatus {
 
 impl Validate for PlannerStatus {
     fn validate(&self) -> Result<(), DecodeError> {
-        finite("solve_time_us", [self.solve_time_us, self.step_time_us])
+        finite("solve_time_us", [self.solve_time_us, self.step_time_us])?;
+        if !FORECAST_USES.contains(&self.forecast_use.as_str()) {
+            return Err(DecodeError::Invalid(format!(
+                "forecast_use '{}' (one of {})",
+                self.forecast_use,
+                FORECAST_USES.join(", ")
+            )));
+        }
+        Ok(())
     }
 }
 

@@ -1,6 +1,9 @@
 //! Reading messages of an older schema version: recordings of version 1 stay readable
 //! (`--motion FILE.mcap`, `report`, `evaluate`) and playable (`play` re-encodes them).
 //!
+//! Version 2 differed from version 3 only in `PlannerStatus` (no `forecast_use` nor its
+//! counters; `Forecast.recursion`, optional, did not exist).
+//!
 //! Version 1 differed from version 2 only in shape: `header.stamp_ns` (ns) instead of
 //! `header.stamp {sec, nsec}`, incarnations of 64 bits instead of 53 (the upgrade keeps the
 //! low 53), rotations and tables as arrays of arrays instead of flat arrays (tables without
@@ -19,13 +22,16 @@ pub const OLDEST_READABLE_SCHEMA_VERSION: u32 = 1;
 
 /// A payload of `type_name` in today's schema version: the bytes themselves if they already
 /// are (or are not a versioned message at all: the decoder then says why), else the message
-/// rewritten from version 1, as today's encoder writes it (decoded and checked on the way).
+/// rewritten from an older version, as today's encoder writes it (decoded and checked on the way).
 pub fn upgrade_payload<'a>(type_name: &str, bytes: &'a [u8]) -> Result<Cow<'a, [u8]>, DecodeError> {
     match version_of(bytes) {
-        Some(1) => {
+        Some(from @ OLDEST_READABLE_SCHEMA_VERSION..SCHEMA_VERSION) => {
             let mut v: Value =
                 serde_json::from_slice(bytes).map_err(|e| DecodeError::Malformed(e.to_string()))?;
-            upgrade_v1(type_name, &mut v)?;
+            if from == 1 {
+                upgrade_v1(type_name, &mut v)?;
+            }
+            upgrade_v2(type_name, &mut v)?;
             let upgraded =
                 serde_json::to_vec(&v).map_err(|e| DecodeError::Malformed(e.to_string()))?;
             crate::reencode(type_name, &upgraded).map(Cow::Owned)
@@ -94,6 +100,34 @@ fn upgrade_v1(type_name: &str, v: &mut Value) -> Result<(), DecodeError> {
             msg.entry("guard_trips").or_insert(0.into());
         }
         _ => {}
+    }
+    Ok(())
+}
+
+/// Rewrites a version-2 message of `type_name` as version 3, in place: a version-2
+/// `PlannerStatus` says how its forecast was made from its `fallback` and
+/// `forecast_shift_steps`, and has no counters of fresh, re-anchored and shifted steps.
+fn upgrade_v2(type_name: &str, v: &mut Value) -> Result<(), DecodeError> {
+    let invalid = |what: &str| DecodeError::Invalid(format!("version-2 {type_name}: {what}"));
+    let msg = v.as_object_mut().ok_or_else(|| invalid("not an object"))?;
+    if type_name == "PlannerStatus" {
+        let fallback = msg.get("fallback").and_then(Value::as_bool) == Some(true);
+        let shifted = msg
+            .get("forecast_shift_steps")
+            .and_then(Value::as_u64)
+            .is_some_and(|s| s > 0);
+        let used = match (fallback, shifted) {
+            (true, _) => "fallback",
+            (false, true) => "shifted",
+            (false, false) => "fresh",
+        };
+        msg.entry("forecast_use").or_insert(used.into());
+        for counter in ["fresh_ticks", "reanchored_ticks", "shifted_ticks"] {
+            msg.entry(counter).or_insert(0.into());
+        }
+    }
+    if let Some(header) = msg.get_mut("header").and_then(Value::as_object_mut) {
+        header.insert("schema".into(), SCHEMA_VERSION.into());
     }
     Ok(())
 }

@@ -3,8 +3,8 @@
 #![allow(clippy::expect_used, clippy::unwrap_used)]
 
 use protocol::{
-    decode, encode, schemas, ArmCommand, DecodeError, Forecast, Header, VehicleState,
-    MESSAGE_TYPES, SCHEMA_VERSION,
+    decode, encode, schemas, ArmCommand, DecodeError, Forecast, Header, LinearRecursion,
+    VehicleState, MAX_RECURSION_ORDER, MESSAGE_TYPES, SCHEMA_VERSION,
 };
 
 fn header() -> Header {
@@ -78,11 +78,42 @@ fn bad_payloads_are_classified() {
         start_step: 3,
         dt_secs: 0.05,
         steps: vec![],
+        recursion: None,
     };
     assert!(matches!(
         decode::<Forecast>(&encode(&f)),
         Err(DecodeError::Invalid(_))
     ));
+    // A forecast's model: the wrong number of coefficients, an order of 0 or beyond the
+    // bound, a non-finite coefficient are refused with the whole forecast.
+    let with = |order: u32, coefficients: Vec<f64>| Forecast {
+        steps: vec![[0.1; 6]; 3],
+        recursion: Some(LinearRecursion {
+            order,
+            coefficients,
+            fit_step: 2,
+        }),
+        ..f.clone()
+    };
+    assert!(decode::<Forecast>(&encode(&with(2, vec![0.5; 12]))).is_ok());
+    for (order, n) in [(2, 11), (3, 12), (0, 0), (MAX_RECURSION_ORDER + 1, 6 * 65)] {
+        let e = decode::<Forecast>(&encode(&with(order, vec![0.5; n]))).unwrap_err();
+        assert!(
+            matches!(e, DecodeError::Invalid(_)),
+            "order {order}, {n}: {e}"
+        );
+    }
+    let mut inf = vec![0.5; 12];
+    inf[7] = f64::INFINITY;
+    let text_inf = String::from_utf8(encode(&with(2, inf))).unwrap();
+    assert!(
+        decode::<Forecast>(text_inf.as_bytes()).is_err(),
+        "{text_inf}"
+    );
+    let big = String::from_utf8(encode(&with(2, vec![0.5; 12])))
+        .unwrap()
+        .replacen("0.5", "1e999", 1);
+    assert!(decode::<Forecast>(big.as_bytes()).is_err(), "{big}");
     let extra = text.replacen("{", "{\"surprise\":1,", 1);
     assert!(matches!(
         decode::<ArmCommand>(extra.as_bytes()),

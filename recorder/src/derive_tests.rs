@@ -31,6 +31,7 @@ fn forecast(k: u64, start_step: u64, rows: Vec<[f64; 6]>) -> Forecast {
         start_step,
         dt_secs: 0.05,
         steps: rows,
+        recursion: None,
     }
 }
 

@@ -23,6 +23,7 @@ pub mod live;
 #[cfg(feature = "node")]
 pub mod node;
 mod output;
+mod parts;
 mod play;
 mod read;
 mod recover;
@@ -30,6 +31,7 @@ pub mod scene;
 mod time_base;
 pub use derive::{DeriveStats, Derived, Deriver};
 pub use frames::frames_of;
+pub use parts::{part_path, session_parts};
 pub use play::{plan, PlayItem, PlayWindow, Remap};
 pub use protocol::foxglove::{FrameTransform, FRAME_TRANSFORM as FRAMES_SCHEMA};
 pub use read::{

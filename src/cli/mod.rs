@@ -218,6 +218,14 @@ pub fn progress_bar(total: u64, what: &str, unit: &str) -> ProgressBar {
     pb
 }
 
+/// A command stopped by Ctrl-C (or SIGTERM) after a clean shutdown: `auvms` exits with 130.
+#[derive(Debug, thiserror::Error)]
+#[error("stopped by a signal")]
+pub struct Interrupted;
+
+/// The exit code of a command stopped by a signal after a clean shutdown (128 + SIGINT).
+pub const EXIT_INTERRUPTED: u8 = 130;
+
 /// Writes `value` as pretty JSON to `path`.
 pub fn write_json(path: &Path, value: &impl serde::Serialize) -> anyhow::Result<()> {
     std::fs::write(path, serde_json::to_string_pretty(value)? + "\n")

@@ -56,6 +56,7 @@ pub fn run(a: PlannerArgs) -> anyhow::Result<()> {
             .unwrap_or_else(|| scn.predictor.model.to_string()),
         forecast_wait: Duration::from_secs_f64(scn.timing.dt_secs * rt.forecast_wait_periods),
         stale_periods: rt.stale_forecast_periods,
+        model_stale_periods: rt.model_stale_periods,
         score_window: rt.score_window,
         score_every: rt.score_every_steps,
         startup_timeout: Duration::from_secs_f64(a.startup_timeout.max(0.0)),

@@ -8,7 +8,7 @@ use clap::Args;
 use node_kit::{shutdown_signal, with_session, ClockKind, CommonArgs, DEFAULT_ENDPOINT};
 
 use super::{write_json, ScenarioArgs};
-use crate::launch::up::{self, PredictorLaunch, UpMetrics, UpOptions};
+use crate::launch::up::{self, PredictorLaunch, SessionPredictor, UpMetrics, UpOptions};
 use crate::table::Table;
 
 /// Start the whole system: simulator, predictors and planner as separate processes on one
@@ -26,9 +26,25 @@ pub struct UpArgs {
     #[arg(long, value_enum, default_value = "realtime")]
     clock: ClockKind,
     /// Predictors to start, SPEC or SPEC:ID (e.g. ar2, last, ar3:topside-ar3); repeat the flag
-    /// for several. The planner starts on the first [default: predictor.model, ar2].
+    /// for several. The planner starts on the first predictor flag given, of either kind
+    /// [default: predictor.model, ar2].
     #[arg(long = "predictor", value_name = "SPEC[:ID]")]
     predictors: Vec<PredictorLaunch>,
+    /// A predictor that runs on another host (e.g. topside, on the tether): no local process
+    /// is started for ID; a predictor with that id joins over the network (there: `auvms
+    /// predictor --model ar2 --id ID --mode client --connect tcp/<this host>:7447`; here:
+    /// `--listen tcp/0.0.0.0:7447`). Repeatable, alone or with --predictor. Realtime: the
+    /// planner starts on its fallback and takes the stream when it arrives; lockstep: step 0
+    /// waits for it (up to --wait).
+    #[arg(long = "remote-predictor", value_name = "ID")]
+    remote_predictors: Vec<String>,
+    /// Lockstep with a remote predictor selected: seconds to wait for it to join.
+    #[arg(long = "wait", value_name = "SECS", default_value_t = 30.0)]
+    wait_secs: f64,
+    /// Whether the first predictor flag given was --remote-predictor (set from the command
+    /// line's order by the parser's caller).
+    #[arg(skip)]
+    pub remote_first: bool,
     /// Write the metrics as one JSON object (the fields of `sweep --json` and the runtime's).
     #[arg(long, value_name = "OUT")]
     json: Option<PathBuf>,
@@ -58,17 +74,43 @@ pub fn run(a: UpArgs) -> anyhow::Result<()> {
         .validate()
         .map_err(|e| anyhow::anyhow!("--horizon {horizon}: {e}"))?;
     scn.mpc.horizon = horizon;
-    let predictors = if a.predictors.is_empty() {
+    for p in &a.predictors {
+        super::runtime_predictor("--predictor", p.spec, &scn)?;
+    }
+    for id in &a.remote_predictors {
+        protocol::validate_chunk("--remote-predictor", id).map_err(anyhow::Error::msg)?;
+    }
+    let local = a.predictors.iter().cloned().map(SessionPredictor::Local);
+    let remote = a
+        .remote_predictors
+        .iter()
+        .cloned()
+        .map(SessionPredictor::Remote);
+    let mut predictors: Vec<SessionPredictor> = if a.remote_first {
+        remote.chain(local).collect()
+    } else {
+        local.chain(remote).collect()
+    };
+    if predictors.is_empty() {
         let spec = scn.predictor.model;
-        vec![PredictorLaunch {
+        super::runtime_predictor("predictor.model", spec, &scn)?;
+        predictors.push(SessionPredictor::Local(PredictorLaunch {
             spec,
             id: spec.to_string(),
-        }]
-    } else {
-        a.predictors.clone()
-    };
-    for p in &predictors {
-        super::runtime_predictor("--predictor", p.spec, &scn)?;
+        }));
+    }
+    let mut ids = std::collections::BTreeSet::new();
+    if let Some(dup) = predictors.iter().find(|p| !ids.insert(p.id().to_string())) {
+        anyhow::bail!(
+            "predictor id '{}' is given twice: give each predictor its own id (SPEC:ID)",
+            dup.id()
+        );
+    }
+    if !(a.wait_secs.is_finite() && a.wait_secs >= 0.0) {
+        anyhow::bail!(
+            "--wait {}: give a number of seconds, 0 or more",
+            a.wait_secs
+        );
     }
     // Check the sea here, so that a bad file fails before anything starts.
     a.scenario.sea(&scn)?;
@@ -123,6 +165,7 @@ pub fn run(a: UpArgs) -> anyhow::Result<()> {
         clock: a.clock,
         horizon,
         predictors,
+        remote_wait: std::time::Duration::from_secs_f64(a.wait_secs),
         child_connect,
         steps: scn.steps() as u64,
         live: !a.quiet,
@@ -132,24 +175,33 @@ pub fn run(a: UpArgs) -> anyhow::Result<()> {
     with_session(&net, |session| async move {
         let _logs = node_kit::log::publish_logs(&session, &keys, "up", "up").await?;
         let started = Instant::now();
-        let result = up::run(opts, &session, &keys, shutdown_signal()).await;
-        let Some(m) = result? else {
-            println!("auvms up: stopped before the end of the run");
-            return Ok(());
-        };
-        println!(
-            "auvms up: {} clock, N={}, {} steps in {:.2} s\n",
-            a.clock.as_str(),
-            m.metrics.horizon,
-            m.metrics.steps,
-            started.elapsed().as_secs_f64()
-        );
-        print!("{}", table(&m));
-        if let Some(path) = &a.json {
-            write_json(path, &m)?;
-            println!("wrote {}", path.display());
+        let outcome = up::run(opts, &session, &keys, shutdown_signal()).await?;
+        match &outcome.metrics {
+            None => println!("auvms up: stopped before the run started"),
+            Some(m) => {
+                println!(
+                    "auvms up: {} clock, N={}, {} steps in {:.2} s{}\n",
+                    a.clock.as_str(),
+                    m.metrics.horizon,
+                    m.metrics.steps,
+                    started.elapsed().as_secs_f64(),
+                    if outcome.interrupted {
+                        " (stopped before the end of the run)"
+                    } else {
+                        ""
+                    }
+                );
+                print!("{}", table(m));
+                if let Some(path) = &a.json {
+                    write_json(path, m)?;
+                    println!("wrote {}", path.display());
+                }
+            }
         }
         drop(dir);
+        if outcome.interrupted {
+            return Err(super::Interrupted.into());
+        }
         Ok(())
     })
 }
@@ -165,7 +217,11 @@ fn table(m: &UpMetrics) -> Table {
         "latency p50/p99/max us",
         "ticks/s",
         "missed",
+        "re-anchored",
+        "shifted",
         "fallbacks",
+        "arm stopped",
+        "restarts",
         "safe stops",
         "dropped",
         "limit violations",
@@ -184,7 +240,11 @@ fn table(m: &UpMetrics) -> Table {
         ),
         format!("{:.0}", m.ticks_per_sec),
         m.missed_ticks.to_string(),
+        m.reanchored_ticks.to_string(),
+        m.shifted_ticks.to_string(),
         m.fallback_ticks.to_string(),
+        m.arm_stopped_ticks.to_string(),
+        m.restarts.values().sum::<u64>().to_string(),
         m.safe_stops.to_string(),
         m.dropped_messages.to_string(),
         r.limit_violations.to_string(),

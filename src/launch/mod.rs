@@ -3,6 +3,7 @@
 
 pub mod ps;
 pub mod recorder_watch;
+pub mod restart;
 pub mod switch;
 pub mod up;
 

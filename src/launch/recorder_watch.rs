@@ -1,4 +1,4 @@
-//! What `up` knows of the recording: the newest status of each recorder of the robot
+//! What `up` knows of the recording: the newest status of each recorder (incarnation) of the robot
 //! (`recorder/status`), a warning the moment one reports that its output failed, a note for
 //! the live summary, and the figures of `up --json`.
 
@@ -25,10 +25,11 @@ pub struct RecordingHealth {
     pub recording_error: Option<String>,
 }
 
-/// The newest status of each recorder.
+/// The newest status of each recorder incarnation (a restarted recorder is a new one: the
+/// figures are sums over all).
 #[derive(Debug, Default)]
 pub struct RecorderWatch {
-    newest: BTreeMap<String, RecorderStatus>,
+    newest: BTreeMap<(String, u64), RecorderStatus>,
     /// Malformed or inconsistent statuses, dropped.
     pub dropped: u64,
 }
@@ -41,16 +42,14 @@ impl RecorderWatch {
             self.dropped += 1;
             return None;
         };
-        let source = st.header.source.clone();
+        let source = (st.header.source.clone(), st.header.incarnation);
         let known = self.newest.get(&source);
         if known.is_none() && self.newest.len() >= MAX_RECORDERS {
             self.dropped += 1;
             return None;
         }
         // A status from before the newest one of the same incarnation is old news.
-        if known.is_some_and(|k| {
-            k.header.incarnation == st.header.incarnation && k.header.seq >= st.header.seq
-        }) {
+        if known.is_some_and(|k| k.header.seq >= st.header.seq) {
             return None;
         }
         let newly_failed = st.write_failures > 0 && known.is_none_or(|k| k.write_failures == 0);

@@ -19,6 +19,7 @@ use vehicle_sim::metrics::percentile;
 
 use super::ps::ps;
 use super::recorder_watch::{RecorderWatch, RecordingHealth};
+use super::restart::{Decision, RestartPolicy, Restarts};
 use crate::lab::closed_loop::RunMetrics;
 
 /// The result of `up`, with the fields of `sweep --json` and the runtime's own.
@@ -43,6 +44,19 @@ pub struct UpMetrics {
     pub latency_max_us: f64,
     /// Simulated ticks per second of wall time (the simulator's run, startup excluded).
     pub ticks_per_sec: f64,
+    /// Steps planned on the selected stream's forecast for that step.
+    pub fresh_ticks: u64,
+    /// Steps planned on a late forecast's model re-anchored on the planner's own samples.
+    pub reanchored_ticks: u64,
+    /// Steps planned on a late forecast shifted (no usable model).
+    pub shifted_ticks: u64,
+    /// Ticks the simulator held the arm stopped for lack of a command.
+    pub arm_stopped_ticks: u64,
+    /// Restarts of each component that exited during the run (`predictor`, `planner`,
+    /// `recorder`, `view`), only those restarted.
+    pub restarts: BTreeMap<String, u64>,
+    /// Whether the run was stopped (Ctrl-C) before its end.
+    pub interrupted: bool,
     /// The recording's errors (a full disk, dropped messages), from the recorder's status.
     #[serde(flatten)]
     pub recording: RecordingHealth,
@@ -55,6 +69,25 @@ pub struct PredictorLaunch {
     pub spec: predictor::PredictorSpec,
     /// Its id (default: the spec).
     pub id: String,
+}
+
+/// A predictor of the session: started by `up`, or expected to join over the network.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum SessionPredictor {
+    /// A child process of `up`.
+    Local(PredictorLaunch),
+    /// No process: a predictor with this id joins from another host.
+    Remote(String),
+}
+
+impl SessionPredictor {
+    /// Its id.
+    pub fn id(&self) -> &str {
+        match self {
+            Self::Local(p) => &p.id,
+            Self::Remote(id) => id,
+        }
+    }
 }
 
 impl std::str::FromStr for PredictorLaunch {
@@ -90,8 +123,10 @@ pub struct UpOptions {
     pub clock: ClockKind,
     /// Horizon N.
     pub horizon: usize,
-    /// Predictors; the planner starts on the first.
-    pub predictors: Vec<PredictorLaunch>,
+    /// Predictors, local and remote; the planner starts on the first.
+    pub predictors: Vec<SessionPredictor>,
+    /// Lockstep with a remote predictor selected: how long to wait for it to join.
+    pub remote_wait: Duration,
     /// Endpoints the children connect to (up's own listen endpoint, or --connect).
     pub child_connect: Vec<String>,
     /// Steps in the run (for the progress display).
@@ -105,15 +140,46 @@ pub struct UpOptions {
     pub foxglove: Option<std::net::SocketAddr>,
 }
 
-/// A child process of `up`.
+/// A child process of `up`, and how to start it again.
 struct Proc {
+    /// For messages: `predictor ar2`, `planner`, ...
     name: String,
-    child: Child,
+    /// The component, as `--json`'s `restarts` counts it.
+    kind: &'static str,
+    args: Vec<String>,
+    /// `None` while it waits for its restart (or after a clean exit).
+    child: Option<Child>,
+    restarts: Restarts,
+    restart_at: Option<Instant>,
 }
 
-async fn spawn(opts: &UpOptions, name: &str, args: Vec<String>) -> anyhow::Result<Proc> {
+impl Proc {
+    /// Whether it is the simulator, whose exit ends the run.
+    fn is_sim(&self) -> bool {
+        self.kind == "vehicle-sim"
+    }
+}
+
+async fn spawn(
+    opts: &UpOptions,
+    name: &str,
+    kind: &'static str,
+    args: Vec<String>,
+) -> anyhow::Result<Proc> {
+    let child = start(opts, name, &args)?;
+    Ok(Proc {
+        name: name.to_string(),
+        kind,
+        args,
+        child: Some(child),
+        restarts: Restarts::new(RestartPolicy::default()),
+        restart_at: None,
+    })
+}
+
+fn start(opts: &UpOptions, name: &str, args: &[String]) -> anyhow::Result<Child> {
     let mut cmd = Command::new(&opts.exe);
-    cmd.args(&args).arg("--config").arg(&opts.config_file);
+    cmd.args(args).arg("--config").arg(&opts.config_file);
     if let Some(m) = &opts.motion {
         cmd.arg("--motion").arg(m);
     }
@@ -128,67 +194,96 @@ async fn spawn(opts: &UpOptions, name: &str, args: Vec<String>) -> anyhow::Resul
     for e in &opts.child_connect {
         cmd.arg("--connect").arg(e);
     }
-    let child = cmd
-        .spawn()
-        .with_context(|| format!("cannot start {name} ({})", opts.exe.display()))?;
-    Ok(Proc {
-        name: name.to_string(),
-        child,
-    })
+    cmd.spawn()
+        .with_context(|| format!("cannot start {name} ({})", opts.exe.display()))
+}
+
+/// Sends SIGTERM to a child.
+fn terminate(child: &Child) {
+    if let Some(pid) = child.id() {
+        // SAFETY: kill(2) on a child we started and have not reaped.
+        unsafe {
+            libc::kill(pid as i32, libc::SIGTERM);
+        }
+    }
 }
 
 /// Stops every child: SIGTERM, then SIGKILL after `grace`.
 async fn stop_all(procs: &mut [Proc], grace: Duration) {
-    for p in procs.iter() {
-        if let Some(pid) = p.child.id() {
-            // SAFETY: kill(2) on a child we started and have not reaped.
-            unsafe {
-                libc::kill(pid as i32, libc::SIGTERM);
-            }
-        }
+    for c in procs.iter().filter_map(|p| p.child.as_ref()) {
+        terminate(c);
     }
     let deadline = Instant::now() + grace;
     for p in procs.iter_mut() {
+        let Some(child) = p.child.as_mut() else {
+            continue;
+        };
         let left = deadline.saturating_duration_since(Instant::now());
-        match tokio::time::timeout(left, p.child.wait()).await {
+        match tokio::time::timeout(left, child.wait()).await {
             Ok(_) => {}
             Err(_) => {
                 tracing::warn!(child = %p.name, "did not stop in time: killing it");
-                let _ = p.child.kill().await;
+                let _ = child.kill().await;
             }
         }
     }
 }
 
-/// Waits until `component` has its liveliness token (for at most 15 s), failing at once if
-/// its process `proc` has exited.
+/// Waits until `component` has its liveliness token (for at most `wait`), failing at once if
+/// its process `proc` (if any) has exited.
 async fn wait_for_token(
     session: &zenoh::Session,
     keys: &Keys,
-    component: &str,
-    proc: &mut Proc,
+    (component, id): (&str, Option<&str>),
+    mut proc: Option<&mut Proc>,
+    wait: Duration,
     hint: &str,
 ) -> anyhow::Result<()> {
-    let deadline = Instant::now() + Duration::from_secs(15);
+    let deadline = Instant::now() + wait;
+    let what = proc.as_ref().map_or_else(
+        || format!("{component} {}", id.unwrap_or("")),
+        |p| p.name.clone(),
+    );
     loop {
         let live = ps(session, keys, Duration::from_millis(200)).await?;
-        if live.iter().any(|(c, _)| c == component) {
+        if live
+            .iter()
+            .any(|(c, i)| c == component && id.is_none_or(|id| id == i))
+        {
             return Ok(());
         }
-        if let Ok(Some(status)) = proc.child.try_wait() {
-            bail!(
-                "the {} exited ({status}) before it started: see its error above ({hint})",
-                proc.name
-            );
+        if let Some(p) = proc.as_mut() {
+            if let Some(Ok(Some(status))) = p.child.as_mut().map(|c| c.try_wait()) {
+                bail!(
+                    "the {} exited ({status}) before it started: see its error above ({hint})",
+                    p.name
+                );
+            }
         }
         if Instant::now() > deadline {
-            bail!("the {} did not start within 15 s ({hint})", proc.name);
+            bail!(
+                "the {what} did not start within {} s ({hint})",
+                wait.as_secs()
+            );
         }
     }
 }
 
+/// The recorder's arguments, recording into `out`.
+fn recorder_args(out: &std::path::Path, clock: &str) -> Vec<String> {
+    vec![
+        "record".to_string(),
+        "--out".into(),
+        out.display().to_string(),
+        "--clock".into(),
+        clock.to_string(),
+    ]
+}
+
 /// Starts every child: the recorder and the live view first (and waits for their tokens, so
-/// that nothing of the run is missed), the predictors, the planner, the simulator.
+/// that nothing of the run is missed), the predictors, the planner, the simulator. In
+/// lockstep with a remote predictor selected, the planner and the simulator start once that
+/// predictor has joined (so that step 0 is planned on it, as in every lockstep run).
 async fn start_children(
     opts: &UpOptions,
     session: &zenoh::Session,
@@ -196,29 +291,42 @@ async fn start_children(
 ) -> anyhow::Result<Vec<Proc>> {
     let clock = opts.clock.as_str().to_string();
     let mut procs = Vec::new();
+    let token_wait = Duration::from_secs(15);
     if let Some(out) = &opts.record {
-        let args = vec![
-            "record".to_string(),
-            "--out".into(),
-            out.display().to_string(),
-            "--clock".into(),
-            clock.clone(),
-        ];
-        let mut p = spawn(opts, "recorder", args).await?;
+        let mut p = spawn(opts, "recorder", "recorder", recorder_args(out, &clock)).await?;
         let hint = "pass --no-record to run without it";
-        wait_for_token(session, keys, "recorder", &mut p, hint).await?;
+        wait_for_token(
+            session,
+            keys,
+            ("recorder", None),
+            Some(&mut p),
+            token_wait,
+            hint,
+        )
+        .await?;
         procs.push(p);
     }
     if let Some(addr) = opts.foxglove {
         let args = vec!["view".to_string(), "--foxglove".into(), addr.to_string()];
-        let mut p = spawn(opts, "live view", args).await?;
+        let mut p = spawn(opts, "live view", "view", args).await?;
         let hint = "pass --foxglove HOST:PORT with a free port, or leave --foxglove out";
-        wait_for_token(session, keys, "view", &mut p, hint).await?;
+        wait_for_token(
+            session,
+            keys,
+            ("view", None),
+            Some(&mut p),
+            token_wait,
+            hint,
+        )
+        .await?;
         procs.push(p);
         eprintln!("{}", recorder::node::view::connect_line(addr));
     }
     let predictor_steps = (opts.horizon + 2).to_string();
     for p in &opts.predictors {
+        let SessionPredictor::Local(p) = p else {
+            continue;
+        };
         let args = [
             "predictor",
             "--model",
@@ -231,30 +339,62 @@ async fn start_children(
             &clock,
         ];
         let args = args.iter().map(|a| a.to_string()).collect();
-        procs.push(spawn(opts, &format!("predictor {}", p.id), args).await?);
+        procs.push(spawn(opts, &format!("predictor {}", p.id), "predictor", args).await?);
     }
-    let horizon = opts.horizon.to_string();
-    let args = [
+    let selected = &opts.predictors[0];
+    let mut planner_args: Vec<String> = [
         "planner",
         "--horizon",
-        &horizon,
+        &opts.horizon.to_string(),
         "--predictor",
-        &opts.predictors[0].id,
+        selected.id(),
         "--clock",
         &clock,
-    ];
-    procs.push(
-        spawn(
-            opts,
-            "planner",
-            args.iter().map(|a| a.to_string()).collect(),
-        )
-        .await?,
-    );
+    ]
+    .iter()
+    .map(|a| a.to_string())
+    .collect();
+    if let SessionPredictor::Remote(id) = selected {
+        // The endpoint a topside host connects to (an unspecified address: this host's).
+        let listen = opts.child_connect.first().map_or_else(
+            || "tcp/<onboard host>:7447".to_string(),
+            |e| {
+                e.replace("0.0.0.0", "<onboard host>")
+                    .replace("[::]", "<onboard host>")
+            },
+        );
+        let hint = format!(
+            "start it on the topside host: auvms predictor --model ar2 --id {id} --mode client \
+             --connect {listen} --robot {} (and --listen tcp/0.0.0.0:7447 here)",
+            opts.robot
+        );
+        if opts.clock == ClockKind::Lockstep {
+            eprintln!(
+                "auvms up: waiting up to {} s for the remote predictor '{id}' ({hint})",
+                opts.remote_wait.as_secs()
+            );
+            wait_for_token(
+                session,
+                keys,
+                ("predictor", Some(id)),
+                None,
+                opts.remote_wait,
+                &hint,
+            )
+            .await?;
+        } else {
+            // Realtime: the planner starts at once on its fallback and takes the remote
+            // stream when it arrives.
+            eprintln!("auvms up: planning on the fallback until the remote predictor '{id}' joins ({hint})");
+            planner_args.extend(["--startup-timeout".to_string(), "0".into()]);
+        }
+    }
+    procs.push(spawn(opts, "planner", "planner", planner_args).await?);
     let args = ["vehicle-sim", "--clock", &clock];
     procs.push(
         spawn(
             opts,
+            "vehicle-sim",
             "vehicle-sim",
             args.iter().map(|a| a.to_string()).collect(),
         )
@@ -263,16 +403,112 @@ async fn start_children(
     Ok(procs)
 }
 
+/// Looks after the children: a child other than the simulator that exits is logged, counted
+/// and started again (on failure, with backoff, at most 5 times a minute); the recorder into
+/// the next part of the session's file. Returns an error that ends the session, if any.
+fn supervise(
+    opts: &UpOptions,
+    procs: &mut [Proc],
+    parts: &mut u32,
+    bar: &ProgressBar,
+) -> Option<String> {
+    let now = Instant::now();
+    let say = |line: String| {
+        if bar.is_hidden() {
+            eprintln!("{line}");
+        } else {
+            bar.println(line);
+        }
+    };
+    for p in procs.iter_mut() {
+        let exited = match p.child.as_mut().map(|c| c.try_wait()) {
+            Some(Ok(Some(status))) => Some(status),
+            Some(Err(e)) => return Some(format!("cannot watch the {}: {e}", p.name)),
+            _ => None,
+        };
+        if let Some(status) = exited {
+            p.child = None;
+            if p.is_sim() {
+                return Some(format!(
+                    "the vehicle-sim exited ({status}) before the run ended"
+                ));
+            }
+            match p.restarts.exited(now, !status.success()) {
+                Decision::RestartAt(at) => {
+                    tracing::warn!(child = %p.name, %status, "exited: restarting");
+                    say(format!(
+                        "auvms up: the {} exited ({status}); restarting it in {} ms (restart {})",
+                        p.name,
+                        at.duration_since(now).as_millis(),
+                        p.restarts.total()
+                    ));
+                    p.restart_at = Some(at);
+                }
+                Decision::LeaveStopped => {
+                    say(format!(
+                        "auvms up: the {} exited ({status}); not restarted",
+                        p.name
+                    ));
+                }
+                Decision::GiveUp { restarts } => {
+                    return Some(format!(
+                        "the {} exited ({status}) after {restarts} restarts within a minute: \
+                         giving up (see its errors above)",
+                        p.name
+                    ));
+                }
+            }
+        }
+        if p.restart_at.is_some_and(|at| now >= at) {
+            p.restart_at = None;
+            if p.kind == "recorder" {
+                // The next part of the session's recording: <name>.1.mcap, <name>.2.mcap, ...
+                if let Some(out) = &opts.record {
+                    *parts += 1;
+                    let part = recorder::part_path(out, *parts);
+                    say(format!(
+                        "auvms up: recording the rest of the session into {}",
+                        part.display()
+                    ));
+                    p.args = recorder_args(&part, opts.clock.as_str());
+                }
+            }
+            match start(opts, &p.name, &p.args) {
+                Ok(c) => p.child = Some(c),
+                Err(e) => return Some(format!("{e:#}")),
+            }
+        }
+    }
+    None
+}
+
+/// Planner incarnations whose counters `up` sums (a flood of sources is not remembered).
+const MAX_PLANNER_INCARNATIONS: usize = 64;
+
 /// What `up` sees of the run.
 #[derive(Default)]
 struct Monitor {
     solve_us: Vec<f64>,
     step_us: Vec<f64>,
     last_status: Option<PlannerStatus>,
+    /// The newest status of each planner incarnation: the run's counters are their sums.
+    planners: BTreeMap<u64, PlannerStatus>,
     last_truth: Option<SimTruth>,
     missed: u64,
     score_line: BTreeMap<String, f64>,
     recording: RecorderWatch,
+}
+
+/// Counters summed over every incarnation of the planner.
+#[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
+struct PlannerCounts {
+    fresh: u64,
+    reanchored: u64,
+    shifted: u64,
+    fallback: u64,
+    safe_stops: u64,
+    guard_trips: u64,
+    dropped: u64,
 }
 
 impl Monitor {
@@ -282,8 +518,32 @@ impl Monitor {
         };
         self.solve_us.push(st.solve_time_us);
         self.step_us.push(st.step_time_us);
+        let inc = st.header.incarnation;
+        if self.planners.contains_key(&inc) || self.planners.len() < MAX_PLANNER_INCARNATIONS {
+            let newer = self
+                .planners
+                .get(&inc)
+                .is_none_or(|old| st.header.seq > old.header.seq);
+            if newer {
+                self.planners.insert(inc, st.clone());
+            }
+        }
         self.last_status = Some(st);
         true
+    }
+
+    fn counts(&self) -> PlannerCounts {
+        let mut c = PlannerCounts::default();
+        for s in self.planners.values() {
+            c.fresh += s.fresh_ticks;
+            c.reanchored += s.reanchored_ticks;
+            c.shifted += s.shifted_ticks;
+            c.fallback += s.fallback_ticks;
+            c.safe_stops += s.safe_stops;
+            c.guard_trips += s.guard_trips;
+            c.dropped += s.dropped.total();
+        }
+        c
     }
 
     fn truth(&mut self, bytes: &[u8], bar: &ProgressBar) {
@@ -322,9 +582,10 @@ impl Monitor {
             .last_truth
             .as_ref()
             .map_or((f64::NAN, f64::NAN), |t| (t.pos_error_mm, t.ang_error_deg));
-        let (src, fb) = self.last_status.as_ref().map_or(("-".to_string(), 0), |s| {
-            (s.used_source.clone(), s.fallback_ticks)
+        let src = self.last_status.as_ref().map_or("-".to_string(), |s| {
+            format!("{} ({})", s.used_source, s.forecast_use)
         });
+        let c = self.counts();
         let scores: Vec<String> = self
             .score_line
             .iter()
@@ -340,21 +601,28 @@ impl Monitor {
             .note()
             .map_or_else(String::new, |n| format!(" | {n}"));
         format!(
-            "err {pos:.3} mm {ang:.4} deg | solve p99 {p99:.1} us | source {src} | missed {} | fallbacks {fb} | 1-step forecast RMSE {scores}{rec}",
-            self.missed
+            "err {pos:.3} mm {ang:.4} deg | solve p99 {p99:.1} us | source {src} | missed {} | re-anchored {} shifted {} fallbacks {} | 1-step forecast RMSE {scores}{rec}",
+            self.missed, c.reanchored, c.shifted, c.fallback
         )
     }
 
     /// The metrics of the run that ended with `sm`.
-    fn metrics(mut self, opts: &UpOptions, sm: SimSummary) -> UpMetrics {
-        let (fallback_ticks, safe_stops, planner_drops) =
-            self.last_status.as_ref().map_or((0, 0, 0), |s| {
-                (s.fallback_ticks, s.safe_stops, s.dropped.total())
-            });
+    fn metrics(
+        mut self,
+        opts: &UpOptions,
+        sm: SimSummary,
+        procs: &[Proc],
+        interrupted: bool,
+    ) -> UpMetrics {
+        let c = self.counts();
+        let mut restarts = BTreeMap::new();
+        for p in procs.iter().filter(|p| p.restarts.total() > 0) {
+            *restarts.entry(p.kind.to_string()).or_insert(0) += p.restarts.total();
+        }
         UpMetrics {
             metrics: RunMetrics {
                 horizon: opts.horizon,
-                predictor: opts.predictors[0].id.clone(),
+                predictor: opts.predictors[0].id().to_string(),
                 pos_mean_mm: sm.pos_mean_mm,
                 pos_std_mm: sm.pos_std_mm,
                 ang_mean_deg: sm.ang_mean_deg,
@@ -365,17 +633,23 @@ impl Monitor {
                 step_p50_us: percentile(&mut self.step_us, 50.0),
                 step_p99_us: percentile(&mut self.step_us, 99.0),
                 limit_violations: sm.limit_violations as usize,
-                guard_trips: self.last_status.as_ref().map_or(0, |s| s.guard_trips),
+                guard_trips: c.guard_trips,
                 oracle_gain_share: None,
             },
             missed_ticks: sm.missed_ticks,
-            fallback_ticks,
-            safe_stops,
-            dropped_messages: sm.dropped.total() + planner_drops,
+            fallback_ticks: c.fallback,
+            safe_stops: c.safe_stops,
+            dropped_messages: sm.dropped.total() + c.dropped,
             latency_p50_us: sm.latency_p50_us,
             latency_p99_us: sm.latency_p99_us,
             latency_max_us: sm.latency_max_us,
             ticks_per_sec: sm.ticks as f64 / sm.wall_secs,
+            fresh_ticks: c.fresh,
+            reanchored_ticks: c.reanchored,
+            shifted_ticks: c.shifted,
+            arm_stopped_ticks: sm.stopped_ticks,
+            restarts,
+            interrupted,
             recording: self.recording.health(),
         }
     }
@@ -389,13 +663,24 @@ async fn subscribe(session: &zenoh::Session, key: String) -> anyhow::Result<Inbo
         .map_err(|e| anyhow::anyhow!("subscribe {key}: {e}"))
 }
 
-/// Runs the whole system until the simulator's summary, Ctrl-C or a child's failure.
+/// How a session ended.
+#[derive(Debug)]
+pub struct UpOutcome {
+    /// The run's metrics, when the simulator sent its summary (at the end of the run, or when
+    /// it was stopped).
+    pub metrics: Option<UpMetrics>,
+    /// Whether it was stopped by a signal (Ctrl-C) before its end.
+    pub interrupted: bool,
+}
+
+/// Runs the whole system until the simulator's summary, Ctrl-C or a failure that supervision
+/// cannot mend (the simulator's exit before its summary, a child that keeps failing).
 pub async fn run(
     opts: UpOptions,
     session: &zenoh::Session,
     keys: &Keys,
     shutdown: impl std::future::Future<Output = ()>,
-) -> anyhow::Result<Option<UpMetrics>> {
+) -> anyhow::Result<UpOutcome> {
     tokio::pin!(shutdown);
     if opts.predictors.is_empty() {
         bail!("--predictor needs at least one predictor");
@@ -405,7 +690,10 @@ pub async fn run(
     let summaries = subscribe(session, keys.sim_summary()).await?;
     let scores = subscribe(session, keys.forecast_score_all()).await?;
     let recorders = subscribe(session, keys.recorder_status()).await?;
-    let mut procs = start_children(&opts, session, keys).await?;
+    let mut procs = tokio::select! {
+        p = start_children(&opts, session, keys) => p?,
+        _ = &mut shutdown => return Ok(UpOutcome { metrics: None, interrupted: true }),
+    };
     let bar = if opts.live {
         let b = ProgressBar::new(opts.steps);
         if let Ok(style) = ProgressStyle::with_template("{bar:25.cyan/blue} {pos}/{len} {msg}") {
@@ -418,46 +706,75 @@ pub async fn run(
     let mut mon = Monitor::default();
     let mut summary: Option<SimSummary> = None;
     let mut redraw = tokio::time::interval(Duration::from_millis(250));
-    let mut failure: Option<String> = None;
+    let mut watch = tokio::time::interval(Duration::from_millis(50));
+    let (mut failure, mut interrupted, mut parts) = (None::<String>, false, 0u32);
     loop {
         tokio::select! {
-            _ = &mut shutdown => break,
+            _ = &mut shutdown => {
+                interrupted = true;
+                break;
+            }
             s = statuses.recv_async() => if let Ok(s) = s { mon.status(&s.payload().to_bytes()); },
             s = truths.recv_async() => if let Ok(s) = s { mon.truth(&s.payload().to_bytes(), &bar) },
             s = scores.recv_async() => if let Ok(s) = s { mon.score(&s.payload().to_bytes()) },
             s = recorders.recv_async() => if let Ok(s) = s { mon.recorder(&s.payload().to_bytes(), &bar) },
             s = summaries.recv_async() => if let Ok(s) = s {
                 if let Ok(sm) = decode::<SimSummary>(&s.payload().to_bytes()) {
-                    // The planner's last statuses may still be on their way.
-                    let last = sm.ticks.saturating_sub(1);
-                    let grace = tokio::time::Instant::now() + Duration::from_secs(1);
-                    while mon.last_status.as_ref().is_none_or(|x| x.header.k < last) {
-                        tokio::select! {
-                            s = statuses.recv_async() => {
-                                let Ok(s) = s else { break };
-                                if !mon.status(&s.payload().to_bytes()) { break }
-                            }
-                            _ = tokio::time::sleep_until(grace) => break,
-                        }
-                    }
                     summary = Some(sm);
                     break;
                 }
             },
-            _ = redraw.tick() => {
-                for p in procs.iter_mut() {
-                    if let Ok(Some(status)) = p.child.try_wait() {
-                        failure = Some(format!("{} exited ({status}) before the run ended", p.name));
-                    }
-                }
+            _ = watch.tick() => {
+                failure = supervise(&opts, &mut procs, &mut parts, &bar);
                 if failure.is_some() {
                     break;
                 }
-                bar.set_message(mon.line());
             }
+            _ = redraw.tick() => bar.set_message(mon.line()),
         }
     }
     bar.finish_and_clear();
+    if interrupted && summary.is_none() {
+        // Stop the simulator first: it sends the summary of the steps it ran.
+        if let Some(c) = procs
+            .iter()
+            .filter(|p| p.is_sim())
+            .find_map(|p| p.child.as_ref())
+        {
+            terminate(c);
+        }
+        let grace = tokio::time::Instant::now() + Duration::from_secs(3);
+        loop {
+            tokio::select! {
+                s = summaries.recv_async() => {
+                    let Ok(s) = s else { break };
+                    if let Ok(sm) = decode::<SimSummary>(&s.payload().to_bytes()) {
+                        summary = Some(sm);
+                        break;
+                    }
+                }
+                s = statuses.recv_async() => if let Ok(s) = s { mon.status(&s.payload().to_bytes()); },
+                _ = tokio::time::sleep_until(grace) => break,
+            }
+        }
+    }
+    if let Some(sm) = &summary {
+        // The planner's last statuses may still be on their way.
+        let last = sm.ticks.saturating_sub(1);
+        let grace = tokio::time::Instant::now() + Duration::from_secs(1);
+        while !interrupted && mon.last_status.as_ref().is_none_or(|x| x.header.k < last) {
+            tokio::select! {
+                s = statuses.recv_async() => {
+                    let Ok(s) = s else { break };
+                    if !mon.status(&s.payload().to_bytes()) { break }
+                }
+                _ = tokio::time::sleep_until(grace) => break,
+            }
+        }
+        while let Ok(Some(s)) = statuses.try_recv() {
+            mon.status(&s.payload().to_bytes());
+        }
+    }
     // Give the recorder the last messages, then stop everyone; it writes its summary on SIGTERM.
     if opts.record.is_some() {
         tokio::time::sleep(Duration::from_millis(300)).await;
@@ -468,10 +785,18 @@ pub async fn run(
         mon.recorder(&s.payload().to_bytes(), &bar);
     }
     if let Some(out) = &opts.record {
+        let more = match parts {
+            0 => String::new(),
+            n => format!(
+                " and {n} further part{} ({} ...; every reader finds them from the first)",
+                if n == 1 { "" } else { "s" },
+                recorder::part_path(out, 1).display()
+            ),
+        };
         match mon.recording.note() {
-            None => eprintln!("recorded the session into {}", out.display()),
+            None => eprintln!("recorded the session into {}{more}", out.display()),
             Some(note) => eprintln!(
-                "recorded the session into {} ({note}; `auvms recover {} FIXED.mcap` makes a \
+                "recorded the session into {}{more} ({note}; `auvms recover {} FIXED.mcap` makes a \
                  cut-off file complete)",
                 out.display(),
                 out.display()
@@ -481,5 +806,9 @@ pub async fn run(
     if let Some(f) = failure {
         bail!("{f}");
     }
-    Ok(summary.map(|sm| mon.metrics(&opts, sm)))
+    let metrics = summary.map(|sm| mon.metrics(&opts, sm, &procs, interrupted));
+    Ok(UpOutcome {
+        metrics,
+        interrupted,
+    })
 }

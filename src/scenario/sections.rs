@@ -136,8 +136,11 @@ pub struct RuntimeSection {
     pub lockstep_timeout_secs: f64,
     /// Realtime: how long the planner waits for the forecast of a step, periods.
     pub forecast_wait_periods: f64,
-    /// A forecast more than this many periods old is not used.
+    /// A forecast without its model more than this many periods old is not used.
     pub stale_forecast_periods: u64,
+    /// A forecast with its model (a linear recursion) is re-anchored on the planner's own
+    /// newest samples up to this many periods late (100 ms one way is 4 periods at 20 Hz).
+    pub model_stale_periods: u64,
     /// Forecasts per horizon step in a shadow score's window.
     pub score_window: usize,
     /// Shadow scores are computed and published every this many steps.
@@ -152,6 +155,7 @@ impl Default for RuntimeSection {
             lockstep_timeout_secs: 10.0,
             forecast_wait_periods: 0.5,
             stale_forecast_periods: 2,
+            model_stale_periods: 10,
             score_window: 200,
             score_every_steps: 20,
         }

@@ -4,7 +4,8 @@
 //!
 //! The clock's [`Pacing`] says how a step waits: in lockstep for the command of step k (the
 //! state is sent again every `resend`, so that a late joiner catches up; with no planner
-//! alive the arm is stopped at once); in realtime until the next tick of wall time (a command
+//! alive the step holds for a restarted one up to the lockstep timeout, then the arm is
+//! stopped and the run steps on); in realtime until the next tick of wall time (a command
 //! that has not arrived is a missed tick and the last command is held).
 
 mod io;
@@ -165,6 +166,13 @@ pub async fn run(
         prev_nu: None,
     };
     let (started, mut interrupted) = (Instant::now(), false);
+    // Lockstep: since when no planner has been alive (a restarting planner is waited for, up
+    // to the lockstep timeout, instead of stepping on with the arm stopped).
+    // A run that starts without any planner does not wait again.
+    let mut no_planner_since: Option<Instant> = match io.planners.is_empty() {
+        true => Instant::now().checked_sub(opts.lockstep_timeout),
+        false => None,
+    };
     for (k, nu_k) in opts.disturbance.iter().enumerate() {
         let ku = k as u64;
         let tick_start = started + Duration::from_secs_f64(k as f64 * dt);
@@ -203,11 +211,13 @@ pub async fn run(
         };
         put(&io.truth, &truth).await;
         let timing = (&pacing, tick_start + Duration::from_secs_f64(dt), published);
+        let hold_until = no_planner_since.unwrap_or(published) + opts.lockstep_timeout;
         let waited = await_command(
             &mut io,
             &mut run.inbox,
             &out,
             timing,
+            hold_until,
             &run.target,
             arm_stopped,
             &mut shutdown,
@@ -217,6 +227,11 @@ pub async fn run(
             break;
         };
         let planner_gone = pacing.stops_without_planner && io.planners.is_empty();
+        no_planner_since = match (planner_gone, no_planner_since) {
+            (false, _) => None,
+            (true, None) => Some(published),
+            (true, since) => since,
+        };
         run.apply(k, &state.q_rad, arrived, planner_gone, nu_k);
     }
     // The sample of the last step too, so that a recording holds the whole disturbance of the

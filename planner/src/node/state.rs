@@ -14,8 +14,13 @@ use protocol::{
 use zenoh::pubsub::Publisher;
 
 use super::{PlannerNodeOptions, PlannerReport};
-use crate::supervisor::{state_action, Choice, FallbackReason, HeldForecast, StateAction};
-use crate::{Controller, ForecastSupervisor, SupervisorConfig, FALLBACK_SOURCE};
+use crate::supervisor::{
+    state_action, Choice, FallbackReason, ForecastUse, HeldForecast, HeldModel, StateAction,
+};
+use crate::{Controller, ForecastSupervisor, SupervisorConfig};
+
+// The supervisor's ring holds the samples of the highest order the decoder accepts.
+const _: () = assert!(crate::supervisor::SAMPLE_RING_LEN == protocol::MAX_RECURSION_ORDER as usize);
 
 /// Subscriptions with a sequence tracker of their own.
 const STATE: usize = 0;
@@ -58,6 +63,7 @@ impl NodeState {
                 waits_for_forecast: clock.waits_for_inputs(),
                 forecast_wait: opts.forecast_wait,
                 stale_periods: opts.stale_periods,
+                model_stale_periods: opts.model_stale_periods,
             },
             &opts.predictor,
         );
@@ -93,9 +99,11 @@ impl NodeState {
             ),
             _ => {}
         }
-        let used = self.sup.fill(choice, &mut self.forecast_buf).to_string();
+        let forecast_use = self.sup.fill(choice, &mut self.forecast_buf);
+        let used = self.sup.source_of(forecast_use).to_string();
         // The same guard as the in-process loop's: a forecast beyond the bound of the recent
-        // samples, or not finite, is planned as last value (and counted).
+        // samples, or not finite (an unstable recursion, re-anchored or not), is planned as last
+        // value (and counted).
         let n = self.opts.mpc.horizon;
         if let Ok(Some(trip)) = self.guard.check(n, &mut self.forecast_buf) {
             let now = Instant::now();
@@ -108,7 +116,7 @@ impl NodeState {
             }
         }
         let shift = match choice {
-            Choice::Use { shift } => shift,
+            Choice::Use { shift } | Choice::Reanchor { shift } => shift,
             _ => 0,
         };
         let (state, _) = self.pending.take()?;
@@ -127,12 +135,16 @@ impl NodeState {
                 }
             };
         let step_time_us = started.elapsed().as_secs_f64() * 1e6;
-        let fallback = used == FALLBACK_SOURCE;
+        let fallback = forecast_use == ForecastUse::Fallback;
         let r = &mut self.report;
         r.steps += 1;
         *r.used_sources.entry(used.clone()).or_insert(0) += 1;
-        r.shifted_ticks += u64::from(shift > 0);
-        r.fallback_ticks += u64::from(fallback);
+        match forecast_use {
+            ForecastUse::Fresh => r.fresh_ticks += 1,
+            ForecastUse::Reanchored => r.reanchored_ticks += 1,
+            ForecastUse::Shifted => r.shifted_ticks += 1,
+            ForecastUse::Fallback => r.fallback_ticks += 1,
+        }
         r.safe_stops += u64::from(outcome.source == crate::PlanSource::SafeStop);
         let stamp = self.clock.answer_stamp(state.header.stamp_ns);
         let cmd = ArmCommand {
@@ -148,12 +160,16 @@ impl NodeState {
             used_source: used,
             fallback,
             forecast_shift_steps: shift,
+            forecast_use: forecast_use.as_str().to_string(),
             plan_source: outcome.source.as_str().to_string(),
             primary_status: format!("{:?}", outcome.primary_status),
             iterations: outcome.iterations,
             solve_time_us: outcome.solve_time_us,
             step_time_us,
             steps: r.steps,
+            fresh_ticks: r.fresh_ticks,
+            reanchored_ticks: r.reanchored_ticks,
+            shifted_ticks: r.shifted_ticks,
             fallback_ticks: r.fallback_ticks,
             safe_stops: r.safe_stops,
             guard_trips: self.guard.trips(),
@@ -233,10 +249,19 @@ impl NodeState {
             return;
         };
         self.scorer.add_forecast(id, f.start_step, &f.steps);
+        // The decoder checked the recursion (order, number of coefficients, finite).
+        let model = f.recursion.map(|r| HeldModel {
+            model: predictor::LinearModel {
+                order: r.order as usize,
+                coefficients: r.coefficients,
+            },
+            fit_step: r.fit_step,
+        });
         let held = HeldForecast {
             start_step: f.start_step,
             incarnation: f.header.incarnation,
             rows: f.steps,
+            model,
         };
         if self.sup.forecast(id, held) {
             self.plan_and_publish(out);

@@ -109,11 +109,15 @@ pub(super) fn disturbance(
 pub(super) type Arrived = Option<([f64; 6], Duration)>;
 
 /// Waits for the command of step `out.k` as the pacing says; `None`: stopped by a signal.
+/// While no planner is alive, a lockstep step holds (sending its state again, so that a
+/// restarted planner picks it up) until `planner_hold_until`, then ends without a command.
+#[allow(clippy::too_many_arguments)]
 pub(super) async fn await_command(
     io: &mut Io,
     inbox: &mut Inbox<1>,
     out: &Outgoing<'_>,
     (pacing, tick_end, published): (&Pacing, Instant, Instant),
+    planner_hold_until: Instant,
     target: &Transform,
     arm_stopped: bool,
     shutdown: &mut (impl std::future::Future<Output = ()> + Unpin),
@@ -130,10 +134,14 @@ pub(super) async fn await_command(
     }
     let mut command = None;
     loop {
-        if pacing.stops_without_planner && io.planners.is_empty() {
+        let no_planner = pacing.stops_without_planner && io.planners.is_empty();
+        if no_planner && Instant::now() >= planner_hold_until {
             return Some(command);
         }
-        let wake = next_resend.map_or(deadline, |r| r.min(deadline));
+        let mut wake = next_resend.map_or(deadline, |r| r.min(deadline));
+        if no_planner {
+            wake = wake.min(planner_hold_until);
+        }
         tokio::select! {
             biased;
             _ = &mut *shutdown => return None,
@@ -152,8 +160,12 @@ pub(super) async fn await_command(
             }
             s = io.alive.recv_async() => if let Ok(s) = s { io.track(&s) },
             _ = tokio::time::sleep_until(wake.into()) => {
-                if Instant::now() >= deadline {
+                let now = Instant::now();
+                if now >= deadline || (no_planner && now >= planner_hold_until) {
                     return Some(command);
+                }
+                if next_resend.is_some_and(|r| now < r) {
+                    continue; // woken for the planner's hold, not to resend
                 }
                 // Lockstep resend: the same state and sample again, with new sequence numbers.
                 out.send(io, Some(target), arm_stopped).await;

@@ -1,0 +1,510 @@
+//! Supervision under `auvms up`, on the path a user takes: a child killed with -9 is restarted
+//! and the run reaches its end (predictor, planner, recorder in realtime; the planner in
+//! lockstep); Ctrl-C writes `--json` and exits 130; a remote predictor joins a running `up`.
+//! Real processes on loopback, one run at a time, a timeout around every wait.
+
+#![allow(clippy::expect_used, clippy::unwrap_used)]
+
+mod common;
+
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
+
+/// `up` (or any auvms command), its output kept for the failure message, killed when dropped.
+struct Up(Child);
+
+impl Drop for Up {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn start(args: &[&str]) -> Up {
+    Up(Command::new(env!("CARGO_BIN_EXE_auvms"))
+        .args(args)
+        .current_dir(common::workspace_root())
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn auvms"))
+}
+
+/// The auvms subcommand of process `pid` (its argv[1]).
+fn subcommand_of(pid: u32) -> Option<String> {
+    let cmdline = std::fs::read(format!("/proc/{pid}/cmdline")).ok()?;
+    let arg = cmdline.split(|b| *b == 0).nth(1)?;
+    Some(String::from_utf8_lossy(arg).into_owned())
+}
+
+/// The children of `pid` running `auvms <subcommand>`.
+fn children_running(pid: u32, subcommand: &str) -> Vec<u32> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir("/proc").into_iter().flatten().flatten() {
+        let Ok(p) = e.file_name().to_string_lossy().parse::<u32>() else {
+            continue;
+        };
+        let Ok(stat) = std::fs::read_to_string(format!("/proc/{p}/stat")) else {
+            continue;
+        };
+        let Some((_, rest)) = stat.rsplit_once(')') else {
+            continue;
+        };
+        let fields: Vec<&str> = rest.split_whitespace().collect();
+        let zombie = fields.first() == Some(&"Z");
+        if !zombie
+            && fields.get(1).and_then(|f| f.parse::<u32>().ok()) == Some(pid)
+            && subcommand_of(p).as_deref() == Some(subcommand)
+        {
+            out.push(p);
+        }
+    }
+    out
+}
+
+/// Waits (at most `timeout`) for a child of `pid` running `subcommand`.
+fn wait_child(pid: u32, subcommand: &str, timeout: Duration) -> u32 {
+    let deadline = Instant::now() + timeout;
+    loop {
+        if let Some(p) = children_running(pid, subcommand).first() {
+            return *p;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "no {subcommand} child of up within {timeout:?}"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// Waits for `up` to exit (at most `timeout`); returns its exit code and its standard error.
+fn finish(mut up: Up, timeout: Duration) -> (Option<i32>, String) {
+    let deadline = Instant::now() + timeout;
+    while up.0.try_wait().unwrap().is_none() {
+        assert!(
+            Instant::now() < deadline,
+            "up did not finish within {timeout:?}"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let out = std::mem::replace(
+        &mut up.0,
+        Command::new("true").spawn().expect("a placeholder child"),
+    )
+    .wait_with_output()
+    .unwrap();
+    (
+        out.status.code(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+fn json(path: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).expect("--json written")).unwrap()
+}
+
+fn n(v: &serde_json::Value, field: &str) -> u64 {
+    v[field]
+        .as_u64()
+        .unwrap_or_else(|| panic!("{field} in {v}"))
+}
+
+fn restarts(v: &serde_json::Value) -> (u64, serde_json::Value) {
+    let r = v["restarts"].clone();
+    let sum = r
+        .as_object()
+        .expect("restarts is an object")
+        .values()
+        .map(|c| c.as_u64().unwrap())
+        .sum();
+    (sum, r)
+}
+
+/// Kills the `subcommand` child of a running `up` with -9 once the run is `after` in, and
+/// lets the run end; returns (--json, recording, standard error, the killed pid).
+fn kill_one(
+    subcommand: &str,
+    clock: &str,
+    seconds: &str,
+    after: Duration,
+    dir: &Path,
+) -> (serde_json::Value, std::path::PathBuf, String) {
+    let listen = format!("tcp/127.0.0.1:{}", common::free_port());
+    let rec = dir.join("session.mcap");
+    let out = dir.join("up.json");
+    let robot = format!("sv-{subcommand}-{clock}");
+    let up = start(&[
+        "up",
+        "--quiet",
+        "--clock",
+        clock,
+        "--duration",
+        seconds,
+        "--robot",
+        &robot,
+        "--listen",
+        &listen,
+        "--record",
+        rec.to_str().unwrap(),
+        "--json",
+        out.to_str().unwrap(),
+    ]);
+    let pid = up.0.id();
+    let first_sim = wait_child(pid, "vehicle-sim", Duration::from_secs(30));
+    let victim = wait_child(pid, subcommand, Duration::from_secs(30));
+    std::thread::sleep(after);
+    assert!(
+        children_running(pid, "vehicle-sim").contains(&first_sim),
+        "the run is still going when the {subcommand} is killed"
+    );
+    // SAFETY: kill(2) on a child of our child.
+    unsafe {
+        libc::kill(victim as i32, libc::SIGKILL);
+    }
+    let restarted = {
+        let deadline = Instant::now() + Duration::from_secs(20);
+        loop {
+            let now: Vec<u32> = children_running(pid, subcommand);
+            if let Some(p) = now.iter().find(|p| **p != victim) {
+                break *p;
+            }
+            assert!(
+                Instant::now() < deadline,
+                "the {subcommand} was not restarted"
+            );
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    };
+    assert_ne!(restarted, victim);
+    let (code, err) = finish(up, Duration::from_secs(120));
+    assert_eq!(code, Some(0), "the run reached its end: {err}");
+    assert!(
+        err.contains(&format!(
+            "the {}",
+            if subcommand == "record" {
+                "recorder"
+            } else {
+                subcommand
+            }
+        )),
+        "the exit is logged: {err}"
+    );
+    (json(&out), rec, err)
+}
+
+/// Every part of a recording is read by `report`.
+fn report_reads(rec: &Path) -> String {
+    let out = common::auvms(&["report", rec.to_str().unwrap()]);
+    assert!(out.status.success(), "report: {}", common::stderr(&out));
+    common::stdout(&out)
+}
+
+#[test]
+fn a_killed_predictor_is_restarted_and_the_planner_falls_back_meanwhile() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let (m, rec, _) = kill_one(
+        "predictor",
+        "realtime",
+        "8",
+        Duration::from_secs(3),
+        dir.path(),
+    );
+    let (sum, r) = restarts(&m);
+    assert_eq!((sum, r["predictor"].as_u64()), (1, Some(1)), "{m}");
+    assert_eq!(n(&m, "steps"), 160, "{m}");
+    assert_eq!(n(&m, "missed_ticks"), 0, "{m}");
+    assert!(n(&m, "fallback_ticks") > 0, "{m}");
+    assert_eq!(n(&m, "safe_stops"), 0, "{m}");
+    assert_eq!(n(&m, "arm_stopped_ticks"), 0, "{m}");
+    assert!(
+        n(&m, "fresh_ticks") > n(&m, "fallback_ticks"),
+        "back on the restarted stream: {m}"
+    );
+    report_reads(&rec);
+}
+
+#[test]
+fn a_killed_planner_stops_the_arm_and_the_restarted_one_takes_over() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let (m, rec, _) = kill_one(
+        "planner",
+        "realtime",
+        "8",
+        Duration::from_secs(3),
+        dir.path(),
+    );
+    let (sum, r) = restarts(&m);
+    assert_eq!((sum, r["planner"].as_u64()), (1, Some(1)), "{m}");
+    let stopped = n(&m, "arm_stopped_ticks");
+    assert!(stopped >= 1, "the simulator stopped the arm: {m}");
+    // Commands resume: the restarted planner's commands reach the end of the run.
+    let bytes = std::fs::read(&rec).unwrap();
+    let recording = recorder::read_recording("session.mcap", &bytes).unwrap();
+    let mut by_incarnation = std::collections::BTreeMap::<u64, (u64, u64)>::new();
+    for msg in &recording.messages {
+        if msg.topic.ends_with("/arm/command") {
+            let c: protocol::ArmCommand = protocol::decode(&msg.data).unwrap();
+            let e = by_incarnation
+                .entry(c.header.incarnation)
+                .or_insert((u64::MAX, 0));
+            *e = (e.0.min(c.header.k), e.1.max(c.header.k));
+        }
+    }
+    assert_eq!(
+        by_incarnation.len(),
+        2,
+        "two planners commanded: {by_incarnation:?}"
+    );
+    let (first, second) = {
+        let mut v: Vec<(u64, u64)> = by_incarnation.into_values().collect();
+        v.sort();
+        (v[0], v[1])
+    };
+    assert!(
+        second.0 > first.1,
+        "the restarted planner took over after the first: {first:?} {second:?}"
+    );
+    assert!(
+        second.1 >= 158,
+        "its commands go on to the end of the run: {second:?}"
+    );
+    assert!(
+        stopped < 160 - second.0 + 40,
+        "the arm moves again once it commands: {m}"
+    );
+    report_reads(&rec);
+}
+
+#[test]
+fn a_killed_recorder_goes_on_into_the_next_part_and_report_reads_them_all() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let (m, rec, err) = kill_one(
+        "record",
+        "realtime",
+        "8",
+        Duration::from_secs(3),
+        dir.path(),
+    );
+    let (sum, r) = restarts(&m);
+    assert_eq!((sum, r["recorder"].as_u64()), (1, Some(1)), "{m}");
+    assert_eq!(n(&m, "missed_ticks"), 0, "{m}");
+    let part = dir.path().join("session.1.mcap");
+    assert!(part.is_file(), "the second part exists: {err}");
+    assert!(err.contains("session.1.mcap"), "{err}");
+    // Each part alone, and both through the first.
+    let truths = |p: &Path| {
+        let bytes = std::fs::read(p).unwrap();
+        let rec = recorder::read_recording(&p.display().to_string(), &bytes).unwrap();
+        rec.messages
+            .iter()
+            .filter(|m| m.topic.ends_with("/sim/truth"))
+            .count()
+    };
+    let (a, b) = (truths(&rec), truths(&part));
+    assert!(a > 20 && b > 20, "both parts hold the run: {a} + {b}");
+    let text = report_reads(&rec);
+    assert!(
+        text.contains("further part"),
+        "report names the parts: {text}"
+    );
+    let (_, session) = auvms::recording::read_recording_file(&rec).unwrap();
+    let s = auvms::recording::Session::from_recording("session", &session).unwrap();
+    assert!(s.truths.len() >= a.max(b), "the session holds both parts");
+    assert!(
+        s.summary.is_some(),
+        "the summary, in the second part, is found"
+    );
+}
+
+#[test]
+fn in_lockstep_a_killed_planner_holds_the_step_and_the_arm_never_stops() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let (m, rec, _) = kill_one(
+        "planner",
+        "lockstep",
+        "600",
+        Duration::from_millis(1500),
+        dir.path(),
+    );
+    let (sum, r) = restarts(&m);
+    assert_eq!((sum, r["planner"].as_u64()), (1, Some(1)), "{m}");
+    assert_eq!(n(&m, "steps"), 12_000, "{m}");
+    assert_eq!(n(&m, "arm_stopped_ticks"), 0, "{m}");
+    assert_eq!(n(&m, "missed_ticks"), 0, "{m}");
+    report_reads(&rec);
+}
+
+#[test]
+fn ctrl_c_writes_the_json_and_exits_130() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("up.json");
+    let listen = format!("tcp/127.0.0.1:{}", common::free_port());
+    let up = start(&[
+        "up",
+        "--quiet",
+        "--no-record",
+        "--duration",
+        "600",
+        "--robot",
+        "sv-ctrl-c",
+        "--listen",
+        &listen,
+        "--json",
+        out.to_str().unwrap(),
+    ]);
+    let pid = up.0.id();
+    wait_child(pid, "vehicle-sim", Duration::from_secs(30));
+    std::thread::sleep(Duration::from_secs(3));
+    // SAFETY: kill(2) on our own child.
+    unsafe {
+        libc::kill(pid as i32, libc::SIGINT);
+    }
+    let (code, err) = finish(up, Duration::from_secs(30));
+    assert_eq!(code, Some(130), "{err}");
+    let m = json(&out);
+    assert_eq!(m["interrupted"], true, "{m}");
+    let steps = n(&m, "steps");
+    assert!(
+        (20..12_000).contains(&steps),
+        "the steps run before Ctrl-C: {m}"
+    );
+}
+
+#[test]
+fn a_remote_predictor_joins_a_running_up() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    // Lockstep: step 0 waits for it, then every step is planned on it.
+    let port = common::free_port();
+    let listen = format!("tcp/127.0.0.1:{port}");
+    let out = dir.path().join("lockstep.json");
+    let up = start(&[
+        "up",
+        "--quiet",
+        "--no-record",
+        "--clock",
+        "lockstep",
+        "--duration",
+        "10",
+        "--robot",
+        "sv-remote",
+        "--listen",
+        &listen,
+        "--remote-predictor",
+        "topside",
+        "--json",
+        out.to_str().unwrap(),
+    ]);
+    std::thread::sleep(Duration::from_secs(2));
+    let _topside = start(&[
+        "predictor",
+        "--model",
+        "ar2",
+        "--id",
+        "topside",
+        "--clock",
+        "lockstep",
+        "--mode",
+        "client",
+        "--connect",
+        &listen,
+        "--robot",
+        "sv-remote",
+    ]);
+    let (code, err) = finish(up, Duration::from_secs(90));
+    assert_eq!(code, Some(0), "{err}");
+    let m = json(&out);
+    assert_eq!(m["predictor"], "topside", "{m}");
+    assert_eq!(
+        n(&m, "fresh_ticks"),
+        200,
+        "every step on the remote stream: {m}"
+    );
+    assert_eq!(n(&m, "fallback_ticks"), 0, "{m}");
+    // Realtime: the planner starts on its fallback and takes the stream when it arrives;
+    // the local predictor given after it is not the one selected.
+    let listen = format!("tcp/127.0.0.1:{}", common::free_port());
+    let out = dir.path().join("realtime.json");
+    let up = start(&[
+        "up",
+        "--quiet",
+        "--no-record",
+        "--duration",
+        "8",
+        "--robot",
+        "sv-remote-rt",
+        "--listen",
+        &listen,
+        "--remote-predictor",
+        "topside",
+        "--predictor",
+        "last",
+        "--json",
+        out.to_str().unwrap(),
+    ]);
+    wait_child(up.0.id(), "vehicle-sim", Duration::from_secs(30));
+    std::thread::sleep(Duration::from_secs(2));
+    let _topside = start(&[
+        "predictor",
+        "--model",
+        "ar2",
+        "--id",
+        "topside",
+        "--mode",
+        "client",
+        "--connect",
+        &listen,
+        "--robot",
+        "sv-remote-rt",
+    ]);
+    let (code, err) = finish(up, Duration::from_secs(60));
+    assert_eq!(code, Some(0), "{err}");
+    let m = json(&out);
+    assert_eq!(m["predictor"], "topside", "{m}");
+    assert!(
+        n(&m, "fallback_ticks") > 0,
+        "the fallback until it joined: {m}"
+    );
+    assert!(n(&m, "fresh_ticks") > 0, "then its stream: {m}");
+    assert_eq!(n(&m, "missed_ticks"), 0, "{m}");
+}
+
+#[test]
+fn a_remote_predictor_that_never_joins_a_lockstep_run_is_a_clear_error() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let listen = format!("tcp/127.0.0.1:{}", common::free_port());
+    let up = start(&[
+        "up",
+        "--quiet",
+        "--no-record",
+        "--clock",
+        "lockstep",
+        "--duration",
+        "5",
+        "--robot",
+        "sv-never",
+        "--listen",
+        &listen,
+        "--remote-predictor",
+        "topside",
+        "--wait",
+        "2",
+    ]);
+    let (code, err) = finish(up, Duration::from_secs(60));
+    assert_eq!(code, Some(1), "{err}");
+    assert!(
+        err.contains("topside") && err.contains("auvms predictor") && err.contains("--connect"),
+        "the error says what to start where: {err}"
+    );
+    assert!(!err.contains("panicked"), "{err}");
+}
