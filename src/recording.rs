@@ -208,7 +208,8 @@ pub fn recorded_motion(
         } else {
             bail!(
                 "{name}: the disturbance samples of steps {next}..={} are missing (the recorder \
-                 dropped them?): the recorded sea has a gap",
+                 dropped them, or was restarted while they were sent): the recorded sea has a \
+                 gap",
                 k - 1
             );
         }

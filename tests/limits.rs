@@ -19,7 +19,7 @@ fn every_sweep_run_respects_the_limits() {
     for horizon in [1, 3, 5] {
         for predictor in ["none", "last", "ar2", "ar3", "ar4"] {
             let predictor: PredictorSpec = predictor.parse().expect("spec");
-            let spec = RunSpec { predictor, horizon };
+            let spec = RunSpec::new(predictor, horizon);
             let r = closed_loop::run(&scn, window, spec, true, |_| {}).expect("run");
             assert_eq!(r.metrics.limit_violations, 0, "{spec:?}");
             assert_eq!(r.counters.safe_stops, 0, "{spec:?}");
@@ -45,10 +45,7 @@ fn a_tight_joint_limit_binds_and_is_held() {
     let window = series.window(0.0, 60.0).expect("60 s");
     let joint = 0;
     let q0 = base.arm.q0_rad[joint];
-    let spec = RunSpec {
-        predictor: PredictorSpec::Ar(2),
-        horizon: 3,
-    };
+    let spec = RunSpec::new(PredictorSpec::Ar(2), 3);
     // Without the tight limit, the joint travels beyond +-0.05 rad.
     let free = closed_loop::run(&base, window, spec, true, |_| {}).expect("run");
     let travel = free
@@ -115,7 +112,7 @@ fn the_backends_agree_on_recorded_instances() {
                 closed_loop::run_inspected(
                     &short,
                     window,
-                    RunSpec { predictor, horizon },
+                    RunSpec::new(predictor, horizon),
                     false,
                     |_| {},
                     |mpc, outcome| {

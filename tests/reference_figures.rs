@@ -30,17 +30,8 @@ fn check(file: &str, reference_mm: [f64; 5]) {
         .expect("60 s available");
     let mut got = [0.0; 5];
     for (i, predictor) in SPECS.into_iter().enumerate() {
-        let r = closed_loop::run(
-            &scn,
-            window,
-            RunSpec {
-                predictor,
-                horizon: 3,
-            },
-            false,
-            |_| {},
-        )
-        .expect("run completes");
+        let r = closed_loop::run(&scn, window, RunSpec::new(predictor, 3), false, |_| {})
+            .expect("run completes");
         assert_eq!(r.metrics.steps, 1180, "t >= 1 s of 60 s at 20 Hz");
         assert_eq!(r.metrics.limit_violations, 0);
         got[i] = r.metrics.pos_mean_mm;
@@ -86,18 +77,9 @@ fn the_built_in_sea_orders_the_predictors_and_is_deterministic() {
     assert_ne!(series.samples, other.samples, "another seed, another sea");
     let window = series.window(0.0, 60.0).expect("60 s");
     let run = |p| {
-        closed_loop::run(
-            &scn,
-            window,
-            RunSpec {
-                predictor: p,
-                horizon: 3,
-            },
-            false,
-            |_| {},
-        )
-        .expect("run")
-        .metrics
+        closed_loop::run(&scn, window, RunSpec::new(p, 3), false, |_| {})
+            .expect("run")
+            .metrics
     };
     let (none, last, ar2) = (
         run(PredictorSpec::None),

@@ -217,7 +217,11 @@ fn a_killed_predictor_is_restarted_and_the_planner_falls_back_meanwhile() {
     );
     let (sum, r) = restarts(&m);
     assert_eq!((sum, r["predictor"].as_u64()), (1, Some(1)), "{m}");
-    assert_eq!(n(&m, "steps"), 160, "{m}");
+    assert_eq!(
+        n(&m, "steps"),
+        140,
+        "the metrics' steps (from 1 s on) of all 160: {m}"
+    );
     assert_eq!(n(&m, "missed_ticks"), 0, "{m}");
     assert!(n(&m, "fallback_ticks") > 0, "{m}");
     assert_eq!(n(&m, "safe_stops"), 0, "{m}");
@@ -322,6 +326,19 @@ fn a_killed_recorder_goes_on_into_the_next_part_and_report_reads_them_all() {
         s.summary.is_some(),
         "the summary, in the second part, is found"
     );
+    // The sea lost while the recorder was down is not made up: replaying it (evaluate,
+    // --motion) is refused with the steps missing, across the parts.
+    let out = common::auvms(&["evaluate", rec.to_str().unwrap(), "--predictors", "last"]);
+    let err = common::stderr(&out);
+    assert!(
+        !out.status.success() && err.contains("missing") && err.contains("restarted"),
+        "{err}"
+    );
+    assert!(
+        err.contains("further part"),
+        "the error names the parts: {err}"
+    );
+    assert!(!err.contains("panicked"), "{err}");
 }
 
 #[test]
@@ -337,7 +354,16 @@ fn in_lockstep_a_killed_planner_holds_the_step_and_the_arm_never_stops() {
     );
     let (sum, r) = restarts(&m);
     assert_eq!((sum, r["planner"].as_u64()), (1, Some(1)), "{m}");
-    assert_eq!(n(&m, "steps"), 12_000, "{m}");
+    assert_eq!(
+        n(&m, "steps"),
+        11_980,
+        "the metrics' steps (from 1 s on) of all 12,000: {m}"
+    );
+    assert_eq!(
+        n(&m, "fresh_ticks"),
+        12_000,
+        "every tick planned on its forecast: {m}"
+    );
     assert_eq!(n(&m, "arm_stopped_ticks"), 0, "{m}");
     assert_eq!(n(&m, "missed_ticks"), 0, "{m}");
     report_reads(&rec);

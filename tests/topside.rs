@@ -340,11 +340,36 @@ fn topside_run(
         "{placement:?} {delay:?}"
     );
     assert_eq!(s["limit_violations"], 0, "{placement:?} {delay:?}");
+    // A figure measured with commands missing their ticks (a machine too loaded for real time)
+    // says nothing about the predictor's placement.
+    let missed = s["missed_ticks"].as_u64().unwrap();
+    assert!(
+        missed * 100 <= u64::from(seconds) * 20,
+        "{model} {placement:?} {delay:?}: {missed} missed ticks: {s}"
+    );
     (s, r)
 }
 
 fn count(r: &serde_json::Value, field: &str) -> u64 {
     r[field].as_u64().unwrap_or(0)
+}
+
+/// The in-process closed loop of `spec` planned on its model `delay` steps old, re-anchored on
+/// the newest samples (`sweep --model-delay`), over the first `seconds` of the sea.
+fn in_process(spec: &str, delay: usize, motion: Option<&std::path::Path>, seconds: u32) -> f64 {
+    use auvms::lab::closed_loop::{self, RunSpec};
+    let mut scn = auvms::scenario::Scenario::reference();
+    scn.timing.duration_secs = f64::from(seconds);
+    let series = auvms::sea_source::load(&scn, motion, scn.disturbance.seed).unwrap();
+    let window = series
+        .window(scn.timing.start_secs, scn.timing.duration_secs)
+        .unwrap();
+    let spec = RunSpec {
+        model_delay_steps: delay,
+        ..RunSpec::new(spec.parse().unwrap(), 3)
+    };
+    let r = closed_loop::run(&scn, window, spec, false, |_| {}).unwrap();
+    r.metrics.pos_mean_mm
 }
 
 /// The figures of one sea: onboard AR(2) and last value, and AR(2) topside shifted and
@@ -387,7 +412,11 @@ fn one_sea(hosts: &Hosts, sea: &str, motion: Option<&std::path::Path>, seconds: 
             seconds,
             &format!("r{ms}"),
         );
-        println!("{sea}, {ms} ms one way: shifted {shifted_r}\n  re-anchored {re_r}");
+        println!(
+            "{sea}, {ms} ms one way: shifted {:.3} mm {shifted_r}\n  re-anchored {:.3} mm {re_r}",
+            mm(&shifted),
+            mm(&re)
+        );
         assert!(
             count(&re_r, "reanchored_ticks") * 10 >= ticks * 9,
             "{ms} ms: late forecasts re-anchored: {re_r}"
@@ -397,20 +426,39 @@ fn one_sea(hosts: &Hosts, sea: &str, motion: Option<&std::path::Path>, seconds: 
             0,
             "re-anchoring off: {shifted_r}"
         );
-        assert!(
-            mm(&re) < mm(&shifted),
-            "{sea}, {ms} ms: re-anchored {:.3} mm beats shifted {:.3} mm",
-            mm(&re),
-            mm(&shifted)
-        );
-        if ms == 20 {
+        // Where a shifted forecast is still within its 2 periods (20 and 50 ms one way: 1
+        // and 2 steps late), re-anchoring beats it; at 100 ms (4 steps) a forecast without its
+        // model is stale and the planner plans on last value.
+        if count(&shifted_r, "shifted_ticks") * 10 >= ticks * 9 {
             assert!(
-                mm(&re) <= 1.05 * mm(&onboard),
-                "{sea}, 20 ms: re-anchored topside {:.3} mm within 5 % of onboard {:.3} mm",
+                mm(&re) < mm(&shifted),
+                "{sea}, {ms} ms: re-anchored {:.3} mm beats shifted {:.3} mm",
                 mm(&re),
-                mm(&onboard)
+                mm(&shifted)
+            );
+        } else {
+            assert_eq!(ms, 100, "shifted at {ms} ms: {shifted_r}");
+            assert!(
+                count(&shifted_r, "fallback_ticks") * 10 >= ticks * 9,
+                "{shifted_r}"
             );
         }
+        // 2 x 20 ms there and back is one step, 2 x 50 ms two, 2 x 100 ms four: over the
+        // tether the planner gets what the in-process loop gets from the model that many steps
+        // old (`sweep --model-delay`): the tether costs nothing beyond the model's age.
+        let steps_late = match ms {
+            20 => 1,
+            50 => 2,
+            _ => 4,
+        };
+        let same_age = in_process("ar2", steps_late, motion, seconds);
+        assert!(
+            // 4 %: a forecast that meets more jitter than usual is a step later still.
+            (mm(&re) - same_age).abs() <= 0.04 * same_age,
+            "{sea}, {ms} ms: re-anchored topside {:.3} mm against the in-process model \
+             {steps_late} steps old {same_age:.3} mm",
+            mm(&re)
+        );
         row.push_str(&format!(" {:.3} | {:.3} |", mm(&shifted), mm(&re)));
     }
     println!(
@@ -420,7 +468,8 @@ fn one_sea(hosts: &Hosts, sea: &str, motion: Option<&std::path::Path>, seconds: 
 }
 
 /// Topside across namespaces at 20, 50 and 100 ms one way on the built-in sea (and, with
-/// `AUVMS_TOPSIDE_SEAS=all`, on the two shared series: the README's table).
+/// `AUVMS_TOPSIDE_SEAS=all`, on the two shared series: the README's table); the long-memory
+/// predictor re-anchored at 100 ms against itself onboard.
 #[test]
 fn a_topside_predictor_sends_its_model_and_pays_at_every_delay() {
     let ci = std::env::var("CI").is_ok_and(|v| v == "true");
@@ -433,15 +482,44 @@ fn a_topside_predictor_sends_its_model_and_pays_at_every_delay() {
             return;
         }
     };
-    let seconds = 20;
-    one_sea(&hosts, "built-in", None, seconds);
+    one_sea(&hosts, "built-in", None, 20);
+    // rls16's coefficients barely move from one step to the next once it has converged: 60 s
+    // (as the reference figures), so that its first seconds of convergence do not dominate.
+    let seconds = 60;
+    let mm = |s: &serde_json::Value| s["pos_mean_mm"].as_f64().unwrap();
+    let onboard = in_process("rls16", 0, None, seconds);
+    let (re, re_r) = topside_run(
+        &hosts,
+        (
+            "rls16",
+            Placement::TopsideReanchored,
+            Duration::from_millis(100),
+        ),
+        None,
+        seconds,
+        "rls-top",
+    );
+    println!(
+        "rls16, built-in sea, 60 s: onboard (in-process, as a lockstep or realtime run onboard \
+         gives) {onboard:.3} mm, topside re-anchored behind 100 ms one way {:.3} mm {re_r}",
+        mm(&re)
+    );
+    assert!(
+        count(&re_r, "reanchored_ticks") * 10 >= u64::from(seconds) * 20 * 9,
+        "{re_r}"
+    );
+    assert!(
+        mm(&re) <= 1.05 * onboard,
+        "rls16 re-anchored topside at 100 ms {:.3} mm within 5 % of onboard {onboard:.3} mm",
+        mm(&re)
+    );
     if std::env::var("AUVMS_TOPSIDE_SEAS").is_ok_and(|v| v == "all") {
         for (sea, file) in [
             ("synthetic-sea-seed1", "synthetic-sea-seed1.csv"),
             ("Morro Bay", "morro-bay-small-vehicle.csv"),
         ] {
             if let Some(path) = common::shared_data(file) {
-                one_sea(&hosts, sea, Some(&path), seconds);
+                one_sea(&hosts, sea, Some(&path), 20);
             }
         }
     }

@@ -30,7 +30,7 @@ pub mod score;
 pub use ar::ArPredictor;
 pub use guard::{ForecastGuard, GuardParams, GuardTrip};
 pub use lstsq::MinNormLstsq;
-pub use model::{forecast_from_model, LinearModel};
+pub use model::{forecast_from_model, DelayedModel, LinearModel, DELAYED_MODEL_HISTORY};
 pub use rls::{RlsPredictor, PIVOT_TOLERANCE};
 pub use score::{Score, ShadowScorer};
 

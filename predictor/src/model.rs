@@ -132,6 +132,72 @@ pub(crate) fn recurse_channel(
     }
 }
 
+/// The samples a [`DelayedModel`] keeps: the highest order a model it replays may have.
+pub const DELAYED_MODEL_HISTORY: usize = 64;
+
+/// Forecasts with the model a predictor had `delay` samples before, run on the newest samples:
+/// what a planner that re-anchors a forecast `delay` steps late plans on (a predictor topside
+/// whose forecasts arrive `delay` steps late, each with its model). For offline runs
+/// (`sweep --model-delay`); the planner process does the same from its own sample ring.
+#[derive(Debug, Clone)]
+pub struct DelayedModel {
+    delay: usize,
+    channels: usize,
+    /// The models after each of the newest `delay + 1` samples, oldest first.
+    models: std::collections::VecDeque<Option<LinearModel>>,
+    /// The newest [`DELAYED_MODEL_HISTORY`] samples, oldest first, flat.
+    samples: std::collections::VecDeque<f64>,
+    scratch: Vec<f64>,
+}
+
+impl DelayedModel {
+    /// Replays models `delay` samples old, for `channels` channels.
+    pub fn new(delay: usize, channels: usize) -> Self {
+        Self {
+            delay,
+            channels,
+            models: std::collections::VecDeque::with_capacity(delay + 1),
+            samples: std::collections::VecDeque::with_capacity(DELAYED_MODEL_HISTORY * channels),
+            scratch: Vec::with_capacity(DELAYED_MODEL_HISTORY * channels),
+        }
+    }
+
+    /// Takes the sample the predictor just observed and the model it has after it (`None` while
+    /// it is not fitted).
+    pub fn observe(&mut self, sample: &[f64], model: Option<LinearModel>) {
+        if sample.len() != self.channels {
+            return;
+        }
+        if self.samples.len() == DELAYED_MODEL_HISTORY * self.channels {
+            self.samples.drain(..self.channels);
+        }
+        self.samples.extend(sample.iter().copied());
+        if self.models.len() == self.delay + 1 {
+            self.models.pop_front();
+        }
+        self.models.push_back(model);
+    }
+
+    /// Forecasts `steps` samples after the newest with the model of `delay` samples before,
+    /// into `out`; `false` (and `out` unchanged) when there was no such model yet, or it reads
+    /// more samples than are kept: the caller then uses the predictor's own forecast.
+    pub fn forecast(&mut self, steps: usize, out: &mut [f64]) -> bool {
+        let Some(Some(model)) = self
+            .models
+            .front()
+            .filter(|_| self.models.len() == self.delay + 1)
+        else {
+            return false;
+        };
+        if model.order * self.channels > self.samples.len() {
+            return false;
+        }
+        self.scratch.clear();
+        self.scratch.extend(self.samples.iter().copied());
+        forecast_from_model(model, &self.scratch, steps, out).is_ok()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -215,5 +281,27 @@ mod tests {
         let mut out = [0.0; 3];
         forecast_from_model(&m, &[1e200], 3, &mut out).expect("valid");
         assert_eq!(out, [1e200, 1e200, 1e200]);
+    }
+
+    #[test]
+    fn a_delayed_model_runs_the_old_coefficients_on_the_newest_samples() {
+        let m = |a: f64| LinearModel {
+            order: 1,
+            coefficients: vec![a],
+        };
+        let mut d = DelayedModel::new(2, 1);
+        let mut out = [0.0; 2];
+        d.observe(&[1.0], Some(m(0.5)));
+        d.observe(&[2.0], Some(m(0.6)));
+        assert!(!d.forecast(2, &mut out), "no model 2 samples old yet");
+        d.observe(&[4.0], Some(m(0.7)));
+        assert!(d.forecast(2, &mut out));
+        assert_eq!(out, [2.0, 1.0], "0.5 (two samples old) on 4.0, the newest");
+        d.observe(&[8.0], None);
+        assert!(d.forecast(1, &mut out[..1]));
+        assert_eq!(out[0], 0.6 * 8.0);
+        let mut none = DelayedModel::new(0, 1);
+        none.observe(&[1.0], None);
+        assert!(!none.forecast(1, &mut out[..1]), "not fitted");
     }
 }

@@ -323,6 +323,54 @@ fn version_one_messages_are_read_by_upgrading_them() {
 }
 
 #[test]
+fn version_two_messages_are_read_by_upgrading_them() {
+    // A version-2 planner status: no forecast_use, no counters of fresh, re-anchored and
+    // shifted steps; how its forecast was made follows from `fallback` and the shift.
+    let examples = examples();
+    let (_, today) = examples
+        .iter()
+        .find(|(name, _)| *name == "PlannerStatus")
+        .expect("a PlannerStatus example");
+    for (fallback, shift, want) in [
+        (false, 0, "fresh"),
+        (false, 1, "shifted"),
+        (true, 0, "fallback"),
+    ] {
+        let mut v2 = today.clone();
+        let msg = v2.as_object_mut().unwrap();
+        for field in [
+            "forecast_use",
+            "fresh_ticks",
+            "reanchored_ticks",
+            "shifted_ticks",
+        ] {
+            msg.remove(field);
+        }
+        msg.insert("fallback".into(), fallback.into());
+        msg.insert("forecast_shift_steps".into(), shift.into());
+        msg["header"]["schema"] = 2.into();
+        let bytes = serde_json::to_vec(&v2).unwrap();
+        assert_eq!(
+            decode::<PlannerStatus>(&bytes),
+            Err(DecodeError::SchemaVersion { got: 2 })
+        );
+        let s: PlannerStatus = decode_recorded(&bytes).unwrap();
+        assert_eq!(s.forecast_use, want);
+        assert_eq!(
+            (s.fresh_ticks, s.reanchored_ticks, s.shifted_ticks),
+            (0, 0, 0)
+        );
+        assert_eq!(s.header.schema, SCHEMA_VERSION);
+    }
+    // A version-2 forecast has no recursion: read as one without a model.
+    let mut f2 = get_forecast();
+    f2["header"]["schema"] = 2.into();
+    f2.as_object_mut().unwrap().remove("recursion");
+    let f: Forecast = decode_recorded(&serde_json::to_vec(&f2).unwrap()).unwrap();
+    assert_eq!(f.recursion, None);
+}
+
+#[test]
 fn every_derived_foxglove_schema_follows_the_viewer_rules() {
     use protocol::foxglove::*;
     for name in [

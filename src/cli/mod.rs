@@ -167,7 +167,7 @@ pub fn grid(
         .flat_map(|&horizon| {
             predictors
                 .iter()
-                .map(move |&predictor| RunSpec { predictor, horizon })
+                .map(move |&predictor| RunSpec::new(predictor, horizon))
         })
         .collect())
 }

@@ -23,6 +23,13 @@ pub struct SweepArgs {
     /// oracle (the perfect forecast; always printed last).
     #[arg(long, value_delimiter = ',', default_value = super::DEFAULT_PREDICTORS)]
     predictors: Vec<PredictorSpec>,
+    /// Also run each predictor with a fitted model (arP, rlsP) planned on its model of STEPS
+    /// steps before, re-anchored on the newest samples: what the planner does with the
+    /// forecasts of that predictor placed topside when they arrive STEPS steps late (20 ms one
+    /// way is 1 step, 50 ms 2, 100 ms 4 at 20 Hz). Its rows are labelled `ar2+STEPS`.
+    /// Comma-separated.
+    #[arg(long = "model-delay", value_name = "STEPS", value_delimiter = ',')]
+    model_delay: Vec<usize>,
     /// Runs in parallel [default: all cores]. Use 1 for timing figures.
     #[arg(long, value_name = "N")]
     jobs: Option<usize>,
@@ -37,7 +44,23 @@ pub struct SweepArgs {
 /// Runs `auvms sweep`.
 pub fn run(a: SweepArgs) -> anyhow::Result<()> {
     let scn = a.scenario.scenario()?;
-    let specs = grid(&scn, &a.horizons, &a.predictors)?;
+    let mut specs = grid(&scn, &a.horizons, &a.predictors)?;
+    if let Some(d) = a.model_delay.iter().find(|d| **d == 0 || **d > 60) {
+        anyhow::bail!("--model-delay {d}: give steps from 1 to 60 (a forecast that late)");
+    }
+    let delayed: Vec<_> = specs
+        .iter()
+        .filter(|s| matches!(s.predictor, PredictorSpec::Ar(_) | PredictorSpec::Rls(_)))
+        .flat_map(|s| {
+            a.model_delay
+                .iter()
+                .map(|&d| crate::lab::closed_loop::RunSpec {
+                    model_delay_steps: d,
+                    ..*s
+                })
+        })
+        .collect();
+    specs.extend(delayed);
     let (source, window) = a.scenario.sea(&scn)?;
     let jobs = jobs_or_all_cores(a.jobs)?;
     tracing::info!(%source, runs = specs.len(), steps_per_run = scn.steps(), jobs, "sweep");

@@ -78,10 +78,7 @@ pub fn run(
             let r = closed_loop::run(
                 &s,
                 disturbance,
-                RunSpec {
-                    predictor: PredictorSpec::Ar(2),
-                    horizon: n,
-                },
+                RunSpec::new(PredictorSpec::Ar(2), n),
                 false,
                 |_| {},
             )?;
@@ -102,10 +99,7 @@ pub fn run(
     }
     // The long-memory predictor's whole step, at the paper's horizon.
     progress("whole control step, N=3, rls16");
-    let spec = RunSpec {
-        predictor: PredictorSpec::Rls(16),
-        horizon: 3,
-    };
+    let spec = RunSpec::new(PredictorSpec::Rls(16), 3);
     let m = closed_loop::run(scn, disturbance, spec, false, |_| {})?.metrics;
     rows.push(BenchRow {
         name: "whole control step, N=3, active-set, rls16".into(),

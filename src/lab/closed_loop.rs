@@ -23,6 +23,29 @@ pub struct RunSpec {
     pub predictor: PredictorSpec,
     /// The MPC horizon N.
     pub horizon: usize,
+    /// Plan on the predictor's model of this many steps before, run on the newest samples (0:
+    /// its own forecast): what a planner re-anchoring the forecasts of a predictor topside that
+    /// arrive this many steps late plans on ([`predictor::DelayedModel`]).
+    pub model_delay_steps: usize,
+}
+
+impl RunSpec {
+    /// `predictor` at horizon `horizon`, its own forecasts.
+    pub fn new(predictor: PredictorSpec, horizon: usize) -> Self {
+        Self {
+            predictor,
+            horizon,
+            model_delay_steps: 0,
+        }
+    }
+
+    /// The predictor's label in tables: its spec, and the model's delay if any (`ar2+1`).
+    pub fn label(&self) -> String {
+        match self.model_delay_steps {
+            0 => self.predictor.to_string(),
+            d => format!("{}+{d}", self.predictor),
+        }
+    }
 }
 
 /// The metrics of one run, with exactly the fields of `auvms sweep --json`.
@@ -202,6 +225,8 @@ pub fn run_inspected(
         ),
     };
     let mut guard = ForecastGuard::new(6, GuardParams::default()).map_err(|e| setup(&e))?;
+    let mut delayed = (spec.model_delay_steps > 0)
+        .then(|| predictor::DelayedModel::new(spec.model_delay_steps, 6));
     let mut controller = scn
         .controller(spec.horizon, target)
         .map_err(|e| setup(&e))?;
@@ -222,12 +247,21 @@ pub fn run_inspected(
             // A rejected sample (it cannot be, from the simulator) would leave the window as is.
             if let Some(p) = pred.as_mut() {
                 let _ = p.observe(t_secs, &nu);
+                if let Some(d) = delayed.as_mut() {
+                    d.observe(&nu, p.model());
+                }
             }
             let _ = guard.observe(t_secs, &nu);
         }
         match pred.as_mut() {
             Some(p) => {
-                p.forecast(n, &mut forecast).map_err(|e| setup(&e))?;
+                // The delayed model's forecast, else (not fitted then) the predictor's own.
+                if !delayed
+                    .as_mut()
+                    .is_some_and(|d| d.forecast(n, &mut forecast))
+                {
+                    p.forecast(n, &mut forecast).map_err(|e| setup(&e))?;
+                }
                 guard.check(n, &mut forecast).map_err(|e| setup(&e))?;
             }
             None => oracle_forecast(&disturbance[k..], &sim.station_keeping(), &mut forecast),
@@ -270,7 +304,7 @@ pub fn run_inspected(
         spec,
         metrics: RunMetrics {
             horizon: n,
-            predictor: spec.predictor.to_string(),
+            predictor: spec.label(),
             pos_mean_mm: m.pos_mean_mm,
             pos_std_mm: m.pos_std_mm,
             ang_mean_deg: m.ang_mean_deg,

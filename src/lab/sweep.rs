@@ -107,7 +107,7 @@ qdot1_rad_s,qdot2_rad_s,qdot3_rad_s,qdot4_rad_s,qdot5_rad_s,qdot6_rad_s";
 
 /// The file name of a run's series in a CSV directory.
 pub fn series_file_name(spec: &RunSpec) -> String {
-    format!("N{}-{}.csv", spec.horizon, spec.predictor)
+    format!("N{}-{}.csv", spec.horizon, spec.label())
 }
 
 /// Writes one run's series as CSV.

@@ -710,6 +710,9 @@ pub async fn run(
     let (mut failure, mut interrupted, mut parts) = (None::<String>, false, 0u32);
     loop {
         tokio::select! {
+            // A Ctrl-C from the terminal reaches the children too: it is seen before their
+            // exits, so that it ends the session rather than looking like a crash.
+            biased;
             _ = &mut shutdown => {
                 interrupted = true;
                 break;

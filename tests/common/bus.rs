@@ -147,10 +147,7 @@ pub fn sweep_metrics(
     closed_loop::run(
         &scn,
         window,
-        RunSpec {
-            predictor: spec.parse().unwrap(),
-            horizon,
-        },
+        RunSpec::new(spec.parse().unwrap(), horizon),
         false,
         |_| {},
     )
