@@ -14,5 +14,5 @@ pub use inbox::{drop_message, Inbox};
 pub use publish::{control_publisher, data_publisher, publish, put, Source};
 pub use session::{
     block_on, cap_zenoh_threads, die_with_parent, open_session, runtime, shutdown_signal,
-    with_session, POLL,
+    with_session, POLL, ZENOH_RUNTIME,
 };

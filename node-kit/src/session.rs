@@ -28,12 +28,21 @@ pub async fn open_session(
     }
 }
 
-/// Caps the threads of Zenoh's own runtimes on these 2-core machines, unless the user set
-/// ZENOH_RUNTIME. Call before any session opens.
+/// Zenoh's runtimes as a component runs them: one rx worker thread, which also runs the
+/// acceptor's and the connector's runtimes. A link's socket is registered with the reactor of
+/// the runtime that accepted or connected it, while its read task runs on the rx runtime: as
+/// separate runtimes every received batch woke two threads (the reactor's, then rx's), as one
+/// it wakes one. The tx runtime stays apart: a publisher that blocks on a full queue (blocking
+/// congestion control) in a subscriber's callback must not block the task that drains it.
+pub const ZENOH_RUNTIME: &str =
+    "(rx: (worker_threads: 1), acc: (handover: rx), net: (handover: rx))";
+
+/// Sets Zenoh's runtimes to [`ZENOH_RUNTIME`] (fewer threads and thread wake-ups on these
+/// 2-core machines), unless the user set ZENOH_RUNTIME. Call before any session opens.
 pub fn cap_zenoh_threads() {
     if std::env::var_os("ZENOH_RUNTIME").is_none() {
         // Before any thread is spawned (first thing in main).
-        std::env::set_var("ZENOH_RUNTIME", "(rx: (worker_threads: 1))");
+        std::env::set_var("ZENOH_RUNTIME", ZENOH_RUNTIME);
     }
 }
 

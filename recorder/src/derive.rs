@@ -30,7 +30,7 @@ pub const MAX_FORECAST_STREAMS: usize = 16;
 /// Forecasts of one stream that may wait for the state of their first step (messages of
 /// different publishers may reach the recorder out of order); beyond it the oldest is
 /// dropped and counted.
-pub const MAX_WAITING_PER_STREAM: usize = 8;
+pub const MAX_WAITING_PER_STREAM: usize = 64;
 /// The most forecast steps a path integrates (a longer forecast's path stops there).
 pub const MAX_PATH_STEPS: usize = 256;
 /// The scene is sent again once this much of the states' clock has passed since it was last
@@ -72,6 +72,9 @@ pub struct DeriveStats {
 #[derive(Debug, Default)]
 struct RobotView {
     state: Option<VehicleState>,
+    /// The newest states by step (at most [`MAX_WAITING_PER_STREAM`]): a forecast that reaches
+    /// the recorder after later states starts its path at the state of its own first step.
+    recent: std::collections::VecDeque<VehicleState>,
     /// Per stream id, the newest forecast that waits for a state of its first step.
     waiting: BTreeMap<String, std::collections::VecDeque<Forecast>>,
     /// The stream ids seen (at most [`MAX_FORECAST_STREAMS`]).
@@ -273,6 +276,12 @@ impl Deriver {
             }
         }
         view.waiting.retain(|_, q| !q.is_empty());
+        if view.recent.back().is_none_or(|r| r.header.k < s.header.k) {
+            if view.recent.len() >= MAX_WAITING_PER_STREAM {
+                view.recent.pop_front();
+            }
+            view.recent.push_back(s.clone());
+        }
         view.state = Some(s);
         stats.forecasts_unusable += unusable;
     }
@@ -288,7 +297,9 @@ impl Deriver {
             }
             view.streams.insert(id.to_string());
         }
-        match &view.state {
+        // The state of the forecast's own first step if it is still held, else the newest.
+        let own = view.recent.iter().find(|r| r.header.k == f.start_step);
+        match own.or(view.state.as_ref()) {
             Some(s) if s.header.k >= f.start_step => {
                 if !path(robot, id, s, &f, out) {
                     self.stats.forecasts_unusable += 1;
