@@ -181,31 +181,27 @@ impl SampleRing {
         self.samples.back()
     }
 
+    /// The index of the first of the `p` samples of consecutive steps ending at `end`, if the
+    /// ring holds them all.
+    fn window_start(&self, end: u64, p: usize) -> Option<usize> {
+        let (newest, _) = self.newest()?;
+        let back = usize::try_from(newest.checked_sub(end)?).ok()?;
+        let last = self.samples.len().checked_sub(back + 1)?;
+        let first = (last + 1).checked_sub(p).filter(|_| p > 0)?;
+        // A gap (a sample that never arrived) breaks the run of steps.
+        (first..=last)
+            .all(|i| self.samples[i].0 == end - (last - i) as u64)
+            .then_some(first)
+    }
+
     /// Writes the `p` samples of consecutive steps ending at `end` into `out` (oldest first,
     /// `p * 6` values); `false` if the ring does not hold them all.
     fn window(&self, end: u64, p: usize, out: &mut [f64]) -> bool {
-        let Some((newest, _)) = self.newest() else {
+        let Some(first) = self.window_start(end, p).filter(|_| out.len() == p * AXES) else {
             return false;
         };
-        let (Some(back), true) = (newest.checked_sub(end), p > 0 && out.len() == p * AXES) else {
-            return false;
-        };
-        let len = self.samples.len();
-        let Some(last) = usize::try_from(back)
-            .ok()
-            .and_then(|b| len.checked_sub(b + 1))
-        else {
-            return false;
-        };
-        let Some(first) = (last + 1).checked_sub(p) else {
-            return false;
-        };
-        for (i, row) in out.chunks_exact_mut(AXES).enumerate() {
-            let (step, nu) = self.samples[first + i];
-            if step != end - (p - 1 - i) as u64 {
-                return false; // a gap: a sample never arrived
-            }
-            row.copy_from_slice(&nu);
+        for (row, (_, nu)) in out.chunks_exact_mut(AXES).zip(self.samples.range(first..)) {
+            row.copy_from_slice(nu);
         }
         true
     }
@@ -289,12 +285,7 @@ impl ForecastSupervisor {
         shift <= self.cfg.model_stale_periods
             && m.model.validate() == Ok(AXES)
             && p <= SAMPLE_RING_LEN
-            && end.is_some_and(|end| end < k && self.has_window(end, p))
-    }
-
-    fn has_window(&self, end: u64, p: usize) -> bool {
-        let mut probe = [0.0; SAMPLE_RING_LEN * AXES];
-        self.samples.window(end, p, &mut probe[..p * AXES])
+            && end.is_some_and(|end| end < k && self.samples.window_start(end, p).is_some())
     }
 
     /// What step `k` is planned on, after it has waited `waited` for its forecast.

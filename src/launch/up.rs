@@ -160,7 +160,7 @@ impl Proc {
     }
 }
 
-async fn spawn(
+fn spawn(
     opts: &UpOptions,
     name: &str,
     kind: &'static str,
@@ -293,7 +293,7 @@ async fn start_children(
     let mut procs = Vec::new();
     let token_wait = Duration::from_secs(15);
     if let Some(out) = &opts.record {
-        let mut p = spawn(opts, "recorder", "recorder", recorder_args(out, &clock)).await?;
+        let mut p = spawn(opts, "recorder", "recorder", recorder_args(out, &clock))?;
         let hint = "pass --no-record to run without it";
         wait_for_token(
             session,
@@ -308,7 +308,7 @@ async fn start_children(
     }
     if let Some(addr) = opts.foxglove {
         let args = vec!["view".to_string(), "--foxglove".into(), addr.to_string()];
-        let mut p = spawn(opts, "live view", "view", args).await?;
+        let mut p = spawn(opts, "live view", "view", args)?;
         let hint = "pass --foxglove HOST:PORT with a free port, or leave --foxglove out";
         wait_for_token(
             session,
@@ -339,7 +339,12 @@ async fn start_children(
             &clock,
         ];
         let args = args.iter().map(|a| a.to_string()).collect();
-        procs.push(spawn(opts, &format!("predictor {}", p.id), "predictor", args).await?);
+        procs.push(spawn(
+            opts,
+            &format!("predictor {}", p.id),
+            "predictor",
+            args,
+        )?);
     }
     let selected = &opts.predictors[0];
     let mut planner_args: Vec<String> = [
@@ -389,17 +394,14 @@ async fn start_children(
             planner_args.extend(["--startup-timeout".to_string(), "0".into()]);
         }
     }
-    procs.push(spawn(opts, "planner", "planner", planner_args).await?);
+    procs.push(spawn(opts, "planner", "planner", planner_args)?);
     let args = ["vehicle-sim", "--clock", &clock];
-    procs.push(
-        spawn(
-            opts,
-            "vehicle-sim",
-            "vehicle-sim",
-            args.iter().map(|a| a.to_string()).collect(),
-        )
-        .await?,
-    );
+    procs.push(spawn(
+        opts,
+        "vehicle-sim",
+        "vehicle-sim",
+        args.iter().map(|a| a.to_string()).collect(),
+    )?);
     Ok(procs)
 }
 
