@@ -63,7 +63,7 @@ fn main() -> anyhow::Result<()> {
         while Instant::now() < until {
             let replies = session
                 .liveliness()
-                .get(keys.alive("recorder", "*"))
+                .get(keys.alive_of("recorder", "*"))
                 .await
                 .map_err(|e| anyhow::anyhow!("{e}"))?;
             if replies.recv_async().await.is_ok() {

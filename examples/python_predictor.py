@@ -8,7 +8,8 @@ format (`auvms schema` prints every type's JSON Schema). With each forecast it s
 that made it, a per-axis linear recursion (`recursion`), so that a planner that receives the
 forecast late (this predictor on a topside host) runs the model on its own newest samples
 instead of shifting the forecast (ARCHITECTURE.md, "Models over the tether"). It declares the liveliness token
-auvms/<robot>/alive/predictor/<id>, so the planner can be switched to it:
+auvms/<robot>/alive/predictor/<id>/<incarnation> (the incarnation of its headers: the planner
+takes the stream's forecasts from that process only), so the planner can be switched to it:
 
     python3 examples/python_predictor.py --connect tcp/127.0.0.1:7447 --id python-lin
     cargo run --release -- switch --predictor python-lin
@@ -25,7 +26,7 @@ import time
 
 import zenoh
 
-SCHEMA_VERSION = 3
+SCHEMA_VERSION = 4
 
 
 def main():
@@ -118,7 +119,7 @@ def main():
             publisher.put(json.dumps(out))
 
     subscriber = session.declare_subscriber(f"{prefix}/disturbance", on_sample)
-    token = session.liveliness().declare_token(f"{prefix}/alive/predictor/{args.id}")
+    token = session.liveliness().declare_token(f"{prefix}/alive/predictor/{args.id}/{incarnation}")
 
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())

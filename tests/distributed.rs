@@ -358,6 +358,7 @@ fn a_forecast_shorter_than_the_horizon_is_dropped_and_counted() {
             .unwrap(),
     );
     let src = node_kit::Source::new("short").unwrap();
+    let token_key = src.token_key(&keys, "predictor");
     let p = publisher.clone();
     let _answer = bus.rt.block_on(async {
         bus.session
@@ -383,7 +384,7 @@ fn a_forecast_shorter_than_the_horizon_is_dropped_and_counted() {
     let _token = bus.rt.block_on(async {
         bus.session
             .liveliness()
-            .declare_token(keys.alive("predictor", "short"))
+            .declare_token(token_key)
             .await
             .unwrap()
     });

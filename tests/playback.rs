@@ -228,7 +228,7 @@ fn a_recorded_sea_played_into_a_new_predictor_gives_the_in_process_forecasts() {
         .spawn()
         .unwrap();
     let up = bus.wait_alive(
-        &keys.alive("predictor", "ar3"),
+        &keys.alive_of("predictor", "ar3"),
         std::time::Duration::from_secs(30),
     );
     assert!(up, "the predictor came up");

@@ -35,6 +35,17 @@ impl Source {
         &self.id
     }
 
+    /// The incarnation every header of this source carries.
+    pub fn incarnation(&self) -> u64 {
+        self.incarnation
+    }
+
+    /// The key of this source's liveliness token as a `component`: it announces the id and
+    /// the incarnation, so that receivers take the component's messages from this process only.
+    pub fn token_key(&self, keys: &protocol::Keys, component: &str) -> String {
+        keys.alive(component, &self.id, self.incarnation)
+    }
+
     /// The next header for step `k` stamped `stamp_ns`.
     pub fn header(&self, k: u64, stamp_ns: u64) -> Header {
         Header {

@@ -12,8 +12,9 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use kinematics::Auvms;
-use node_kit::{control_publisher, data_publisher, epoch_ns, put, ClockKind, Source};
-use protocol::{decode, encode, ForecastScore, Keys, SwitchReply, SwitchRequest};
+use node_kit::{control_publisher, data_publisher, epoch_ns, put, ClockKind, RateLimit, Source};
+use protocol::{decode, encode, DropKind, ForecastScore, Keys, SwitchReply, SwitchRequest};
+use zenoh::handlers::RingChannel;
 use zenoh::sample::SampleKind;
 
 use crate::MpcConfig;
@@ -69,19 +70,49 @@ pub struct PlannerReport {
 
 type Shared = (Arc<Mutex<NodeState>>, Arc<Outputs>);
 
+/// A state, a sample or a target is a header and a few dozen numbers: a larger payload is
+/// dropped before it is decoded.
+const MAX_STATE_BYTES: usize = 16 * 1024;
+
+/// Rows beyond the horizon a forecast may carry (a late one is shifted by at most
+/// `stale_forecast_periods`); a forecast with more, or a payload larger than such a forecast
+/// with a model of the highest order takes ([`protocol::forecast_size_bound`]), is dropped
+/// before it is decoded in full.
+pub const MAX_FORECAST_EXTRA_ROWS: usize = 64;
+
+/// Switch requests taken at most: a burst of this many, then this many a second; the rest
+/// are dropped unanswered (`rate_limited`), and at most [`SWITCH_QUEUE`] wait to be answered
+/// (the oldest beyond them is dropped unanswered). Each answer costs one sequence number of the
+/// planner's source: at this rate its commands stay well within [`protocol::SEQ_WINDOW`].
+const SWITCH_BURST: u32 = 5;
+const SWITCH_PER_SEC: f64 = 5.0;
+const SWITCH_QUEUE: usize = 8;
+
+/// Predictor token changes waiting to be taken at most.
+const TOKEN_QUEUE: usize = 1024;
+
+/// Subscribes `handle` to `key`, on the thread that receives (no hand-off). A payload of more
+/// than `max_bytes` is counted and dropped before it is copied or decoded.
 async fn subscribe(
     session: &zenoh::Session,
     key: String,
+    max_bytes: usize,
     (st, out): Shared,
     handle: impl Fn(&mut NodeState, &str, &[u8], &Outputs) + Send + Sync + 'static,
 ) -> anyhow::Result<zenoh::pubsub::Subscriber<()>> {
     session
         .declare_subscriber(key.clone())
         .callback(move |sample| {
-            let bytes = sample.payload().to_bytes();
-            if let Ok(mut s) = st.lock() {
-                handle(&mut s, sample.key_expr().as_str(), &bytes, &out);
+            let key = sample.key_expr().as_str();
+            let len = sample.payload().len();
+            let Ok(mut s) = st.lock() else { return };
+            if len > max_bytes {
+                let why = format!("{len} bytes, the bound for this key is {max_bytes}");
+                s.drop_message(DropKind::Oversize, key, &why);
+                return;
             }
+            let bytes = sample.payload().to_bytes();
+            handle(&mut s, key, &bytes, &out);
         })
         .await
         .map_err(|e| anyhow::anyhow!("subscribe {key}: {e}"))
@@ -89,15 +120,15 @@ async fn subscribe(
 
 /// A predictor's liveliness token came or went.
 fn on_alive(st: &Mutex<NodeState>, out: &Outputs, keys: &Keys, s: &zenoh::sample::Sample) {
-    let (Some((_, id)), Ok(mut p)) = (keys.parse_alive(s.key_expr().as_str()), st.lock()) else {
+    let (Some((_, token)), Ok(mut p)) = (keys.parse_token(s.key_expr().as_str()), st.lock()) else {
         return;
     };
     match s.kind() {
-        SampleKind::Put => p.sup.alive(id),
+        SampleKind::Put => p.announce(token.id, token.incarnation),
         SampleKind::Delete => {
-            if p.sup.gone(id) {
+            if p.withdraw(token.id, token.incarnation) {
                 tracing::warn!(
-                    predictor = id,
+                    predictor = token.id,
                     "selected predictor gone: planning on the fallback"
                 );
             }
@@ -118,7 +149,13 @@ impl Scores<'_> {
         &mut self,
         src: &Source,
         due: Vec<(u64, String, predictor::Score)>,
+        live: &std::collections::BTreeSet<String>,
     ) -> anyhow::Result<()> {
+        if due.is_empty() {
+            return Ok(());
+        }
+        // The publishers of streams no longer tracked go with them.
+        self.publishers.retain(|id, _| live.contains(id));
         for (k, id, score) in due {
             if !self.publishers.contains_key(&id) {
                 let p = data_publisher(self.session, self.keys.forecast_score(&id)).await?;
@@ -178,37 +215,54 @@ pub async fn run(
     });
     let (startup_deadline, token_key) = (
         Instant::now() + opts.startup_timeout,
-        keys.alive("planner", &opts.id),
+        out.src.token_key(keys, "planner"),
     );
+    let horizon = opts.mpc.horizon;
     let st = Arc::new(Mutex::new(NodeState::new(opts)?));
     let shared = || (st.clone(), out.clone());
-    let _states = subscribe(session, keys.vehicle_state(), shared(), |s, k, b, o| {
+    let max_forecast_bytes = protocol::forecast_size_bound(horizon + MAX_FORECAST_EXTRA_ROWS);
+    let (vs, ds, ts) = (keys.vehicle_state(), keys.disturbance(), keys.target());
+    let _states = subscribe(session, vs, MAX_STATE_BYTES, shared(), |s, k, b, o| {
         s.on_state(k, b, o)
     })
     .await?;
-    let _samples = subscribe(session, keys.disturbance(), shared(), |s, k, b, _| {
+    let _samples = subscribe(session, ds, MAX_STATE_BYTES, shared(), |s, k, b, _| {
         s.on_sample(k, b)
     })
     .await?;
     let ks = keys.clone();
-    let _forecasts = subscribe(session, keys.forecast_all(), shared(), move |s, k, b, o| {
-        if let Some(id) = ks.forecast_id(k) {
-            s.on_forecast(id, k, b, o);
-        }
-    })
+    let fs = keys.forecast_all();
+    let _forecasts = subscribe(
+        session,
+        fs,
+        max_forecast_bytes,
+        shared(),
+        move |s, k, b, o| {
+            if let Some(id) = ks.forecast_id(k) {
+                s.on_forecast(id, k, b, o);
+            }
+        },
+    )
     .await?;
-    let _targets = subscribe(session, keys.target(), shared(), |s, k, b, o| {
+    let _targets = subscribe(session, ts, MAX_STATE_BYTES, shared(), |s, k, b, o| {
         s.on_target(k, b, o)
     })
     .await?;
-    let alive = (session
-        .liveliness()
-        .declare_subscriber(keys.alive("predictor", "*"))
+    // Token changes wait in a bounded queue (a flood of tokens holds the sender back, none is
+    // lost) and are taken in batches by the loop below, never in Zenoh's callback: the state
+    // lock is not taken on a thread that may hold Zenoh's own.
+    let alive = (session.liveliness())
+        .declare_subscriber(keys.alive_of("predictor", "*"))
         .history(true)
-        .await)
+        .with(zenoh::handlers::FifoChannel::new(TOKEN_QUEUE))
+        .await
         .map_err(|e| anyhow::anyhow!("liveliness subscriber: {e}"))?;
-    let switch = (session.declare_queryable(keys.planner_switch()).await)
+    // A bounded queue of switch requests: the oldest is dropped (unanswered) when it is full.
+    let switch = (session.declare_queryable(keys.planner_switch()))
+        .with(RingChannel::new(SWITCH_QUEUE))
+        .await
         .map_err(|e| anyhow::anyhow!("queryable {}: {e}", keys.planner_switch()))?;
+    let mut switch_rate = RateLimit::new(SWITCH_BURST, SWITCH_PER_SEC);
     let mut scores = Scores {
         session,
         keys,
@@ -226,9 +280,22 @@ pub async fn run(
             s = alive.recv_async() => {
                 let Ok(s) = s else { break };
                 on_alive(&st, &out, keys, &s);
+                // The rest of a burst at once, a bounded batch at a time.
+                for _ in 0..TOKEN_QUEUE {
+                    let Ok(Some(s)) = alive.try_recv() else { break };
+                    on_alive(&st, &out, keys, &s);
+                }
             }
             q = switch.recv_async() => {
                 let Ok(q) = q else { break };
+                if !switch_rate.allow(Instant::now()) {
+                    // Dropped unanswered (the querier sees no reply): an answer would cost a
+                    // sequence number of the planner's source, and the loop's time.
+                    let why = format!("more than {SWITCH_PER_SEC} switch requests a second");
+                    let Ok(mut p) = st.lock() else { break };
+                    p.drop_message(DropKind::RateLimited, q.key_expr().as_str(), &why);
+                    continue;
+                }
                 let req = q.payload().map(|b| b.to_bytes().to_vec()).unwrap_or_default();
                 let Ok(reply) = st.lock().map(|mut p| switch_reply(&mut p, &out.src, &req)) else { break };
                 if let Err(e) = q.reply(q.key_expr().clone(), encode(&reply)).await {
@@ -237,9 +304,17 @@ pub async fn run(
             }
             _ = tick.tick() => {}
         }
-        let Ok((due, ready)) = st.lock().map(|mut p| {
+        let Ok((due, ready, live)) = st.lock().map(|mut p| {
             p.plan_and_publish(&out); // the realtime deadline of a pending state
-            (std::mem::take(&mut p.scores_due), p.sup.selected_alive())
+            let live = match p.scores_due.is_empty() {
+                true => Default::default(),
+                false => p.sup.stream_ids().map(str::to_string).collect(),
+            };
+            (
+                std::mem::take(&mut p.scores_due),
+                p.sup.selected_alive(),
+                live,
+            )
         }) else {
             break;
         };
@@ -250,7 +325,7 @@ pub async fn run(
             let t = session.liveliness().declare_token(token_key.clone()).await;
             token = Some(t.map_err(|e| anyhow::anyhow!("liveliness token: {e}"))?);
         }
-        scores.publish(&out.src, due).await?;
+        scores.publish(&out.src, due, &live).await?;
     }
     let report = st.lock().map(|p| p.report.clone()).unwrap_or_default();
     Ok(report)

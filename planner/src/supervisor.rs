@@ -12,9 +12,13 @@
 //! liveliness token is gone, or its newest forecast is too old, or too short after alignment,
 //! the step is planned on the supervisor's own last-value forecast (`fallback`), and on the
 //! selected stream again once it returns. A switch takes effect from the next step on, and only
-//! to a live predictor.
+//! to a live predictor that has delivered a forecast.
+//!
+//! A stream's forecasts are taken only from the source and incarnation its liveliness token
+//! (`alive/predictor/<id>/<incarnation>`) announces ([`protocol::Binding`]); at most
+//! [`MAX_STREAMS`] streams are tracked, the one inactive longest makes room for a new one.
 
-use std::collections::{BTreeSet, HashMap, VecDeque};
+use std::collections::{BTreeMap, HashMap, VecDeque};
 use std::time::Duration;
 
 use predictor::{forecast_from_model, LinearModel};
@@ -28,6 +32,18 @@ pub const SAMPLE_RING_LEN: usize = 64;
 
 /// Body-velocity axes of a sample.
 const AXES: usize = 6;
+
+/// Forecast streams (predictor ids with a live token) tracked at most: a token of a new id
+/// beyond them evicts the stream inactive longest (never the selected one).
+pub const MAX_STREAMS: usize = 16;
+
+/// One forecast stream: who may publish it, and when it was last active.
+#[derive(Debug, Clone, Default)]
+struct Stream {
+    binding: protocol::Binding,
+    /// The supervisor's event count at its last announcement or forecast.
+    active: u64,
+}
 
 /// The supervisor's rules.
 #[derive(Debug, Clone, PartialEq)]
@@ -150,11 +166,11 @@ pub fn state_action(last_planned: Option<u64>, k: u64) -> StateAction {
 
 /// A switch that cannot be made.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("no live predictor '{id}' (alive: {alive})")]
+#[error("no live predictor '{id}' with a forecast (alive: {alive})")]
 pub struct SwitchRefused {
     /// The id asked for.
     pub id: String,
-    /// The live ids, comma-separated, or `none`.
+    /// The live ids that have delivered a forecast, comma-separated, or `none`.
     pub alive: String,
 }
 
@@ -212,7 +228,10 @@ impl SampleRing {
 pub struct ForecastSupervisor {
     cfg: SupervisorConfig,
     selected: String,
-    alive: BTreeSet<String>,
+    streams: BTreeMap<String, Stream>,
+    /// Events so far (announcements and forecasts): the streams' activity clock.
+    events: u64,
+    evicted: u64,
     latest: HashMap<String, HeldForecast>,
     samples: SampleRing,
     /// Scratch for a re-anchoring's history (`SAMPLE_RING_LEN` samples).
@@ -226,7 +245,9 @@ impl ForecastSupervisor {
         Self {
             cfg,
             selected: selected.to_string(),
-            alive: BTreeSet::new(),
+            streams: BTreeMap::new(),
+            events: 0,
+            evicted: 0,
             latest: HashMap::new(),
             samples: SampleRing::default(),
             history: vec![0.0; SAMPLE_RING_LEN * AXES],
@@ -241,25 +262,90 @@ impl ForecastSupervisor {
 
     /// Whether the selected predictor is alive.
     pub fn selected_alive(&self) -> bool {
-        self.alive.contains(&self.selected)
+        self.is_alive(&self.selected)
     }
 
-    /// A predictor's liveliness token appeared.
-    pub fn alive(&mut self, id: &str) {
-        self.alive.insert(id.to_string());
+    fn is_alive(&self, id: &str) -> bool {
+        self.streams.get(id).is_some_and(|s| !s.binding.is_empty())
     }
 
-    /// A predictor's liveliness token went; its forecasts are forgotten. Returns whether it
-    /// was the selected one.
-    pub fn gone(&mut self, id: &str) -> bool {
-        self.alive.remove(id);
-        self.latest.remove(id);
-        id == self.selected
+    /// A predictor's liveliness token appeared, announcing stream `id` published by the
+    /// source `id` of `incarnation`. Returns the stream evicted to make room for it, if any.
+    pub fn announce(&mut self, id: &str, incarnation: u64) -> Option<String> {
+        self.events += 1;
+        let mut evicted = None;
+        if !self.streams.contains_key(id) && self.streams.len() >= MAX_STREAMS {
+            let oldest = (self.streams.iter())
+                .filter(|(sid, _)| **sid != self.selected)
+                .min_by_key(|(_, s)| s.active)
+                .map(|(sid, _)| sid.clone());
+            if let Some(old) = oldest {
+                self.streams.remove(&old);
+                self.latest.remove(&old);
+                self.evicted += 1;
+                evicted = Some(old);
+            }
+        }
+        let stream = self.streams.entry(id.to_string()).or_default();
+        stream.active = self.events;
+        stream.binding.announce(protocol::Announced {
+            id: id.to_string(),
+            incarnation,
+        });
+        evicted
     }
 
-    /// A forecast of stream `id`; kept if it is the stream's newest (or of a new
-    /// incarnation). Returns whether `id` is the selected stream.
+    /// A predictor's liveliness token went. If it was its stream's publisher, the stream's
+    /// forecasts are forgotten (the next waiting publisher, if any, takes over). Returns whether
+    /// the selected stream is left without a publisher.
+    pub fn withdraw(&mut self, id: &str, incarnation: u64) -> bool {
+        let Some(stream) = self.streams.get_mut(id) else {
+            return false;
+        };
+        let who = protocol::Announced {
+            id: id.to_string(),
+            incarnation,
+        };
+        if stream.binding.withdraw(&who) {
+            self.latest.remove(id);
+        }
+        if stream.binding.is_empty() {
+            self.streams.remove(id);
+        }
+        id == self.selected && !self.selected_alive()
+    }
+
+    /// Whether a forecast on stream `id` with this header source and incarnation comes from
+    /// the publisher the stream's token announces.
+    pub fn from_publisher(&self, id: &str, source: &str, incarnation: u64) -> bool {
+        self.streams
+            .get(id)
+            .is_some_and(|s| s.binding.holds(source, incarnation))
+    }
+
+    /// Streams evicted so far to keep at most [`MAX_STREAMS`].
+    pub fn evicted_streams(&self) -> u64 {
+        self.evicted
+    }
+
+    /// Whether a live token announces stream `id`.
+    pub fn has_stream(&self, id: &str) -> bool {
+        self.streams.contains_key(id)
+    }
+
+    /// The ids of the streams tracked now.
+    pub fn stream_ids(&self) -> impl Iterator<Item = &str> {
+        self.streams.keys().map(String::as_str)
+    }
+
+    /// A forecast of stream `id` (from its publisher: [`Self::from_publisher`]); kept if it is
+    /// the stream's newest (or of a new incarnation). Returns whether `id` is the selected
+    /// stream.
     pub fn forecast(&mut self, id: &str, f: HeldForecast) -> bool {
+        self.events += 1;
+        if let Some(s) = self.streams.get_mut(id) {
+            s.active = self.events;
+        }
         let newer = self
             .latest
             .get(id)
@@ -378,8 +464,11 @@ impl ForecastSupervisor {
     /// Selects `id` from the next step on, if it is alive. Returns whether the selection
     /// changed.
     pub fn switch(&mut self, id: &str) -> Result<bool, SwitchRefused> {
-        if !self.alive.contains(id) {
-            let alive: Vec<&str> = self.alive.iter().map(String::as_str).collect();
+        if !self.is_alive(id) || !self.latest.contains_key(id) {
+            let alive: Vec<&str> = (self.streams.keys())
+                .filter(|s| self.is_alive(s) && self.latest.contains_key(*s))
+                .map(String::as_str)
+                .collect();
             return Err(SwitchRefused {
                 id: id.to_string(),
                 alive: if alive.is_empty() {
@@ -418,7 +507,7 @@ mod tests {
             model_stale_periods: 10,
         };
         let mut s = ForecastSupervisor::new(cfg, "ar2");
-        s.alive("ar2");
+        s.announce("ar2", 1);
         s
     }
 
@@ -491,11 +580,58 @@ mod tests {
     }
 
     #[test]
+    fn a_stream_is_taken_from_its_announced_publisher_only() {
+        let mut s = sup(true);
+        assert!(s.from_publisher("ar2", "ar2", 1));
+        assert!(!s.from_publisher("ar2", "ar2", 2), "another incarnation");
+        assert!(!s.from_publisher("ar2", "rogue", 1), "another source");
+        assert!(!s.from_publisher("nosuch", "nosuch", 1), "no token");
+        // A second process with the same id waits until the first one's token is gone.
+        s.announce("ar2", 2);
+        assert!(!s.from_publisher("ar2", "ar2", 2));
+        s.forecast("ar2", f(5, 5));
+        assert!(!s.withdraw("ar2", 1), "the next publisher takes over");
+        assert!(s.from_publisher("ar2", "ar2", 2));
+        assert_eq!(
+            s.choose(5, Duration::ZERO),
+            Choice::Wait,
+            "the old publisher's forecasts are forgotten"
+        );
+        assert!(s.withdraw("ar2", 2));
+        assert!(!s.selected_alive());
+    }
+
+    #[test]
+    fn streams_are_bounded_and_the_selected_one_is_never_evicted() {
+        let mut s = sup(true);
+        s.forecast("ar2", f(1, 5));
+        let mut evicted = Vec::new();
+        for i in 0..100 {
+            let id = format!("flood{i}");
+            evicted.extend(s.announce(&id, 1));
+            s.forecast(&id, f(1, 5));
+            assert!(s.stream_ids().count() <= MAX_STREAMS);
+        }
+        assert_eq!(s.evicted_streams(), 100 + 1 - MAX_STREAMS as u64);
+        assert_eq!(evicted.len() as u64, s.evicted_streams());
+        assert!(!evicted.iter().any(|e| e == "ar2"));
+        assert!(s.selected_alive());
+        assert_eq!(s.choose(1, Duration::ZERO), Choice::Use { shift: 0 });
+        assert!(
+            s.latest.len() <= MAX_STREAMS,
+            "forecasts of evicted streams are forgotten"
+        );
+        // The inactive ones went first: the newest flood streams are kept.
+        assert!(s.stream_ids().any(|id| id == "flood99"));
+        assert!(!s.stream_ids().any(|id| id == "flood0"));
+    }
+
+    #[test]
     fn a_gone_stream_falls_back_at_once_and_is_taken_back_when_it_returns() {
         let mut s = sup(true);
         s.sample(4, [0.5; 6]);
         s.forecast("ar2", f(5, 5));
-        assert!(s.gone("ar2"));
+        assert!(s.withdraw("ar2", 1));
         let c = s.choose(5, Duration::ZERO);
         assert_eq!(
             c,
@@ -507,7 +643,7 @@ mod tests {
         assert_eq!(s.source_of(used), FALLBACK_SOURCE);
         assert_eq!(buf, [0.5; 18], "last value held over the horizon");
         // Its forecasts were forgotten with it: the returning stream starts afresh.
-        s.alive("ar2");
+        s.announce("ar2", 1);
         assert_eq!(s.choose(6, Duration::ZERO), Choice::Wait);
         s.forecast(
             "ar2",
@@ -553,10 +689,21 @@ mod tests {
         let mut s = sup(false);
         assert!(s.take_source_changed(), "the first source is announced");
         let e = s.switch("topside").unwrap_err();
-        assert_eq!(e.to_string(), "no live predictor 'topside' (alive: ar2)");
+        assert_eq!(
+            e.to_string(),
+            "no live predictor 'topside' with a forecast (alive: none)"
+        );
         assert_eq!(s.selected(), "ar2");
         assert!(!s.take_source_changed());
-        s.alive("topside");
+        s.announce("topside", 4);
+        s.forecast("ar2", f(2, 5));
+        let e = s.switch("topside").unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "no live predictor 'topside' with a forecast (alive: ar2)",
+            "alive, but no forecast yet"
+        );
+        s.forecast("topside", f(2, 5));
         assert_eq!(s.switch("topside"), Ok(true));
         assert!(s.take_source_changed());
         assert_eq!(s.switch("topside"), Ok(false));

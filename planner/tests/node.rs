@@ -216,9 +216,10 @@ async fn start(
         .await;
         r.unwrap()
     });
+    let pred = Source::new("ar2").unwrap();
     let token = session
         .liveliness()
-        .declare_token(keys.alive("predictor", "ar2"))
+        .declare_token(pred.token_key(&keys, "predictor"))
         .await
         .unwrap();
     let commands = session
@@ -232,7 +233,7 @@ async fn start(
     // The planner announces itself once its selected predictor is alive.
     let alive = session
         .liveliness()
-        .declare_subscriber(keys.alive("planner", "*"))
+        .declare_subscriber(keys.alive_of("planner", "*"))
         .history(true)
         .await
         .unwrap();
@@ -245,7 +246,7 @@ async fn start(
         session,
         keys,
         sim: Source::new("sim").unwrap(),
-        pred: Source::new("ar2").unwrap(),
+        pred,
         commands,
         statuses,
     };
@@ -298,7 +299,7 @@ async fn lockstep_plans_on_the_forecast_falls_back_when_it_goes_and_resends_with
     let token = s
         .session
         .liveliness()
-        .declare_token(s.keys.alive("predictor", "ar2"))
+        .declare_token(s.pred.token_key(&s.keys, "predictor"))
         .await
         .unwrap();
     tokio::time::sleep(Duration::from_millis(300)).await;

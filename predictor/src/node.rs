@@ -126,9 +126,11 @@ pub async fn run(
     shutdown: impl std::future::Future<Output = ()>,
 ) -> anyhow::Result<u64> {
     protocol::validate_chunk("--id", &opts.id).map_err(anyhow::Error::msg)?;
+    let src = Source::new(&opts.id)?;
+    let token_key = src.token_key(keys, "predictor");
     let state = Arc::new(Mutex::new(State {
         pred: opts.spec.build_with(6, &opts.params)?,
-        src: Source::new(&opts.id)?,
+        src,
         inbox: Inbox::default(),
         clock: Clock::start(opts.clock, opts.dt_secs),
         buf: vec![0.0; opts.steps * 6],
@@ -156,7 +158,7 @@ pub async fn run(
         .map_err(|e| anyhow::anyhow!("subscribe {}: {e}", keys.disturbance()))?;
     let _token = session
         .liveliness()
-        .declare_token(keys.alive("predictor", &opts.id))
+        .declare_token(token_key)
         .await
         .map_err(|e| anyhow::anyhow!("liveliness token: {e}"))?;
     shutdown.await;

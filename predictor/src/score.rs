@@ -104,6 +104,11 @@ impl ShadowScorer {
         self.streams.keys().map(String::as_str)
     }
 
+    /// Forgets stream `id` (its publisher is gone, or it was evicted).
+    pub fn remove(&mut self, id: &str) {
+        self.streams.remove(id);
+    }
+
     /// The score of stream `id`.
     pub fn score(&self, id: &str) -> Option<Score> {
         let s = self.streams.get(id)?;

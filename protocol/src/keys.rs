@@ -67,12 +67,17 @@ pub enum Topic<'a> {
     ForecastPath(&'a str),
     /// `logs`: every process's log lines as `foxglove.Log` (in files only).
     Logs,
-    /// `alive/<component>/<id>`: the liveliness token of one component.
+    /// `alive/<component>/<id>/<incarnation>`: the liveliness token of one component
+    /// process. The incarnation is the one its headers carry: a receiver takes a role's
+    /// messages (commands, a stream's forecasts) only from the source and incarnation its token
+    /// announces.
     Alive {
         /// The component (`planner`, `predictor`, ...).
         component: &'a str,
-        /// Its id.
+        /// Its id (the `source` of its headers).
         id: &'a str,
+        /// Its incarnation (the `incarnation` of its headers).
+        incarnation: u64,
     },
 }
 
@@ -98,7 +103,11 @@ impl<'a> Topic<'a> {
             Self::TargetPose => "target-pose".into(),
             Self::ForecastPath(id) => format!("forecast-path/{id}"),
             Self::Logs => "logs".into(),
-            Self::Alive { component, id } => format!("alive/{component}/{id}"),
+            Self::Alive {
+                component,
+                id,
+                incarnation,
+            } => format!("alive/{component}/{id}/{incarnation}"),
         }
     }
 
@@ -128,10 +137,16 @@ impl<'a> Topic<'a> {
                 } else if let Some(id) = r.strip_prefix("forecast-path/") {
                     Self::ForecastPath(one_chunk(id)?)
                 } else if let Some(rest) = r.strip_prefix("alive/") {
-                    let (component, id) = rest.split_once('/')?;
+                    let (component, rest) = rest.split_once('/')?;
+                    let (id, incarnation) = rest.split_once('/')?;
+                    let incarnation = (!incarnation.starts_with('+'))
+                        .then(|| incarnation.parse::<u64>().ok())
+                        .flatten()
+                        .filter(|i| *i <= crate::MAX_SAFE_INTEGER)?;
                     Self::Alive {
                         component: one_chunk(component)?,
                         id: one_chunk(id)?,
+                        incarnation,
                     }
                 } else if let Some(rest) = r.strip_prefix("log/") {
                     let (component, id) = rest.split_once('/')?;
@@ -304,9 +319,18 @@ impl Keys {
         self.key(Topic::Log { component, id })
     }
 
-    /// [`Topic::Alive`].
-    pub fn alive(&self, component: &str, id: &str) -> String {
-        self.key(Topic::Alive { component, id })
+    /// [`Topic::Alive`]: the token key of one process.
+    pub fn alive(&self, component: &str, id: &str, incarnation: u64) -> String {
+        self.key(Topic::Alive {
+            component,
+            id,
+            incarnation,
+        })
+    }
+
+    /// The tokens of every process of one component id (`id` may be `*`: of every id).
+    pub fn alive_of(&self, component: &str, id: &str) -> String {
+        format!("{}/alive/{component}/{id}/*", self.prefix)
     }
 
     /// Every liveliness token of this robot.
@@ -316,9 +340,37 @@ impl Keys {
 
     /// `(component, id)` of a liveliness key.
     pub fn parse_alive<'a>(&self, key: &'a str) -> Option<(&'a str, &'a str)> {
+        self.parse_token(key).map(|(c, a)| (c, a.id))
+    }
+
+    /// The component and the announcement (id, incarnation) of a liveliness key.
+    pub fn parse_token<'a>(&self, key: &'a str) -> Option<(&'a str, Token<'a>)> {
         match self.topic(key)? {
-            Topic::Alive { component, id } => Some((component, id)),
+            Topic::Alive {
+                component,
+                id,
+                incarnation,
+            } => Some((component, Token { id, incarnation })),
             _ => None,
+        }
+    }
+}
+
+/// What a liveliness key announces: a component process's id and incarnation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Token<'a> {
+    /// The id (the `source` of its headers).
+    pub id: &'a str,
+    /// The incarnation (of its headers).
+    pub incarnation: u64,
+}
+
+impl Token<'_> {
+    /// As an owned [`crate::Announced`].
+    pub fn announced(&self) -> crate::Announced {
+        crate::Announced {
+            id: self.id.to_string(),
+            incarnation: self.incarnation,
         }
     }
 }
@@ -337,9 +389,33 @@ mod tests {
         );
         assert_eq!(k.forecast_id("auvms/spir/forecast-score/x"), None);
         assert_eq!(
-            k.parse_alive("auvms/spir/alive/predictor/ar2"),
+            k.parse_alive("auvms/spir/alive/predictor/ar2/17"),
             Some(("predictor", "ar2"))
         );
+        assert_eq!(
+            k.parse_token(&k.alive("planner", "p", 42)),
+            Some((
+                "planner",
+                Token {
+                    id: "p",
+                    incarnation: 42
+                }
+            ))
+        );
+        for bad in [
+            "ar2",
+            "ar2/x",
+            "ar2/-1",
+            "ar2/+1",
+            "ar2/9007199254740992",
+            "ar2/1/2",
+        ] {
+            assert_eq!(
+                k.parse_alive(&format!("auvms/spir/alive/predictor/{bad}")),
+                None,
+                "{bad}"
+            );
+        }
         let key = k.forecast_score("ar2");
         assert_eq!(
             Topic::parse(&key),
@@ -370,6 +446,7 @@ mod tests {
             Topic::Alive {
                 component: "planner",
                 id: "p",
+                incarnation: 3,
             },
         ] {
             assert_eq!(k.topic(&k.key(t)), Some(t), "{t:?}");

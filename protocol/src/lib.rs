@@ -17,13 +17,16 @@ mod upgrade;
 mod validate;
 pub mod wire;
 
-pub use keys::{validate_chunk, Keys, Topic};
+pub use keys::{validate_chunk, Keys, Token, Topic};
 pub use log::{LogLine, LOG_LEVELS, MAX_LOG_MESSAGE_BYTES, MAX_LOG_NAME_BYTES};
 pub use messages::*;
 pub use recorder_status::{RecorderStatus, MAX_RECORDER_ERROR_BYTES};
 pub use schema::viewer_rule_violations;
 pub use upgrade::{decode_recorded, upgrade_payload, OLDEST_READABLE_SCHEMA_VERSION};
-pub use validate::{DropCounter, DropKind, SeqTracker};
+pub use validate::{
+    Announced, Binding, DropCounter, DropKind, SeqTracker, SeqVerdict, MAX_TRACKED_SOURCES,
+    MAX_WAITING_ANNOUNCEMENTS, SEQ_RESYNC_AFTER, SEQ_WINDOW,
+};
 pub use wire::{Stamp, MAX_SAFE_INTEGER};
 
 /// The version of the message schemas; a message with another version is dropped (a
@@ -33,8 +36,20 @@ pub use wire::{Stamp, MAX_SAFE_INTEGER};
 /// flat rotations and tables, absent optional fields). Version 1 had `header.stamp_ns`,
 /// arrays of arrays and `null` optional fields. Version 3 added a forecast's model
 /// (`Forecast.recursion`, optional) and how each step's forecast was made
-/// (`PlannerStatus.forecast_use` and its counters).
-pub const SCHEMA_VERSION: u32 = 3;
+/// (`PlannerStatus.forecast_use` and its counters). Version 4 added the drops of foreign,
+/// jumped, oversized and rate-limited messages (`DropCounts`), `PlannerStatus.conflicting_sources`
+/// and `evicted_streams`, and `SimSummary.foreign_commands`.
+pub const SCHEMA_VERSION: u32 = 4;
+
+/// Bytes a number takes at most on the wire (shortest round-trip printing) with its comma.
+const MAX_NUMBER_BYTES: usize = 25;
+
+/// The largest payload a [`Forecast`] of `rows` rows with a model of the highest order
+/// ([`MAX_RECURSION_ORDER`]) and ids of at most 256 bytes takes: a receiver drops a larger
+/// payload before decoding it.
+pub fn forecast_size_bound(rows: usize) -> usize {
+    4096 + MAX_NUMBER_BYTES * 6 * (rows + MAX_RECURSION_ORDER as usize)
+}
 
 /// Why a payload could not be taken.
 #[derive(Debug, thiserror::Error, Clone, PartialEq)]

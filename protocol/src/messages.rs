@@ -302,6 +302,16 @@ pub struct DropCounts {
     pub short_forecast: u64,
     /// Inconsistent content.
     pub invalid: u64,
+    /// From a source or incarnation other than the one the key's liveliness token announces
+    /// (a command not from the bound planner, a forecast not from its stream's predictor).
+    pub foreign: u64,
+    /// A sequence number beyond the window ahead of the source's newest
+    /// ([`crate::SEQ_WINDOW`]): dropped, never taken as the new newest.
+    pub sequence_jump: u64,
+    /// Larger than the key's size bound, dropped before it was decoded.
+    pub oversize: u64,
+    /// Over a rate limit (switch requests).
+    pub rate_limited: u64,
 }
 
 impl DropCounts {
@@ -313,6 +323,10 @@ impl DropCounts {
             + self.stale_sequence
             + self.short_forecast
             + self.invalid
+            + self.foreign
+            + self.sequence_jump
+            + self.oversize
+            + self.rate_limited
     }
 }
 
@@ -366,6 +380,12 @@ pub struct PlannerStatus {
     /// Forecasts the planner's forecast guard replaced by last value so far (beyond the bound
     /// of the recent samples, or non-finite).
     pub guard_trips: u64,
+    /// Forecasts dropped so far because their source and incarnation were not the ones the
+    /// stream's liveliness token announces (a second publisher on a `forecast/<id>`).
+    pub conflicting_sources: u64,
+    /// Forecast streams forgotten so far to keep the number tracked bounded (the oldest
+    /// inactive one makes room for a new one).
+    pub evicted_streams: u64,
     /// Messages dropped so far, by reason.
     pub dropped: DropCounts,
 }
@@ -523,6 +543,9 @@ pub struct SimSummary {
     pub stopped_ticks: u64,
     /// Commands beyond a speed or joint limit by more than 1e-9.
     pub limit_violations: u64,
+    /// Commands dropped because they were not from the planner the simulator is bound to (the
+    /// source and incarnation its liveliness token announces).
+    pub foreign_commands: u64,
     /// Messages the simulator dropped.
     pub dropped: DropCounts,
     /// State publish to command arrival, median, us.

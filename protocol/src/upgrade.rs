@@ -1,6 +1,10 @@
 //! Reading messages of an older schema version: recordings of version 1 stay readable
 //! (`--motion FILE.mcap`, `report`, `evaluate`) and playable (`play` re-encodes them).
 //!
+//! Version 3 differed from version 4 only in counters: no drops of foreign, jumped,
+//! oversized or rate-limited messages in `DropCounts`, no `PlannerStatus.conflicting_sources`
+//! nor `evicted_streams`, no `SimSummary.foreign_commands`.
+//!
 //! Version 2 differed from version 3 only in `PlannerStatus` (no `forecast_use` nor its
 //! counters; `Forecast.recursion`, optional, did not exist).
 //!
@@ -31,7 +35,10 @@ pub fn upgrade_payload<'a>(type_name: &str, bytes: &'a [u8]) -> Result<Cow<'a, [
             if from == 1 {
                 upgrade_v1(type_name, &mut v)?;
             }
-            upgrade_v2(type_name, &mut v)?;
+            if from <= 2 {
+                upgrade_v2(type_name, &mut v)?;
+            }
+            upgrade_v3(type_name, &mut v)?;
             let upgraded =
                 serde_json::to_vec(&v).map_err(|e| DecodeError::Malformed(e.to_string()))?;
             crate::reencode(type_name, &upgraded).map(Cow::Owned)
@@ -124,6 +131,31 @@ fn upgrade_v2(type_name: &str, v: &mut Value) -> Result<(), DecodeError> {
         msg.entry("forecast_use").or_insert(used.into());
         for counter in ["fresh_ticks", "reanchored_ticks", "shifted_ticks"] {
             msg.entry(counter).or_insert(0.into());
+        }
+    }
+    if let Some(header) = msg.get_mut("header").and_then(Value::as_object_mut) {
+        header.insert("schema".into(), SCHEMA_VERSION.into());
+    }
+    Ok(())
+}
+
+/// Rewrites a version-3 message of `type_name` as version 4, in place: version 3 had no
+/// counts of foreign, jumped, oversized and rate-limited messages, nor
+/// `PlannerStatus.conflicting_sources`/`evicted_streams` and `SimSummary.foreign_commands`.
+fn upgrade_v3(type_name: &str, v: &mut Value) -> Result<(), DecodeError> {
+    let invalid = |what: &str| DecodeError::Invalid(format!("version-3 {type_name}: {what}"));
+    let msg = v.as_object_mut().ok_or_else(|| invalid("not an object"))?;
+    let added: &[&str] = match type_name {
+        "PlannerStatus" => &["conflicting_sources", "evicted_streams"],
+        "SimSummary" => &["foreign_commands"],
+        _ => &[],
+    };
+    for field in added {
+        msg.entry(*field).or_insert(0.into());
+    }
+    if let Some(drops) = msg.get_mut("dropped").and_then(Value::as_object_mut) {
+        for field in ["foreign", "sequence_jump", "oversize", "rate_limited"] {
+            drops.entry(field).or_insert(0.into());
         }
     }
     if let Some(header) = msg.get_mut("header").and_then(Value::as_object_mut) {

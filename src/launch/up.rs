@@ -52,6 +52,13 @@ pub struct UpMetrics {
     pub shifted_ticks: u64,
     /// Ticks the simulator held the arm stopped for lack of a command.
     pub arm_stopped_ticks: u64,
+    /// Commands the simulator dropped because they were not from the planner it is bound to.
+    pub foreign_commands: u64,
+    /// Forecasts the planner dropped because they were not from their stream's announced
+    /// predictor.
+    pub conflicting_sources: u64,
+    /// Forecast streams the planner forgot to stay within its bound on tracked streams.
+    pub evicted_streams: u64,
     /// Restarts of each component that exited during the run (`predictor`, `planner`,
     /// `recorder`, `view`), only those restarted.
     pub restarts: BTreeMap<String, u64>,
@@ -511,6 +518,8 @@ struct PlannerCounts {
     safe_stops: u64,
     guard_trips: u64,
     dropped: u64,
+    conflicting: u64,
+    evicted: u64,
 }
 
 impl Monitor {
@@ -544,6 +553,8 @@ impl Monitor {
             c.safe_stops += s.safe_stops;
             c.guard_trips += s.guard_trips;
             c.dropped += s.dropped.total();
+            c.conflicting += s.conflicting_sources;
+            c.evicted += s.evicted_streams;
         }
         c
     }
@@ -650,6 +661,9 @@ impl Monitor {
             reanchored_ticks: c.reanchored,
             shifted_ticks: c.shifted,
             arm_stopped_ticks: sm.stopped_ticks,
+            foreign_commands: sm.foreign_commands,
+            conflicting_sources: c.conflicting,
+            evicted_streams: c.evicted,
             restarts,
             interrupted,
             recording: self.recording.health(),

@@ -113,6 +113,39 @@ impl TestSession {
         }
     }
 
+    /// Opens one that connects to `endpoint` (retrying until it is up, at most 30 s) and
+    /// listens on no port.
+    #[allow(dead_code)]
+    pub fn connect(endpoint: &str) -> Self {
+        let rt = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(1)
+            .enable_all()
+            .build()
+            .expect("runtime");
+        let until = std::time::Instant::now() + std::time::Duration::from_secs(30);
+        let addr = endpoint.trim_start_matches("tcp/");
+        while std::net::TcpStream::connect(addr).is_err() {
+            assert!(
+                std::time::Instant::now() < until,
+                "nothing listens on {endpoint}"
+            );
+            std::thread::sleep(std::time::Duration::from_millis(50));
+        }
+        let mut cfg = zenoh::Config::default();
+        cfg.insert_json5("scouting/multicast/enabled", "false")
+            .expect("config");
+        cfg.insert_json5("connect/endpoints", &format!("[\"{endpoint}\"]"))
+            .expect("config");
+        let session = rt
+            .block_on(async { zenoh::open(cfg).await })
+            .expect("session");
+        Self {
+            rt,
+            session,
+            endpoint: endpoint.to_string(),
+        }
+    }
+
     /// A subscriber with a deep queue.
     pub fn subscribe(
         &self,
@@ -261,4 +294,41 @@ pub fn downgrade_to_v1(src: &std::path::Path, dst: &std::path::Path) -> usize {
     }
     w.finish().unwrap();
     rewritten
+}
+
+/// The children of `pid` running `auvms <subcommand>` (not zombies).
+#[allow(dead_code)]
+pub fn auvms_children(pid: u32, subcommand: &str) -> Vec<u32> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir("/proc").into_iter().flatten().flatten() {
+        let Ok(p) = e.file_name().to_string_lossy().parse::<u32>() else {
+            continue;
+        };
+        let Ok(stat) = std::fs::read_to_string(format!("/proc/{p}/stat")) else {
+            continue;
+        };
+        let Some((_, rest)) = stat.rsplit_once(')') else {
+            continue;
+        };
+        let fields: Vec<&str> = rest.split_whitespace().collect();
+        let parent = fields.get(1).and_then(|f| f.parse::<u32>().ok());
+        let cmdline = std::fs::read(format!("/proc/{p}/cmdline")).unwrap_or_default();
+        let sub = cmdline
+            .split(|b| *b == 0)
+            .nth(1)
+            .map(String::from_utf8_lossy);
+        if fields.first() != Some(&"Z") && parent == Some(pid) && sub.as_deref() == Some(subcommand)
+        {
+            out.push(p);
+        }
+    }
+    out
+}
+
+/// The resident set size of process `pid`, KiB.
+#[allow(dead_code)]
+pub fn rss_kib(pid: u32) -> Option<u64> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmRSS:"))?;
+    line.split_whitespace().nth(1)?.parse().ok()
 }

@@ -100,6 +100,7 @@ impl Run {
             missed_ticks: self.watchdog.missed_ticks(),
             stopped_ticks: self.watchdog.stopped_ticks(),
             limit_violations: self.violations,
+            foreign_commands: self.inbox.counts().foreign,
             dropped: self.inbox.counts(),
             latency_p50_us: percentile(lat, 50.0),
             latency_p99_us: percentile(lat, 99.0),
@@ -116,14 +117,14 @@ async fn wait_for_planner(
     shutdown: &mut (impl std::future::Future<Output = ()> + Unpin),
 ) -> bool {
     let wait_until = Instant::now() + timeout;
-    while io.planners.is_empty() && Instant::now() < wait_until {
+    while io.no_planner() && Instant::now() < wait_until {
         tokio::select! {
             s = io.alive.recv_async() => if let Ok(s) = s { io.track(&s) },
             _ = tokio::time::sleep(Duration::from_millis(50)) => {}
             _ = &mut *shutdown => return false,
         }
     }
-    if io.planners.is_empty() {
+    if io.no_planner() {
         tracing::warn!("no planner alive after {timeout:?}: starting with the arm stopped");
     }
     true
@@ -146,7 +147,7 @@ pub async fn run(
     let pacing = Pacing::of(opts.clock, opts.resend, opts.lockstep_timeout, opts.spin);
     let mut io = Io::declare(session, keys).await?;
     let _token = (session.liveliness())
-        .declare_token(keys.alive("vehicle-sim", &opts.id))
+        .declare_token(src.token_key(keys, "vehicle-sim"))
         .await
         .map_err(|e| anyhow::anyhow!("liveliness token: {e}"))?;
     if !wait_for_planner(&mut io, opts.startup_timeout, &mut shutdown).await {
@@ -159,7 +160,7 @@ pub async fn run(
         sim,
         limits: opts.sim.limits(),
         metrics: ErrorMetrics::new(opts.metrics_from_secs, dt, steps),
-        watchdog: ArmWatchdog::new(opts.command_timeout_periods, io.planners.is_empty()),
+        watchdog: ArmWatchdog::new(opts.command_timeout_periods, io.no_planner()),
         inbox: Inbox::default(),
         latencies_us: Vec::with_capacity(steps),
         violations: 0,
@@ -169,7 +170,7 @@ pub async fn run(
     // Lockstep: since when no planner has been alive (a restarting planner is waited for, up
     // to the lockstep timeout, instead of stepping on with the arm stopped).
     // A run that starts without any planner does not wait again.
-    let mut no_planner_since: Option<Instant> = match io.planners.is_empty() {
+    let mut no_planner_since: Option<Instant> = match io.no_planner() {
         true => Instant::now().checked_sub(opts.lockstep_timeout),
         false => None,
     };
@@ -226,7 +227,7 @@ pub async fn run(
             interrupted = true;
             break;
         };
-        let planner_gone = pacing.stops_without_planner && io.planners.is_empty();
+        let planner_gone = pacing.stops_without_planner && io.no_planner();
         no_planner_since = match (planner_gone, no_planner_since) {
             (false, _) => None,
             (true, None) => Some(published),

@@ -48,6 +48,8 @@ pub(super) struct NodeState {
     guard: ForecastGuard,
     /// When a guard trip was last logged (at most once a second).
     trip_logged: Option<Instant>,
+    /// When a stream eviction was last logged (at most once a second).
+    evict_logged: Option<Instant>,
     pending: Option<(VehicleState, Instant)>,
     last_command: Option<ArmCommand>,
     forecast_buf: Vec<f64>,
@@ -76,6 +78,7 @@ impl NodeState {
             inbox: Inbox::default(),
             guard: ForecastGuard::new(6, GuardParams::default())?,
             trip_logged: None,
+            evict_logged: None,
             pending: None,
             last_command: None,
             report: PlannerReport::default(),
@@ -173,6 +176,8 @@ impl NodeState {
             fallback_ticks: r.fallback_ticks,
             safe_stops: r.safe_stops,
             guard_trips: self.guard.trips(),
+            conflicting_sources: drops.foreign,
+            evicted_streams: self.sup.evicted_streams(),
             dropped: drops,
         };
         self.last_command = Some(cmd.clone());
@@ -244,10 +249,62 @@ impl NodeState {
         }
     }
 
+    /// Counts a drop decided before decoding (an oversized payload, a rate limit).
+    pub fn drop_message(&mut self, kind: DropKind, key: &str, why: &dyn std::fmt::Display) {
+        self.inbox.drop(kind, key, why);
+    }
+
+    /// A predictor's token appeared.
+    pub fn announce(&mut self, id: &str, incarnation: u64) {
+        if let Some(evicted) = self.sup.announce(id, incarnation) {
+            self.scorer.remove(&evicted);
+            let now = Instant::now();
+            if self
+                .evict_logged
+                .is_none_or(|t| now.duration_since(t).as_secs() >= 1)
+            {
+                self.evict_logged = Some(now);
+                tracing::warn!(
+                    stream = %evicted,
+                    evicted = self.sup.evicted_streams(),
+                    "more than {} forecast streams: forgot the one inactive longest (logged at most once a second)",
+                    crate::supervisor::MAX_STREAMS
+                );
+            }
+        }
+    }
+
+    /// A predictor's token went; returns whether the selected stream lost its publisher.
+    pub fn withdraw(&mut self, id: &str, incarnation: u64) -> bool {
+        let selected_gone = self.sup.withdraw(id, incarnation);
+        if !self.sup.has_stream(id) {
+            self.scorer.remove(id);
+        }
+        selected_gone
+    }
+
     pub fn on_forecast(&mut self, id: &str, key: &str, bytes: &[u8], out: &Outputs) {
-        let Some(f) = self.inbox.take::<Forecast>(FORECAST, key, bytes) else {
+        if !self.sup.has_stream(id) {
+            // No live token announces this stream: dropped on its key alone, not decoded.
+            let why = "no predictor token announces this stream";
+            self.inbox.drop(DropKind::Foreign, key, &why);
+            return;
+        }
+        let sup = &self.sup;
+        let from_publisher =
+            |h: &protocol::Header| sup.from_publisher(id, &h.source, h.incarnation);
+        let Some(f) = self
+            .inbox
+            .take_from::<Forecast>(FORECAST, key, bytes, from_publisher)
+        else {
             return;
         };
+        let most = self.opts.mpc.horizon + super::MAX_FORECAST_EXTRA_ROWS;
+        if f.steps.len() > most {
+            let why = format!("{} rows, at most {most} are taken", f.steps.len());
+            self.inbox.drop(DropKind::Oversize, key, &why);
+            return;
+        }
         self.scorer.add_forecast(id, f.start_step, &f.steps);
         // The decoder checked the recursion (order, number of coefficients, finite).
         let model = f.recursion.map(|r| HeldModel {

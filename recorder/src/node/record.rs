@@ -136,7 +136,7 @@ pub async fn run(
         .map_err(|e| anyhow::anyhow!("cannot subscribe to {}: {e}", opts.keys))?;
     let _token = session
         .liveliness()
-        .declare_token(keys.alive("recorder", &opts.id))
+        .declare_token(source.token_key(keys, "recorder"))
         .await
         .map_err(|e| anyhow::anyhow!("liveliness token: {e}"))?;
     let mut k = 0u64;

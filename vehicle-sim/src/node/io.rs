@@ -1,12 +1,11 @@
 //! The simulator process's side of the bus: its subscriptions and publishers, the messages
 //! of one step, and the wait for a step's command as the clock's pacing says.
 
-use std::collections::HashSet;
 use std::time::{Duration, Instant};
 
 use kinematics::{eta_from_transform, Transform};
 use node_kit::{control_publisher, data_publisher, put, Inbox, Pacing, Source};
-use protocol::{ArmCommand, DropKind, Keys, Target, VehicleState};
+use protocol::{ArmCommand, Binding, DropKind, Keys, Target, VehicleState};
 use zenoh::pubsub::{Publisher, Subscriber};
 use zenoh::sample::{Sample, SampleKind};
 
@@ -20,7 +19,11 @@ pub(super) struct Io {
     pub target: Publisher<'static>,
     pub truth: Publisher<'static>,
     pub summary: Publisher<'static>,
-    pub planners: HashSet<String>,
+    /// The planner the simulator takes commands from: the source and incarnation of the first
+    /// planner token seen, until that token is gone (then the oldest waiting one).
+    pub planner: Binding,
+    /// When another planner's token was last logged (at most once a second).
+    other_logged: Option<Instant>,
     keys: Keys,
 }
 
@@ -31,27 +34,55 @@ impl Io {
             commands: (session.declare_subscriber(keys.arm_command()).await)
                 .map_err(|e| sub(e, &keys.arm_command()))?,
             alive: (session.liveliness())
-                .declare_subscriber(keys.alive("planner", "*"))
+                .declare_subscriber(keys.alive_of("planner", "*"))
                 .history(true)
                 .await
-                .map_err(|e| sub(e, &keys.alive("planner", "*")))?,
+                .map_err(|e| sub(e, &keys.alive_of("planner", "*")))?,
             state: control_publisher(session, keys.vehicle_state()).await?,
             dist: control_publisher(session, keys.disturbance()).await?,
             target: data_publisher(session, keys.target()).await?,
             truth: data_publisher(session, keys.sim_truth()).await?,
             summary: data_publisher(session, keys.sim_summary()).await?,
-            planners: HashSet::new(),
+            planner: Binding::default(),
+            other_logged: None,
             keys: keys.clone(),
         })
     }
 
+    /// A planner token came or went.
     pub fn track(&mut self, sample: &Sample) {
-        if let Some((_, id)) = self.keys.parse_alive(sample.key_expr().as_str()) {
-            match sample.kind() {
-                SampleKind::Put => self.planners.insert(id.to_string()),
-                SampleKind::Delete => self.planners.remove(id),
-            };
+        let Some((_, token)) = self.keys.parse_token(sample.key_expr().as_str()) else {
+            return;
+        };
+        let who = token.announced();
+        match sample.kind() {
+            SampleKind::Put => {
+                let now = Instant::now();
+                let due = self
+                    .other_logged
+                    .is_none_or(|t| now.duration_since(t).as_secs() >= 1);
+                if !self.planner.announce(who.clone()) && due {
+                    self.other_logged = Some(now);
+                    tracing::warn!(
+                        planner = %who.id,
+                        incarnation = who.incarnation,
+                        "another planner is alive: its commands are dropped until the bound one is gone"
+                    );
+                }
+            }
+            SampleKind::Delete => {
+                if self.planner.withdraw(&who) {
+                    if let Some(h) = self.planner.holder() {
+                        tracing::info!(planner = %h.id, incarnation = h.incarnation, "taking commands from the next planner");
+                    }
+                }
+            }
         }
+    }
+
+    /// Whether no planner is bound.
+    pub fn no_planner(&self) -> bool {
+        self.planner.is_empty()
     }
 }
 
@@ -105,6 +136,9 @@ pub(super) fn disturbance(
     }
 }
 
+/// A command is a header and six numbers: anything larger is dropped before it is decoded.
+pub(super) const MAX_COMMAND_BYTES: usize = 4096;
+
 /// A command and its latency from the state's publication.
 pub(super) type Arrived = Option<([f64; 6], Duration)>;
 
@@ -134,7 +168,7 @@ pub(super) async fn await_command(
     }
     let mut command = None;
     loop {
-        let no_planner = pacing.stops_without_planner && io.planners.is_empty();
+        let no_planner = pacing.stops_without_planner && io.no_planner();
         if no_planner && Instant::now() >= planner_hold_until {
             return Some(command);
         }
@@ -148,7 +182,12 @@ pub(super) async fn await_command(
             sample = async { match early.take() { Some(s) => Ok(s), None => io.commands.recv_async().await } } => {
                 let Ok(sample) = sample else { return Some(command) };
                 let key = sample.key_expr().as_str();
-                let Some(cmd) = inbox.take::<ArmCommand>(0, key, &sample.payload().to_bytes()) else { continue };
+                if sample.payload().len() > MAX_COMMAND_BYTES {
+                    inbox.drop(DropKind::Oversize, key, &format!("{} bytes, the bound is {MAX_COMMAND_BYTES}", sample.payload().len()));
+                    continue;
+                }
+                let planner = &io.planner;
+                let Some(cmd) = inbox.take_from::<ArmCommand>(0, key, &sample.payload().to_bytes(), |h| planner.holds(&h.source, h.incarnation)) else { continue };
                 if cmd.header.k > out.k {
                     inbox.drop(DropKind::Invalid, key, &format!("command for future step {} at step {}", cmd.header.k, out.k));
                 } else if cmd.header.k == out.k && command.is_none() {

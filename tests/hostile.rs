@@ -1,0 +1,445 @@
+//! Hostile and buggy peers on the bus of a lockstep `auvms up`, on the path a user takes: a
+//! second publisher racing the planner's commands, one command and one forecast with a
+//! captured header and a sequence number far ahead, a second publisher on the selected
+//! forecast stream. Each run's metrics must equal a clean run's bit for bit (lockstep is
+//! deterministic), and the attack must be seen and counted.
+//!
+//! The test's own Zenoh session listens; `up --connect` points every component at it, so the
+//! attacker's subscriptions are in place before the run's first step.
+
+#![allow(clippy::expect_used, clippy::unwrap_used)]
+
+mod common;
+
+use std::path::Path;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use node_kit::Source;
+use protocol::{decode, encode, ArmCommand, Disturbance, Forecast, Keys, VehicleState};
+use zenoh::Wait;
+
+static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
+
+/// A sequence number far ahead of any real one (and within 2^53, so that it decodes).
+const FAR_SEQ: u64 = 1 << 52;
+
+#[derive(Clone, Copy, Debug)]
+enum Attack {
+    None,
+    RacingCommands,
+    ForgedCommandSeq,
+    ForgedForecastSeq,
+    SpoofedForecasts,
+}
+
+/// Runs a 6 s lockstep `up` with `attack` going on; returns its `--json` and how many
+/// messages the attacker sent.
+fn run(attack: Attack, dir: &Path) -> (serde_json::Value, u64) {
+    let bus = common::TestSession::listen();
+    let robot = format!("hostile-{attack:?}").to_lowercase();
+    let keys = Keys::new(&robot).unwrap();
+    let sent = Arc::new(AtomicU64::new(0));
+    let n = sent.clone();
+    let session = bus.session.clone();
+    let _attacker = bus.rt.block_on(async {
+        match attack {
+            Attack::None => None,
+            Attack::RacingCommands => {
+                // Answers every state at once, before the planner has solved, with its own
+                // source (named like the planner) and incarnation.
+                let rogue = Source::new("planner").unwrap();
+                let key = keys.arm_command();
+                Some(
+                    bus.session
+                        .declare_subscriber(keys.vehicle_state())
+                        .callback(move |s| {
+                            let Ok(st) = decode::<VehicleState>(&s.payload().to_bytes()) else {
+                                return;
+                            };
+                            let c = ArmCommand {
+                                header: rogue.header(st.header.k, st.header.stamp_ns),
+                                qdot_rad_s: [1.0; 6],
+                            };
+                            let _ = session.put(&key, encode(&c)).wait();
+                            n.fetch_add(1, Ordering::Relaxed);
+                        })
+                        .await
+                        .unwrap(),
+                )
+            }
+            Attack::ForgedCommandSeq | Attack::ForgedForecastSeq => {
+                // Captures the planner's (or the predictor's) first message after step 20 and
+                // sends it again with a sequence number far ahead.
+                let forecast = matches!(attack, Attack::ForgedForecastSeq);
+                let key = match forecast {
+                    true => keys.forecast("ar2"),
+                    false => keys.arm_command(),
+                };
+                let done = AtomicBool::new(false);
+                let k_of = move |bytes: &[u8]| -> Option<(u64, serde_json::Value)> {
+                    let v: serde_json::Value = serde_json::from_slice(bytes).ok()?;
+                    Some((v["header"]["k"].as_u64()?, v))
+                };
+                let out = key.clone();
+                Some(
+                    bus.session
+                        .declare_subscriber(key)
+                        .callback(move |s| {
+                            let Some((k, mut v)) = k_of(&s.payload().to_bytes()) else {
+                                return;
+                            };
+                            if k < 20 || done.swap(true, Ordering::SeqCst) {
+                                return;
+                            }
+                            v["header"]["seq"] = FAR_SEQ.into();
+                            let _ = session.put(&out, serde_json::to_vec(&v).unwrap()).wait();
+                            n.fetch_add(1, Ordering::Relaxed);
+                        })
+                        .await
+                        .unwrap(),
+                )
+            }
+            Attack::SpoofedForecasts => {
+                // A second publisher on the selected stream (named like its predictor, its own
+                // incarnation): a forecast for every step, as soon as the step's sample is out.
+                let rogue = Source::new("ar2").unwrap();
+                let key = keys.forecast("ar2");
+                Some(
+                    bus.session
+                        .declare_subscriber(keys.disturbance())
+                        .callback(move |s| {
+                            let Ok(d) = decode::<Disturbance>(&s.payload().to_bytes()) else {
+                                return;
+                            };
+                            let f = Forecast {
+                                header: rogue.header(d.header.k, d.header.stamp_ns),
+                                model: "ar2".into(),
+                                start_step: d.header.k,
+                                dt_secs: 0.05,
+                                steps: vec![[0.05, -0.05, 0.05, -0.05, 0.05, -0.05]; 5],
+                                recursion: None,
+                            };
+                            let _ = session.put(&key, encode(&f)).wait();
+                            n.fetch_add(1, Ordering::Relaxed);
+                        })
+                        .await
+                        .unwrap(),
+                )
+            }
+        }
+    });
+    let json = dir.join(format!("{robot}.json"));
+    let rec = dir.join(format!("{robot}.mcap"));
+    let child = std::process::Command::new(env!("CARGO_BIN_EXE_auvms"))
+        .args([
+            "up",
+            "--quiet",
+            "--clock",
+            "lockstep",
+            "--duration",
+            "6",
+            "--robot",
+            &robot,
+            "--connect",
+            &bus.endpoint,
+            "--json",
+            json.to_str().unwrap(),
+            "--record",
+            rec.to_str().unwrap(),
+        ])
+        .current_dir(common::workspace_root())
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let out = common::wait_output(child, Duration::from_secs(120));
+    assert!(
+        out.status.success(),
+        "up under {attack:?}: {}",
+        common::stderr(&out)
+    );
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    bus.close();
+    (m, sent.load(Ordering::Relaxed))
+}
+
+/// The fields of a lockstep run that must not change under an attack.
+const SAME: &[&str] = &[
+    "pos_mean_mm",
+    "pos_std_mm",
+    "ang_mean_deg",
+    "ang_std_deg",
+    "steps",
+    "limit_violations",
+    "guard_trips",
+    "missed_ticks",
+    "fallback_ticks",
+    "safe_stops",
+    "fresh_ticks",
+    "reanchored_ticks",
+    "shifted_ticks",
+    "arm_stopped_ticks",
+];
+
+fn n(m: &serde_json::Value, field: &str) -> u64 {
+    m[field]
+        .as_u64()
+        .unwrap_or_else(|| panic!("{field} in {m}"))
+}
+
+fn assert_same(clean: &serde_json::Value, attacked: &serde_json::Value, attack: Attack) {
+    for f in SAME {
+        assert_eq!(
+            clean[*f], attacked[*f],
+            "{f} under {attack:?}: clean {clean}\nattacked {attacked}"
+        );
+    }
+}
+
+#[test]
+fn hostile_peers_do_not_change_a_lockstep_run() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let (clean, _) = run(Attack::None, dir.path());
+    assert_eq!(n(&clean, "steps"), 100, "{clean}");
+    assert_eq!(n(&clean, "dropped_messages"), 0, "{clean}");
+    assert_eq!(n(&clean, "foreign_commands"), 0, "{clean}");
+    assert_eq!(n(&clean, "conflicting_sources"), 0, "{clean}");
+
+    let (m, sent) = run(Attack::RacingCommands, dir.path());
+    assert!(sent >= 100, "the racing publisher answered {sent} states");
+    assert_same(&clean, &m, Attack::RacingCommands);
+    assert!(
+        n(&m, "foreign_commands") >= 100,
+        "racing commands counted as foreign: {m}"
+    );
+
+    for attack in [Attack::ForgedCommandSeq, Attack::ForgedForecastSeq] {
+        let (m, sent) = run(attack, dir.path());
+        assert_eq!(sent, 1, "one forged message under {attack:?}");
+        assert_same(&clean, &m, attack);
+        assert_eq!(
+            n(&m, "dropped_messages"),
+            1,
+            "the forged message, dropped and counted: {m}"
+        );
+    }
+
+    let (m, sent) = run(Attack::SpoofedForecasts, dir.path());
+    assert!(sent >= 100, "the spoofer sent {sent} forecasts");
+    assert_same(&clean, &m, Attack::SpoofedForecasts);
+    assert!(
+        n(&m, "conflicting_sources") >= 100,
+        "spoofed forecasts counted as conflicting: {m}"
+    );
+}
+
+/// The bound on a process's memory growth under a flood, MiB (ARCHITECTURE.md, "Bounds").
+const RSS_GROWTH_BOUND_MIB: f64 = 64.0;
+
+/// A realtime `up` of `secs` listening on a free port, not recorded, and the test's session
+/// connected to it (a peer of the run, not its hub).
+fn start_realtime(
+    robot: &str,
+    secs: &str,
+    json: &Path,
+) -> (std::process::Child, common::TestSession) {
+    let listen = format!("tcp/127.0.0.1:{}", common::free_port());
+    let up = std::process::Command::new(env!("CARGO_BIN_EXE_auvms"))
+        .args([
+            "up",
+            "--quiet",
+            "--no-record",
+            "--clock",
+            "realtime",
+            "--duration",
+            secs,
+            "--robot",
+            robot,
+            "--listen",
+            &listen,
+            "--json",
+            json.to_str().unwrap(),
+        ])
+        .current_dir(common::workspace_root())
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    (up, common::TestSession::connect(&listen))
+}
+
+/// The pid of `up`'s `subcommand` child once the run's states flow (at most 30 s).
+fn running_child(bus: &common::TestSession, keys: &Keys, up: u32, subcommand: &str) -> u32 {
+    let states = bus.subscribe(&keys.vehicle_state());
+    let deadline = std::time::Instant::now() + Duration::from_secs(30);
+    loop {
+        let pid = common::auvms_children(up, subcommand).first().copied();
+        if let (Some(pid), Ok(Some(_))) = (pid, states.try_recv()) {
+            return pid;
+        }
+        assert!(
+            std::time::Instant::now() < deadline,
+            "no running {subcommand} within 30 s"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+fn mib(kib: u64) -> f64 {
+    kib as f64 / 1024.0
+}
+
+/// Ends the run: its `--json`, after `up` exits 0.
+fn finish_realtime(child: std::process::Child, json: &Path) -> serde_json::Value {
+    let out = common::wait_output(child, Duration::from_secs(120));
+    assert!(out.status.success(), "up: {}", common::stderr(&out));
+    serde_json::from_str(&std::fs::read_to_string(json).unwrap()).unwrap()
+}
+
+#[test]
+fn a_flood_of_streams_and_switch_requests_leaves_the_loop_and_memory_alone() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let robot = "hostile-flood";
+    let keys = Keys::new(robot).unwrap();
+    let json = dir.path().join("up.json");
+    let (up, bus) = start_realtime(robot, "16", &json);
+    let planner = running_child(&bus, &keys, up.id(), "planner");
+    std::thread::sleep(Duration::from_secs(2));
+    let before = common::rss_kib(planner).unwrap();
+    let forecast = |src: &Source, k: u64| Forecast {
+        header: src.header(k, 0),
+        model: "flood".into(),
+        start_step: k,
+        dt_secs: 0.05,
+        steps: vec![[0.0; 6]; 5],
+        recursion: None,
+    };
+    let tokens = bus.rt.block_on(async {
+        let mut tokens = Vec::new();
+        // 2,000 predictors with live tokens and valid forecasts (each beyond the bound on
+        // tracked streams evicts one), 20,000 ids without a token, at a few thousand a second.
+        for i in 0..2_000u64 {
+            let src = Source::new(&format!("flood{i}")).unwrap();
+            let t = bus
+                .session
+                .liveliness()
+                .declare_token(src.token_key(&keys, "predictor"));
+            tokens.push(t.await.unwrap());
+            for k in 0..3 {
+                let _ = bus
+                    .session
+                    .put(keys.forecast(src.id()), encode(&forecast(&src, k)))
+                    .await;
+            }
+            if i % 10 == 0 {
+                tokio::time::sleep(Duration::from_millis(5)).await;
+            }
+        }
+        for i in 0..20_000u64 {
+            let src = Source::new(&format!("untokened{i}")).unwrap();
+            let _ = bus
+                .session
+                .put(keys.forecast(src.id()), encode(&forecast(&src, 0)))
+                .await;
+            if i % 50 == 0 {
+                tokio::time::sleep(Duration::from_millis(5)).await;
+            }
+        }
+        // 10,000 switch requests to the flood's ids, not waiting for the answers.
+        let rogue = Source::new("switcher").unwrap();
+        for i in 0..10_000u64 {
+            let req = protocol::SwitchRequest {
+                header: rogue.header(0, 0),
+                predictor_id: format!("flood{}", i % 2_000),
+            };
+            let _ = bus
+                .session
+                .get(keys.planner_switch())
+                .payload(encode(&req))
+                .await;
+            if i % 50 == 0 {
+                tokio::time::sleep(Duration::from_millis(5)).await;
+            }
+        }
+        tokens
+    });
+    std::thread::sleep(Duration::from_secs(2));
+    let after = common::rss_kib(planner).unwrap();
+    drop(tokens);
+    let m = finish_realtime(up, &json);
+    let growth = mib(after.saturating_sub(before));
+    eprintln!(
+        "planner RSS {:.1} -> {:.1} MiB under the flood; {m}",
+        mib(before),
+        mib(after)
+    );
+    assert!(
+        growth <= RSS_GROWTH_BOUND_MIB,
+        "planner grew {growth:.1} MiB"
+    );
+    assert!(n(&m, "missed_ticks") <= 2, "{m}");
+    assert_eq!(n(&m, "arm_stopped_ticks"), 0, "{m}");
+    assert_eq!(n(&m, "fallback_ticks"), 0, "the run stayed on ar2: {m}");
+    assert!(
+        n(&m, "evicted_streams") >= 2_000 - 16,
+        "streams beyond the bound evicted: {m}"
+    );
+    assert_eq!(n(&m, "steps"), 300, "{m}");
+}
+
+#[test]
+fn oversized_forecasts_are_dropped_before_decoding() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let robot = "hostile-big";
+    let keys = Keys::new(robot).unwrap();
+    let json = dir.path().join("up.json");
+    let (up, bus) = start_realtime(robot, "12", &json);
+    let planner = running_child(&bus, &keys, up.id(), "planner");
+    std::thread::sleep(Duration::from_secs(2));
+    let before = common::rss_kib(planner).unwrap();
+    // Valid forecasts of 115,000 rows (about 13 MB each) on the selected stream, 2 a second.
+    let rogue = Source::new("ar2").unwrap();
+    let big = |k: u64| Forecast {
+        header: rogue.header(k, 0),
+        model: "ar2".into(),
+        start_step: k,
+        dt_secs: 0.05,
+        steps: vec![[0.012_345_678_901_234_5; 6]; 115_000],
+        recursion: None,
+    };
+    let payload = encode(&big(0));
+    assert!(payload.len() > 12_000_000, "{} bytes", payload.len());
+    for k in 0..10 {
+        let p = encode(&big(k));
+        bus.rt
+            .block_on(async { bus.session.put(keys.forecast("ar2"), p).await.unwrap() });
+        std::thread::sleep(Duration::from_millis(500));
+    }
+    std::thread::sleep(Duration::from_secs(1));
+    let after = common::rss_kib(planner).unwrap();
+    let m = finish_realtime(up, &json);
+    let growth = mib(after.saturating_sub(before));
+    eprintln!(
+        "planner RSS {:.1} -> {:.1} MiB; {m}",
+        mib(before),
+        mib(after)
+    );
+    assert!(
+        growth <= RSS_GROWTH_BOUND_MIB,
+        "planner grew {growth:.1} MiB"
+    );
+    assert!(n(&m, "missed_ticks") <= 2, "{m}");
+    assert!(
+        n(&m, "dropped_messages") >= 10,
+        "the 10 oversized forecasts: {m}"
+    );
+    assert_eq!(n(&m, "fallback_ticks"), 0, "{m}");
+}
