@@ -53,6 +53,9 @@ pub struct Scenario {
     pub mount: MountConfig,
     /// `[vehicle]`.
     pub vehicle: VehicleConfig,
+    /// `[initial]` (optional: a run starts at the nominal configuration without it).
+    #[serde(default)]
+    pub initial: InitialSection,
     /// `[mpc]`.
     pub mpc: MpcSection,
     /// `[predictor]`.
@@ -217,7 +220,41 @@ impl Scenario {
         if !finite(&self.vehicle.eta0) {
             return bad("vehicle.eta0", "every value must be finite".into());
         }
+        self.check_initial(bad)
+    }
+
+    /// `[initial]`: finite, the joints inside their limits.
+    fn check_initial(&self, bad: &Bad<'_>) -> Result<(), ConfigError> {
+        if let Some(q) = &self.initial.q_rad {
+            for (i, &v) in q.iter().enumerate() {
+                let (lo, hi) = (self.arm.q_min_rad[i], self.arm.q_max_rad[i]);
+                if !(v.is_finite() && lo <= v && v <= hi) {
+                    return bad(
+                        "initial.q_rad",
+                        format!("joint {}: {v} is outside its limits [{lo}, {hi}]", i + 1),
+                    );
+                }
+            }
+        }
+        if let Some(eta) = &self.initial.eta {
+            if let Some(i) = eta.iter().position(|v| !v.is_finite()) {
+                return bad(
+                    "initial.eta",
+                    format!("value {} ({}) must be finite", i + 1, eta[i]),
+                );
+            }
+        }
         Ok(())
+    }
+
+    /// The joints a run starts at, rad: `initial.q_rad`, else the nominal `arm.q0_rad`.
+    pub fn initial_q_rad(&self) -> [f64; JOINTS] {
+        self.initial.q_rad.unwrap_or(self.arm.q0_rad)
+    }
+
+    /// The vehicle pose a run starts at: `initial.eta`, else the nominal `vehicle.eta0`.
+    pub fn initial_eta(&self) -> [f64; 6] {
+        self.initial.eta.unwrap_or(self.vehicle.eta0)
     }
 
     /// `[disturbance]`, `[predictor]`, `[mpc]`, the pipeline and the sea.
@@ -386,6 +423,7 @@ impl Scenario {
             qdot_max_rad_s: self.arm.qdot_max_rad_s,
             q_min_rad: self.arm.q_min_rad,
             q_max_rad: self.arm.q_max_rad,
+            q_nominal_rad: self.arm.q0_rad,
             backend: self.mpc.backend,
             active_set: ActiveSetSettings {
                 max_iterations: self.mpc.active_set_max_iterations,
@@ -407,6 +445,8 @@ impl Scenario {
             system: self.system()?,
             q0_rad: self.arm.q0_rad,
             eta0: Vector6::from(self.vehicle.eta0),
+            q_initial_rad: self.initial_q_rad(),
+            eta_initial: Vector6::from(self.initial_eta()),
             qdot_max_rad_s: self.arm.qdot_max_rad_s,
             q_min_rad: self.arm.q_min_rad,
             q_max_rad: self.arm.q_max_rad,
@@ -508,6 +548,70 @@ mod tests {
         );
         let e = Scenario::from_toml_str("[timing]\ndt_secs = 0.0\n", "mine.toml").unwrap_err();
         assert!(e.to_string().contains("timing.dt_secs"), "{e}");
+    }
+
+    #[test]
+    fn the_initial_section_sets_the_start_and_a_bad_value_names_its_field() {
+        let s = Scenario::reference();
+        assert_eq!(s.initial, InitialSection::default());
+        assert_eq!(s.initial_q_rad(), s.arm.q0_rad);
+        assert_eq!(s.initial_eta(), s.vehicle.eta0);
+        let cfg = s.sim_config().expect("valid");
+        assert_eq!((cfg.q_initial_rad, cfg.eta_initial), (cfg.q0_rad, cfg.eta0));
+
+        let text = "[initial]\nq_rad = [0.5, -1.0, 1.0, 0.0, 1.0, 3.0]\neta = [0.1, 0.0, 0.0, 0.0, 0.05, 0.0]\n";
+        let s = Scenario::from_toml_str(text, "start.toml").expect("valid");
+        assert_eq!(s.initial_q_rad(), [0.5, -1.0, 1.0, 0.0, 1.0, 3.0]);
+        assert_eq!(s.initial_eta(), [0.1, 0.0, 0.0, 0.0, 0.05, 0.0]);
+        assert_eq!(
+            s.arm.q0_rad,
+            Scenario::reference().arm.q0_rad,
+            "the nominal stays"
+        );
+        let cfg = s.sim_config().expect("valid");
+        assert_eq!(cfg.q_initial_rad, [0.5, -1.0, 1.0, 0.0, 1.0, 3.0]);
+        assert_eq!(cfg.q0_rad, Scenario::reference().arm.q0_rad);
+        // Only one of the two: the other is the nominal.
+        let s = Scenario::from_toml_str(
+            "[initial]\neta = [0.0, 0.1, 0.0, 0.0, 0.0, 0.0]\n",
+            "e.toml",
+        )
+        .expect("valid");
+        assert_eq!(s.initial_q_rad(), s.arm.q0_rad);
+        // It survives the resolved file every child of `up` reads.
+        let again = Scenario::from_toml_str(&toml::to_string(&s).expect("serialises"), "r.toml")
+            .expect("valid");
+        assert_eq!(again, s);
+
+        for (text, field, what) in [
+            (
+                "[initial]\nq_rad = [0.0, 0.0, 3.2, 0.0, 0.0, 0.0]\n",
+                "initial.q_rad",
+                "joint 3",
+            ),
+            (
+                "[initial]\nq_rad = [0.0, 0.0, 0.0, 0.0, 0.0, nan]\n",
+                "initial.q_rad",
+                "joint 6",
+            ),
+            (
+                "[initial]\neta = [0.0, inf, 0.0, 0.0, 0.0, 0.0]\n",
+                "initial.eta",
+                "value 2",
+            ),
+        ] {
+            let e = Scenario::from_toml_str(text, "bad.toml")
+                .unwrap_err()
+                .to_string();
+            assert!(
+                e.contains("bad.toml") && e.contains(field) && e.contains(what),
+                "{text}: {e}"
+            );
+        }
+        let e = Scenario::from_toml_str("[initial]\nq = [0.0]\n", "bad.toml").unwrap_err();
+        assert!(e.to_string().contains('q'), "{e}");
+        let e = Scenario::from_toml_str("[initial]\nq_rad = [0.0, 1.0]\n", "bad.toml").unwrap_err();
+        assert!(e.to_string().contains("bad.toml"), "{e}");
     }
 
     #[test]

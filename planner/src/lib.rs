@@ -5,7 +5,8 @@
 //! Two backends behind one [`QpSolver`] interface: a dense Goldfarb-Idnani active-set solver
 //! whose every answer is certified by a KKT check (the control-loop backend), and Clarabel,
 //! reused across steps with its data-update API (the reference in tests and the fallback).
-//! The [`Controller`] is the planning half of a control step; the [`ForecastSupervisor`]
+//! The [`Controller`] is the planning half of a control step (the MPC, or the [`recovery`]
+//! law while the end effector is far beyond what the MPC can bring back); the [`ForecastSupervisor`]
 //! decides which forecast a step is planned on. No I/O; the Zenoh process is [`node`], behind
 //! the `node` feature.
 
@@ -16,6 +17,7 @@ pub mod mpc;
 #[cfg(feature = "node")]
 pub mod node;
 pub mod qp;
+pub mod recovery;
 pub mod supervisor;
 
 pub use active_set::{ActiveSetSettings, ActiveSetSolver};
@@ -23,6 +25,7 @@ pub use clarabel_backend::{ClarabelSettings, ClarabelSolver};
 pub use controller::Controller;
 pub use mpc::{Backend, Mpc, MpcConfig, PlanCounters, PlanOutcome, PlanSource, JOINTS};
 pub use qp::{DenseQp, KktCertificate, QpOutcome, QpSolver, QpStatus};
+pub use recovery::Recovery;
 pub use supervisor::{ForecastSupervisor, SupervisorConfig, FALLBACK_SOURCE};
 
 /// Errors of the planner crate.

@@ -70,6 +70,9 @@ pub struct MpcConfig {
     pub q_min_rad: [f64; JOINTS],
     /// Upper joint limits, rad.
     pub q_max_rad: [f64; JOINTS],
+    /// The nominal joint configuration, rad: where the recovery law returns the arm when the
+    /// MPC cannot bring the end effector back ([`crate::recovery`]); inside the limits.
+    pub q_nominal_rad: [f64; JOINTS],
     /// First backend.
     pub backend: Backend,
     /// Active-set settings.
@@ -132,6 +135,13 @@ impl MpcConfig {
                     ),
                 );
             }
+            let q0 = self.q_nominal_rad[i];
+            if !(lo <= q0 && q0 <= hi) {
+                return bad(
+                    "arm.q0_rad",
+                    format!("joint {}: {q0} is outside its limits [{lo}, {hi}]", i + 1),
+                );
+            }
         }
         if self.active_set.max_iterations == 0 || self.clarabel.max_iterations == 0 {
             return bad("mpc.max_iterations", "must be >= 1".into());
@@ -158,6 +168,10 @@ pub enum PlanSource {
     ClarabelFallback,
     /// Every backend failed: zero joint velocity.
     SafeStop,
+    /// No QP this step: the recovery law is returning the arm towards its nominal
+    /// configuration, the end effector being far beyond what the MPC's linear model can bring
+    /// back ([`crate::recovery`]).
+    Recovering,
 }
 
 impl PlanSource {
@@ -168,6 +182,7 @@ impl PlanSource {
             Self::Clarabel => "clarabel",
             Self::ClarabelFallback => "clarabel-fallback",
             Self::SafeStop => "safe-stop",
+            Self::Recovering => "recovering",
         }
     }
 }
@@ -198,6 +213,8 @@ pub struct PlanCounters {
     pub fallbacks: u64,
     /// Steps that ended in the safe command.
     pub safe_stops: u64,
+    /// Steps planned by the recovery law instead of the MPC (counted in `steps` too).
+    pub recovering: u64,
 }
 
 /// The MPC planner with its QP and solvers, built once and updated every step.

@@ -55,6 +55,8 @@ pub struct PlannerReport {
     pub fallback_ticks: u64,
     /// Steps that ended in the safe command.
     pub safe_stops: u64,
+    /// Steps planned by the recovery law (`plan_source` `recovering`), not the MPC.
+    pub recovering_steps: u64,
     /// Messages dropped.
     pub dropped: u64,
     /// Steps planned on the selected stream's forecast for that step.

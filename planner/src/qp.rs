@@ -139,6 +139,8 @@ pub enum QpStatus {
     InvalidInput,
     /// The solver gave up for numerical reasons, or its answer failed the KKT check.
     NumericalError,
+    /// No QP was solved: the step was planned by the recovery law.
+    NotRun,
 }
 
 impl QpStatus {

@@ -173,14 +173,15 @@ pub fn add_oracle_gain_shares(metrics: &mut [RunMetrics]) {
     }
 }
 
-/// The end-effector target: its pose at t = 0.
+/// The end-effector target: its pose at the nominal configuration (`arm.q0_rad`,
+/// `vehicle.eta0`), wherever `[initial]` starts the run.
 pub fn initial_target(scn: &Scenario) -> Result<Transform, RunError> {
     let sim = VehicleSim::new(
         scn.sim_config()
             .map_err(|e| RunError::Setup(e.to_string()))?,
     )
     .map_err(|e| RunError::Setup(e.to_string()))?;
-    Ok(sim.ee())
+    Ok(sim.target())
 }
 
 /// Runs one closed loop over `disturbance` (one body velocity per step, already through the
@@ -215,7 +216,8 @@ pub fn run_inspected(
     let setup = |e: &dyn std::fmt::Display| RunError::Setup(e.to_string());
     let sim_cfg = scn.sim_config().map_err(|e| setup(&e))?;
     let mut sim = VehicleSim::new(sim_cfg).map_err(|e| setup(&e))?;
-    let target = sim.ee();
+    // The nominal configuration's end-effector pose (the start's, unless `[initial]` moves it).
+    let target = sim.target();
     // The oracle has no predictor: its forecast is the run's own future disturbance.
     let mut pred = match spec.predictor {
         PredictorSpec::Oracle => None,
@@ -318,7 +320,7 @@ pub fn run_inspected(
             guard_trips: guard.trips(),
             oracle_gain_share: None,
         },
-        counters: controller.mpc().counters(),
+        counters: controller.counters(),
         series,
     })
 }

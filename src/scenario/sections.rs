@@ -54,6 +54,20 @@ pub struct VehicleConfig {
     pub eta0: [f64; 6],
 }
 
+/// `[initial]`: where a run starts, when not at the nominal configuration. The target stays
+/// the end effector's pose at the nominal `arm.q0_rad` and `vehicle.eta0`.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InitialSection {
+    /// Joint angles at t = 0, rad [default: `arm.q0_rad`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub q_rad: Option<[f64; JOINTS]>,
+    /// Vehicle pose at t = 0, `[x_m, y_m, z_m, roll_rad, pitch_rad, yaw_rad]` in {I}
+    /// [default: `vehicle.eta0`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub eta: Option<[f64; 6]>,
+}
+
 /// `[mpc]`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

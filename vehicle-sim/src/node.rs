@@ -155,7 +155,8 @@ pub async fn run(
     // Let the planner's subscriptions settle before the first state.
     tokio::time::sleep(Duration::from_millis(100)).await;
     let mut run = Run {
-        target: sim.ee(),
+        // The nominal configuration's end-effector pose, wherever the run starts.
+        target: sim.target(),
         sim,
         limits: opts.sim.limits(),
         metrics: ErrorMetrics::new(opts.metrics_from_secs, dt, steps),

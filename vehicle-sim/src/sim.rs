@@ -21,10 +21,16 @@ pub struct SimConfig {
     pub dt_secs: f64,
     /// Arm and mount.
     pub system: Auvms,
-    /// Initial joints, rad.
+    /// Nominal joints, rad: with [`SimConfig::eta0`], where the target is defined (the
+    /// end-effector pose there, [`VehicleSim::target`]).
     pub q0_rad: [f64; JOINTS],
-    /// Initial vehicle pose.
+    /// Nominal vehicle pose: the target's, and the pose station keeping holds.
     pub eta0: Eta,
+    /// Joints the run starts at, rad (the nominal `q0_rad` unless the scenario's `[initial]`
+    /// says otherwise).
+    pub q_initial_rad: [f64; JOINTS],
+    /// Vehicle pose the run starts at (the nominal `eta0` unless `[initial]` says otherwise).
+    pub eta_initial: Eta,
     /// Joint speed limits the driver enforces, rad/s.
     pub qdot_max_rad_s: [f64; JOINTS],
     /// Lower joint limits, rad.
@@ -101,18 +107,31 @@ impl VehicleSim {
         if !(cfg.dt_secs.is_finite() && cfg.dt_secs > 0.0) {
             return Err(SimError::invalid("timing.dt_secs", "must be > 0"));
         }
-        for i in 0..JOINTS {
-            if !(cfg.q_min_rad[i] <= cfg.q0_rad[i] && cfg.q0_rad[i] <= cfg.q_max_rad[i]) {
-                return Err(SimError::invalid(
-                    "arm.q0_rad",
-                    &format!(
-                        "joint {}: {} is outside its limits [{}, {}]",
-                        i + 1,
-                        cfg.q0_rad[i],
-                        cfg.q_min_rad[i],
-                        cfg.q_max_rad[i]
-                    ),
-                ));
+        for (field, q) in [
+            ("arm.q0_rad", &cfg.q0_rad),
+            ("initial.q_rad", &cfg.q_initial_rad),
+        ] {
+            for i in 0..JOINTS {
+                if !(cfg.q_min_rad[i] <= q[i] && q[i] <= cfg.q_max_rad[i]) {
+                    return Err(SimError::invalid(
+                        field,
+                        &format!(
+                            "joint {}: {} is outside its limits [{}, {}]",
+                            i + 1,
+                            q[i],
+                            cfg.q_min_rad[i],
+                            cfg.q_max_rad[i]
+                        ),
+                    ));
+                }
+            }
+        }
+        for (field, eta) in [
+            ("vehicle.eta0", &cfg.eta0),
+            ("initial.eta", &cfg.eta_initial),
+        ] {
+            if !eta.iter().all(|v| v.is_finite()) {
+                return Err(SimError::invalid(field, "every value must be finite"));
             }
         }
         if let Some(tau) = cfg.station_keeping_tau_secs {
@@ -132,12 +151,12 @@ impl VehicleSim {
                 return Err(SimError::invalid(field, "must be finite and >= 0"));
             }
         }
-        let vehicle = transform_from_eta(&cfg.eta0);
+        let vehicle = transform_from_eta(&cfg.eta_initial);
         Ok(Self {
             vehicle,
-            q: cfg.q0_rad,
+            q: cfg.q_initial_rad,
             k: 0,
-            p0: vehicle.translation,
+            p0: transform_from_eta(&cfg.eta0).translation,
             eta2_0: Vector3::new(cfg.eta0[3], cfg.eta0[4], cfg.eta0[5]),
             rng: ChaCha8Rng::seed_from_u64(cfg.noise_seed),
             cfg,
@@ -157,6 +176,12 @@ impl VehicleSim {
     /// The true joint angles.
     pub fn joints(&self) -> &[f64; JOINTS] {
         &self.q
+    }
+
+    /// The end-effector target: its pose at the nominal joints `q0_rad` and vehicle pose
+    /// `eta0`, wherever the run starts (at the start pose itself when the run starts there).
+    pub fn target(&self) -> Transform {
+        (self.cfg.system).ee_transform(&transform_from_eta(&self.cfg.eta0), &self.cfg.q0_rad)
     }
 
     /// The true end-effector pose.
@@ -192,7 +217,8 @@ impl VehicleSim {
     }
 
     /// The station-keeping body velocity at the current pose:
-    /// `-(1/tau) [R_IB^T (p - p0); J_ko(eta2) (eta2 - eta2_0)]`, zero when off.
+    /// `-(1/tau) [R_IB^T (p - p0); J_ko(eta2) (eta2 - eta2_0)]` with `(p0, eta2_0)` the nominal
+    /// pose `eta0` (the station), zero when off.
     pub fn station_keeping(&self) -> BodyVelocity {
         let Some(tau) = self.cfg.station_keeping_tau_secs else {
             return Vector6::zeros();

@@ -42,6 +42,8 @@ fn config() -> SimConfig {
         system: system(),
         q0_rad: [0.0, -1.2, 1.6, -0.4, 1.5708, 0.0],
         eta0: Vector6::zeros(),
+        q_initial_rad: [0.0, -1.2, 1.6, -0.4, 1.5708, 0.0],
+        eta_initial: Vector6::zeros(),
         qdot_max_rad_s: [1.2; 6],
         q_min_rad: [-std::f64::consts::PI; 6],
         q_max_rad: [std::f64::consts::PI; 6],
@@ -194,4 +196,29 @@ fn the_synthetic_sea_is_deterministic_and_scaled() {
         .unwrap_err()
         .to_string()
         .contains("Nyquist"));
+}
+
+#[test]
+fn a_run_starts_at_its_initial_configuration_and_holds_the_nominal_target() {
+    let nominal = VehicleSim::new(config()).unwrap();
+    assert_eq!(
+        nominal.target(),
+        nominal.ee(),
+        "started at nominal, the target is the start"
+    );
+    let mut cfg = config();
+    cfg.q_initial_rad = [1.0, -2.0, 0.5, 3.0, -3.1, 2.0];
+    cfg.eta_initial = Vector6::new(0.1, -0.05, 0.02, 0.05, -0.03, 0.08);
+    let moved = VehicleSim::new(cfg.clone()).unwrap();
+    assert_eq!(moved.joints(), &cfg.q_initial_rad);
+    assert_eq!(
+        moved.target(),
+        nominal.target(),
+        "the target stays the nominal pose's"
+    );
+    assert!((moved.ee().translation - moved.target().translation).norm() > 0.1);
+    // An initial joint outside its limits is refused, naming the field.
+    cfg.q_initial_rad[4] = 3.2;
+    let e = VehicleSim::new(cfg).unwrap_err().to_string();
+    assert!(e.contains("initial.q_rad") && e.contains("joint 5"), "{e}");
 }

@@ -122,18 +122,25 @@ impl NodeState {
         let (state, _) = self.pending.take()?;
         let vehicle = Transform::from_arrays(&state.vehicle_position_m, &state.vehicle_rotation);
         let started = Instant::now();
-        let outcome =
-            match self
-                .controller
-                .as_mut()?
-                .plan(&state.q_rad, &vehicle, &self.forecast_buf)
-            {
-                Ok(o) => o,
-                Err(e) => {
-                    tracing::error!(step = k, "planning failed: {e}");
-                    return None;
-                }
-            };
+        let controller = self.controller.as_mut()?;
+        let was_recovering = controller.is_recovering();
+        let outcome = match controller.plan(&state.q_rad, &vehicle, &self.forecast_buf) {
+            Ok(o) => o,
+            Err(e) => {
+                tracing::error!(step = k, "planning failed: {e}");
+                return None;
+            }
+        };
+        let recovering = outcome.source == crate::PlanSource::Recovering;
+        if recovering && !was_recovering {
+            tracing::warn!(
+                step = k,
+                "the end effector is far from its target and the MPC cannot bring it back: \
+                 returning the arm to its nominal configuration (plan_source recovering)"
+            );
+        } else if was_recovering && !recovering {
+            tracing::info!(step = k, "recovery done: the MPC plans again");
+        }
         let step_time_us = started.elapsed().as_secs_f64() * 1e6;
         let fallback = forecast_use == ForecastUse::Fallback;
         let r = &mut self.report;
@@ -146,6 +153,7 @@ impl NodeState {
             ForecastUse::Fallback => r.fallback_ticks += 1,
         }
         r.safe_stops += u64::from(outcome.source == crate::PlanSource::SafeStop);
+        r.recovering_steps += u64::from(recovering);
         let stamp = self.clock.answer_stamp(state.header.stamp_ns);
         let cmd = ArmCommand {
             header: src.header(k, stamp),
