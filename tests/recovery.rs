@@ -5,6 +5,8 @@
 
 #![allow(clippy::expect_used, clippy::unwrap_used)]
 
+mod common;
+
 use std::f64::consts::PI;
 
 use auvms::lab::closed_loop::{self, RunResult, RunSpec};
@@ -322,6 +324,40 @@ fn a_normal_run_never_recovers_and_its_figures_are_unchanged() {
                 "N={horizon} {predictor}: {got:?} vs {figures:?}"
             );
         }
+    }
+}
+
+#[test]
+fn the_readme_figures_on_morro_bay_are_unchanged() {
+    // README's table, N = 3 on morro-bay-small-vehicle.csv: bit for bit as before recovery.
+    let Some(path) = common::shared_data("morro-bay-small-vehicle.csv") else {
+        return;
+    };
+    let scn = Scenario::reference();
+    let series = sea_source::load(&scn, Some(&path), 0).expect("motion file loads");
+    let window = series.window(0.0, 60.0).expect("60 s");
+    for (predictor, pos_mean_mm, pos_std_mm) in [
+        (
+            PredictorSpec::None,
+            10.34231663614098_f64,
+            6.282965819738196_f64,
+        ),
+        (PredictorSpec::Ar(2), 0.2813000755075263, 0.2882861623589047),
+        (PredictorSpec::Ar(4), 0.2641810272288312, 0.2786663373306884),
+    ] {
+        let r =
+            closed_loop::run(&scn, window, RunSpec::new(predictor, 3), false, |_| {}).expect("run");
+        assert_eq!(r.counters.recovering, 0, "{predictor}");
+        assert_eq!(
+            (
+                r.metrics.pos_mean_mm.to_bits(),
+                r.metrics.pos_std_mm.to_bits()
+            ),
+            (pos_mean_mm.to_bits(), pos_std_mm.to_bits()),
+            "{predictor}: {} / {} mm",
+            r.metrics.pos_mean_mm,
+            r.metrics.pos_std_mm
+        );
     }
 }
 

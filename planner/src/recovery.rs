@@ -211,7 +211,7 @@ mod tests {
             qdot_max_rad_s: [1.2; 6],
             q_min_rad: [-std::f64::consts::PI; 6],
             q_max_rad: [std::f64::consts::PI; 6],
-            q_nominal_rad: [0.0, -1.2, 1.6, -0.4, 1.5708, 0.0],
+            q_nominal_rad: [0.0, -1.2, 1.6, -0.4, 1.5, 0.0],
             backend: Backend::ActiveSet,
             active_set: ActiveSetSettings::default(),
             clarabel: ClarabelSettings::default(),
