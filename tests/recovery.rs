@@ -383,3 +383,86 @@ fn the_plan_source_says_recovering_while_the_recovery_law_plans() {
     assert_eq!(o.source, PlanSource::ActiveSet);
     assert_eq!(c.counters().recovering, 0);
 }
+
+#[test]
+fn lockstep_up_from_the_limits_equals_the_in_process_loop_bit_for_bit() {
+    // The planner process and the simulator process take `[initial]` from the scenario file
+    // `up` hands them: the run starts at the +pi limits, the target is the nominal pose, and the
+    // planner process recovers exactly as the in-process loop does.
+    let _one = common::bus::ONE_AT_A_TIME
+        .lock()
+        .unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("initial.toml");
+    let start = "[initial]\nq_rad = [3.141592653589793, 3.141592653589793, 3.141592653589793, \
+                 3.141592653589793, 3.141592653589793, 3.141592653589793]\n\
+                 eta = [0.05, -0.05, 0.05, 0.05, -0.05, 0.05]\n";
+    std::fs::write(&config, start).unwrap();
+    let json = dir.path().join("up.json");
+    let port = common::free_port().to_string();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_auvms"))
+        .args([
+            "up",
+            "--config",
+            config.to_str().unwrap(),
+            "--clock",
+            "lockstep",
+            "--quiet",
+            "--duration",
+            "15",
+            "--horizon",
+            "3",
+            "--predictor",
+            "ar2",
+            "--listen",
+            &format!("tcp/127.0.0.1:{port}"),
+            "--robot",
+            "recovery",
+            "--json",
+            json.to_str().unwrap(),
+            "--no-record",
+        ])
+        .current_dir(common::workspace_root())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let up: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let mut scn = Scenario::from_toml_str(start, "initial.toml").unwrap();
+    scn.timing.duration_secs = 15.0;
+    let series = sea_source::load(&scn, None, scn.disturbance.seed).unwrap();
+    let sea = series.window(0.0, 15.0).unwrap();
+    let r = closed_loop::run(
+        &scn,
+        sea,
+        RunSpec::new(PredictorSpec::Ar(2), 3),
+        false,
+        |_| {},
+    )
+    .unwrap();
+    assert!(r.counters.recovering > 0, "the run starts far away");
+    let m = &r.metrics;
+    println!(
+        "lockstep up from the limits: {} mm mean error, in-process {} mm ({} recovering steps)",
+        up["pos_mean_mm"], m.pos_mean_mm, r.counters.recovering
+    );
+    for (field, value) in [
+        ("pos_mean_mm", m.pos_mean_mm),
+        ("pos_std_mm", m.pos_std_mm),
+        ("ang_mean_deg", m.ang_mean_deg),
+        ("ang_std_deg", m.ang_std_deg),
+    ] {
+        let got = up[field].as_f64().unwrap();
+        assert_eq!(
+            got.to_bits(),
+            value.to_bits(),
+            "{field}: up {got} vs in-process {value}"
+        );
+    }
+    assert_eq!(up["limit_violations"], 0);
+    assert_eq!(up["safe_stops"], 0);
+}
