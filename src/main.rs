@@ -104,6 +104,10 @@ fn main() -> ExitCode {
         Err(e) if e.downcast_ref::<cli::Interrupted>().is_some() => {
             ExitCode::from(cli::EXIT_INTERRUPTED)
         }
+        // Said on standard error with the faults, after the summary.
+        Err(e) if e.downcast_ref::<cli::up::Faults>().is_some() => {
+            ExitCode::from(cli::up::EXIT_FAULTS)
+        }
         Err(e) => {
             let config_hint = e.downcast_ref::<ConfigError>().is_some();
             eprintln!("error: {e:#}");

@@ -51,6 +51,13 @@ pub struct UpArgs {
     /// Do not draw the live summary.
     #[arg(long)]
     quiet: bool,
+    /// Exit with code 2 (after the summary and --json are written) when the run had faults:
+    /// missed ticks (a command that came too late), safe stops (the planner's safe command),
+    /// ticks with the arm stopped (no command for 2 periods), or stalls (a component alive but
+    /// publishing nothing it should for more than 2 periods; `stalls` in --json). Without this
+    /// flag faults do not change the exit code (0 at the end of the run); Ctrl-C still exits 130.
+    #[arg(long)]
+    fail_on_faults: bool,
     /// Record the session into this MCAP file [default: recordings/<robot>-<UTC time>.mcap].
     #[arg(long, value_name = "FILE.mcap")]
     record: Option<PathBuf>,
@@ -168,6 +175,8 @@ pub fn run(a: UpArgs) -> anyhow::Result<()> {
         remote_wait: std::time::Duration::from_secs_f64(a.wait_secs),
         child_connect,
         steps: scn.steps() as u64,
+        period: std::time::Duration::from_secs_f64(scn.timing.dt_secs),
+        resend: std::time::Duration::from_secs_f64(scn.runtime.resend_period_secs),
         live: !a.quiet,
         record,
         foxglove: a.foxglove,
@@ -202,9 +211,28 @@ pub fn run(a: UpArgs) -> anyhow::Result<()> {
         if outcome.interrupted {
             return Err(super::Interrupted.into());
         }
+        if a.fail_on_faults {
+            let faults = outcome.metrics.as_ref().map(UpMetrics::faults);
+            if let Some(faults) = faults.filter(|f| !f.is_empty()) {
+                let list: Vec<String> = faults.iter().map(|(f, n)| format!("{f} {n}")).collect();
+                eprintln!(
+                    "auvms up: the run had faults ({}): exit code {EXIT_FAULTS} (--fail-on-faults)",
+                    list.join(", ")
+                );
+                return Err(Faults.into());
+            }
+        }
         Ok(())
     })
 }
+
+/// `up --fail-on-faults` on a run that had faults: `auvms` exits with [`EXIT_FAULTS`].
+#[derive(Debug, thiserror::Error)]
+#[error("the run had faults")]
+pub struct Faults;
+
+/// The exit code of `up --fail-on-faults` after a run with faults.
+pub const EXIT_FAULTS: u8 = 2;
 
 fn table(m: &UpMetrics) -> Table {
     let mut t = Table::new([
@@ -222,6 +250,7 @@ fn table(m: &UpMetrics) -> Table {
         "fallbacks",
         "arm stopped",
         "restarts",
+        "stalls",
         "safe stops",
         "dropped",
         "limit violations",
@@ -245,6 +274,7 @@ fn table(m: &UpMetrics) -> Table {
         m.fallback_ticks.to_string(),
         m.arm_stopped_ticks.to_string(),
         m.restarts.values().sum::<u64>().to_string(),
+        m.stalls.values().sum::<u64>().to_string(),
         m.safe_stops.to_string(),
         m.dropped_messages.to_string(),
         r.limit_violations.to_string(),

@@ -4,6 +4,7 @@
 pub mod ps;
 pub mod recorder_watch;
 pub mod restart;
+pub mod stall;
 pub mod switch;
 pub mod up;
 

@@ -10,7 +10,10 @@ use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context};
 use indicatif::{ProgressBar, ProgressStyle};
-use protocol::{decode, ForecastScore, Keys, PlannerStatus, SimSummary, SimTruth};
+use protocol::{
+    decode, Forecast, ForecastScore, Keys, PlannerStatus, RecorderStatus, SimSummary, SimTruth,
+    VehicleState,
+};
 use serde::Serialize;
 use tokio::process::{Child, Command};
 
@@ -20,6 +23,7 @@ use vehicle_sim::metrics::percentile;
 use super::ps::ps;
 use super::recorder_watch::{RecorderWatch, RecordingHealth};
 use super::restart::{Decision, RestartPolicy, Restarts};
+use super::stall::{Output, Part, StallEvent, StallRules, StallWatch, RECORDER_STATUS_PERIOD};
 use crate::lab::closed_loop::RunMetrics;
 
 /// The result of `up`, with the fields of `sweep --json` and the runtime's own.
@@ -55,12 +59,43 @@ pub struct UpMetrics {
     /// Restarts of each component that exited during the run (`predictor`, `planner`,
     /// `recorder`, `view`), only those restarted.
     pub restarts: BTreeMap<String, u64>,
+    /// Stall episodes of each component that had any (`vehicle-sim`, `planner`, `predictor`:
+    /// the selected one, `recorder`): alive (its liveliness token held) but publishing nothing
+    /// it owed for more than 2 periods (realtime: of its own outputs; lockstep: of wall time
+    /// while the loop waited on it; the recorder: 2 of its 1 s status periods). The rules are
+    /// in `src/launch/stall.rs`.
+    pub stalls: BTreeMap<String, u64>,
+    /// Children that had not exited within 1 s of their SIGTERM at the end of the session and
+    /// were killed (SIGKILL), by component (as in `restarts`).
+    pub killed_children: BTreeMap<String, u64>,
     /// Whether the run was stopped (Ctrl-C) before its end.
     pub interrupted: bool,
     /// The recording's errors (a full disk, dropped messages), from the recorder's status.
     #[serde(flatten)]
     pub recording: RecordingHealth,
 }
+
+impl UpMetrics {
+    /// The faults of the run that `up --fail-on-faults` fails on, those that occurred, with
+    /// their counts: missed ticks, safe stops, ticks with the arm stopped, stall episodes.
+    pub fn faults(&self) -> Vec<(&'static str, u64)> {
+        [
+            ("missed ticks", self.missed_ticks),
+            ("safe stops", self.safe_stops),
+            ("arm-stopped ticks", self.arm_stopped_ticks),
+            ("stalls", self.stalls.values().sum()),
+        ]
+        .into_iter()
+        .filter(|(_, n)| *n > 0)
+        .collect()
+    }
+}
+
+/// How long a child has to exit after its SIGTERM before it is killed.
+pub const STOP_GRACE: Duration = Duration::from_secs(1);
+
+/// How often `up` looks for stalls.
+const STALL_CHECK: Duration = Duration::from_millis(10);
 
 /// One predictor to start: its spec and id.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -131,6 +166,11 @@ pub struct UpOptions {
     pub child_connect: Vec<String>,
     /// Steps in the run (for the progress display).
     pub steps: u64,
+    /// The control period (stalls are counted in it).
+    pub period: Duration,
+    /// The simulator's resend period of a waiting lockstep step (a restarted component has
+    /// that long more before it can stall).
+    pub resend: Duration,
     /// Draw the live summary.
     pub live: bool,
     /// Record the session into this file (the recorder starts first).
@@ -151,6 +191,10 @@ struct Proc {
     child: Option<Child>,
     restarts: Restarts,
     restart_at: Option<Instant>,
+    /// When it was sent SIGTERM at the end of the session.
+    term_sent: Option<Instant>,
+    /// Killed for not exiting within [`STOP_GRACE`] of its SIGTERM.
+    killed: u64,
 }
 
 impl Proc {
@@ -174,6 +218,8 @@ fn spawn(
         child: Some(child),
         restarts: Restarts::new(RestartPolicy::default()),
         restart_at: None,
+        term_sent: None,
+        killed: 0,
     })
 }
 
@@ -198,34 +244,57 @@ fn start(opts: &UpOptions, name: &str, args: &[String]) -> anyhow::Result<Child>
         .with_context(|| format!("cannot start {name} ({})", opts.exe.display()))
 }
 
-/// Sends SIGTERM to a child.
-fn terminate(child: &Child) {
+/// Sends SIGTERM to a child (once), noting when.
+fn terminate(p: &mut Proc) {
+    let Some(child) = p.child.as_ref() else {
+        return;
+    };
+    if p.term_sent.is_some() {
+        return;
+    }
     if let Some(pid) = child.id() {
         // SAFETY: kill(2) on a child we started and have not reaped.
         unsafe {
             libc::kill(pid as i32, libc::SIGTERM);
         }
     }
+    p.term_sent = Some(Instant::now());
 }
 
-/// Stops every child: SIGTERM, then SIGKILL after `grace`.
+/// Stops every child: SIGTERM, then SIGKILL (counted) for any that has not exited within
+/// `grace` of its SIGTERM. A stopped (SIGSTOP) or wedged child does not hold the session up.
 async fn stop_all(procs: &mut [Proc], grace: Duration) {
-    for c in procs.iter().filter_map(|p| p.child.as_ref()) {
-        terminate(c);
+    for p in procs.iter_mut() {
+        terminate(p);
     }
-    let deadline = Instant::now() + grace;
     for p in procs.iter_mut() {
         let Some(child) = p.child.as_mut() else {
             continue;
         };
-        let left = deadline.saturating_duration_since(Instant::now());
+        let sent = p.term_sent.unwrap_or_else(Instant::now);
+        let left = (sent + grace).saturating_duration_since(Instant::now());
         match tokio::time::timeout(left, child.wait()).await {
-            Ok(_) => {}
+            Ok(status) => {
+                let status = status.map_or_else(|e| e.to_string(), |s| s.to_string());
+                tracing::info!(
+                    child = %p.name,
+                    %status,
+                    stop_ms = sent.elapsed().as_millis() as u64,
+                    "stopped"
+                );
+            }
             Err(_) => {
-                tracing::warn!(child = %p.name, "did not stop in time: killing it");
+                tracing::warn!(
+                    child = %p.name,
+                    grace_ms = grace.as_millis() as u64,
+                    "did not exit within {} ms of SIGTERM: killing it",
+                    grace.as_millis()
+                );
                 let _ = child.kill().await;
+                p.killed += 1;
             }
         }
+        p.child = None;
     }
 }
 
@@ -488,7 +557,6 @@ fn supervise(
 const MAX_PLANNER_INCARNATIONS: usize = 64;
 
 /// What `up` sees of the run.
-#[derive(Default)]
 struct Monitor {
     solve_us: Vec<f64>,
     step_us: Vec<f64>,
@@ -499,6 +567,9 @@ struct Monitor {
     missed: u64,
     score_line: BTreeMap<String, f64>,
     recording: RecorderWatch,
+    /// The stall detector, fed the tokens and outputs received.
+    stalls: StallWatch,
+    keys: Keys,
 }
 
 /// Counters summed over every incarnation of the planner.
@@ -514,6 +585,141 @@ struct PlannerCounts {
 }
 
 impl Monitor {
+    fn new(opts: &UpOptions, keys: &Keys) -> Self {
+        let rules = StallRules {
+            lockstep: opts.clock == ClockKind::Lockstep,
+            period: opts.period,
+            recorder_period: RECORDER_STATUS_PERIOD,
+            newcomer_grace: opts.resend,
+        };
+        Self {
+            solve_us: Vec::new(),
+            step_us: Vec::new(),
+            last_status: None,
+            planners: BTreeMap::new(),
+            last_truth: None,
+            missed: 0,
+            score_line: BTreeMap::new(),
+            recording: RecorderWatch::default(),
+            stalls: StallWatch::new(rules, opts.predictors[0].id()),
+            keys: keys.clone(),
+        }
+    }
+
+    /// The output a component published (for the stall detector).
+    fn output(&mut self, out: Output<'_>, bar: &ProgressBar) {
+        let events = self.stalls.output(out, Instant::now());
+        self.report(events, bar);
+    }
+
+    /// A simulator's state.
+    fn state(&mut self, bytes: &[u8], bar: &ProgressBar) {
+        if let Ok(st) = decode::<VehicleState>(bytes) {
+            self.output(Output::State { k: st.header.k }, bar);
+        }
+    }
+
+    /// A predictor's forecast on `key`.
+    fn forecast(&mut self, key: &str, bytes: &[u8], bar: &ProgressBar) {
+        let Some(id) = self.keys.forecast_id(key) else {
+            return;
+        };
+        if id != self.stalls.selected() {
+            return;
+        }
+        if let Ok(f) = decode::<Forecast>(bytes) {
+            let id = id.to_string();
+            self.output(
+                Output::Forecast {
+                    id: &id,
+                    k: f.header.k,
+                },
+                bar,
+            );
+        }
+    }
+
+    /// A liveliness token that appeared or went.
+    fn token(&mut self, sample: &zenoh::sample::Sample, bar: &ProgressBar) {
+        let key = sample.key_expr().as_str();
+        let Some((component, id)) = self.keys.parse_alive(key) else {
+            return;
+        };
+        let alive = sample.kind() == zenoh::sample::SampleKind::Put;
+        let event = self.stalls.token(component, id, key, alive, Instant::now());
+        self.report(event.into_iter().collect(), bar);
+    }
+
+    /// Looks for stalls.
+    fn check_stalls(&mut self, bar: &ProgressBar) {
+        let events = self.stalls.check(Instant::now());
+        self.report(events, bar);
+    }
+
+    /// Who a part is, in messages, and the key it publishes on.
+    fn subject(&self, part: Part, id: &str) -> (String, String) {
+        match part {
+            Part::Simulator => ("vehicle-sim".into(), self.keys.vehicle_state()),
+            Part::Planner => ("planner".into(), self.keys.planner_status()),
+            Part::Predictor => (format!("predictor {id}"), self.keys.forecast(id)),
+            Part::Recorder => ("recorder".into(), self.keys.recorder_status()),
+        }
+    }
+
+    /// Logs the start (a warning) and the end (info, and a line) of stall episodes.
+    fn report(&self, events: Vec<StallEvent>, bar: &ProgressBar) {
+        for e in events {
+            match e {
+                StallEvent::Started {
+                    part,
+                    id,
+                    silent,
+                    episodes,
+                } => {
+                    let (who, key) = self.subject(part, &id);
+                    let silent_ms = silent.as_millis() as u64;
+                    bar.suspend(|| {
+                        tracing::warn!(
+                            component = part.name(),
+                            %key,
+                            silent_ms,
+                            episodes,
+                            "STALL: the {who} is alive but has published nothing on {key} for \
+                             {silent_ms} ms (stall {episodes} of the {})",
+                            part.name()
+                        );
+                    });
+                }
+                StallEvent::Ended {
+                    part,
+                    id,
+                    silent,
+                    gone,
+                } => {
+                    let (who, key) = self.subject(part, &id);
+                    let silent_ms = silent.as_millis() as u64;
+                    let line = if gone {
+                        format!(
+                            "auvms up: the stalled {who} is gone after {silent_ms} ms without \
+                             {key}"
+                        )
+                    } else {
+                        format!(
+                            "auvms up: the {who} published on {key} again after {silent_ms} ms: \
+                             its stall ended"
+                        )
+                    };
+                    tracing::info!(component = part.name(), %key, silent_ms, gone, "stall ended");
+                    if bar.is_hidden() {
+                        eprintln!("{line}");
+                    } else {
+                        bar.println(line);
+                    }
+                }
+            }
+        }
+    }
+
     fn status(&mut self, bytes: &[u8]) -> bool {
         let Ok(st) = decode::<PlannerStatus>(bytes) else {
             return false;
@@ -567,6 +773,9 @@ impl Monitor {
 
     /// A recorder's status; a failure is shown at once (above the live line, or on stderr).
     fn recorder(&mut self, bytes: &[u8], bar: &ProgressBar) {
+        if decode::<RecorderStatus>(bytes).is_ok() {
+            self.output(Output::RecorderStatus, bar);
+        }
         if let Some(warning) = self.recording.take(bytes) {
             let line = format!("auvms up: {warning}");
             if bar.is_hidden() {
@@ -602,9 +811,15 @@ impl Monitor {
             .recording
             .note()
             .map_or_else(String::new, |n| format!(" | {n}"));
+        let now: Vec<&str> = self.stalls.stalled_now().iter().map(|p| p.name()).collect();
+        let stalled = if now.is_empty() {
+            String::new()
+        } else {
+            format!(" (STALLED: {})", now.join(", "))
+        };
         format!(
-            "err {pos:.3} mm {ang:.4} deg | solve p99 {p99:.1} us | source {src} | missed {} | re-anchored {} shifted {} fallbacks {} | 1-step forecast RMSE {scores}{rec}",
-            self.missed, c.reanchored, c.shifted, c.fallback
+            "err {pos:.3} mm {ang:.4} deg | solve p99 {p99:.1} us | source {src} | missed {} | stalls {}{stalled} | re-anchored {} shifted {} fallbacks {} | 1-step forecast RMSE {scores}{rec}",
+            self.missed, self.stalls.total(), c.reanchored, c.shifted, c.fallback
         )
     }
 
@@ -620,6 +835,10 @@ impl Monitor {
         let mut restarts = BTreeMap::new();
         for p in procs.iter().filter(|p| p.restarts.total() > 0) {
             *restarts.entry(p.kind.to_string()).or_insert(0) += p.restarts.total();
+        }
+        let mut killed_children = BTreeMap::new();
+        for p in procs.iter().filter(|p| p.killed > 0) {
+            *killed_children.entry(p.kind.to_string()).or_insert(0) += p.killed;
         }
         UpMetrics {
             metrics: RunMetrics {
@@ -651,6 +870,8 @@ impl Monitor {
             shifted_ticks: c.shifted,
             arm_stopped_ticks: sm.stopped_ticks,
             restarts,
+            stalls: self.stalls.episodes(),
+            killed_children,
             interrupted,
             recording: self.recording.health(),
         }
@@ -692,6 +913,16 @@ pub async fn run(
     let summaries = subscribe(session, keys.sim_summary()).await?;
     let scores = subscribe(session, keys.forecast_score_all()).await?;
     let recorders = subscribe(session, keys.recorder_status()).await?;
+    // For the stall detector: what the simulator and the predictors publish each step, and
+    // who is alive.
+    let states = subscribe(session, keys.vehicle_state()).await?;
+    let forecasts = subscribe(session, keys.forecast_all()).await?;
+    let tokens = (session
+        .liveliness()
+        .declare_subscriber(keys.alive_all())
+        .history(true)
+        .await)
+        .map_err(|e| anyhow::anyhow!("liveliness subscriber {}: {e}", keys.alive_all()))?;
     let mut procs = tokio::select! {
         p = start_children(&opts, session, keys) => p?,
         _ = &mut shutdown => return Ok(UpOutcome { metrics: None, interrupted: true }),
@@ -705,10 +936,12 @@ pub async fn run(
     } else {
         ProgressBar::hidden()
     };
-    let mut mon = Monitor::default();
+    let mut mon = Monitor::new(&opts, keys);
     let mut summary: Option<SimSummary> = None;
     let mut redraw = tokio::time::interval(Duration::from_millis(250));
     let mut watch = tokio::time::interval(Duration::from_millis(50));
+    let mut stall_check = tokio::time::interval(STALL_CHECK);
+    stall_check.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     let (mut failure, mut interrupted, mut parts) = (None::<String>, false, 0u32);
     loop {
         tokio::select! {
@@ -719,7 +952,18 @@ pub async fn run(
                 interrupted = true;
                 break;
             }
-            s = statuses.recv_async() => if let Ok(s) = s { mon.status(&s.payload().to_bytes()); },
+            s = tokens.recv_async() => if let Ok(s) = s { mon.token(&s, &bar) },
+            s = states.recv_async() => if let Ok(s) = s { mon.state(&s.payload().to_bytes(), &bar) },
+            s = forecasts.recv_async() => if let Ok(s) = s {
+                mon.forecast(s.key_expr().as_str(), &s.payload().to_bytes(), &bar)
+            },
+            s = statuses.recv_async() => if let Ok(s) = s {
+                if mon.status(&s.payload().to_bytes()) {
+                    if let Some((k, selected)) = mon.last_status.as_ref().map(|st| (st.header.k, st.selected_source.clone())) {
+                        mon.output(Output::PlannerStatus { k, selected: &selected }, &bar);
+                    }
+                }
+            },
             s = truths.recv_async() => if let Ok(s) = s { mon.truth(&s.payload().to_bytes(), &bar) },
             s = scores.recv_async() => if let Ok(s) = s { mon.score(&s.payload().to_bytes()) },
             s = recorders.recv_async() => if let Ok(s) = s { mon.recorder(&s.payload().to_bytes(), &bar) },
@@ -735,20 +979,20 @@ pub async fn run(
                     break;
                 }
             }
+            _ = stall_check.tick() => mon.check_stalls(&bar),
             _ = redraw.tick() => bar.set_message(mon.line()),
         }
     }
     bar.finish_and_clear();
     if interrupted && summary.is_none() {
-        // Stop the simulator first: it sends the summary of the steps it ran.
-        if let Some(c) = procs
-            .iter()
-            .filter(|p| p.is_sim())
-            .find_map(|p| p.child.as_ref())
-        {
-            terminate(c);
+        // Stop the simulator first: it sends the summary of the steps it ran (and exits within
+        // STOP_GRACE, or is killed with the rest below).
+        let mut sim_term = Instant::now();
+        for p in procs.iter_mut().filter(|p| p.is_sim()) {
+            terminate(p);
+            sim_term = p.term_sent.unwrap_or(sim_term);
         }
-        let grace = tokio::time::Instant::now() + Duration::from_secs(3);
+        let grace = tokio::time::Instant::from_std(sim_term + STOP_GRACE);
         loop {
             tokio::select! {
                 s = summaries.recv_async() => {
@@ -784,7 +1028,15 @@ pub async fn run(
     if opts.record.is_some() {
         tokio::time::sleep(Duration::from_millis(300)).await;
     }
-    stop_all(&mut procs, Duration::from_secs(10)).await;
+    stop_all(&mut procs, STOP_GRACE).await;
+    if summary.is_none() {
+        // A simulator that exited just as its grace ended: its summary may be here.
+        while let Ok(Some(s)) = summaries.try_recv() {
+            if let Ok(sm) = decode::<SimSummary>(&s.payload().to_bytes()) {
+                summary = Some(sm);
+            }
+        }
+    }
     // The recorder's last status, sent as it stopped, has its final counts.
     while let Ok(Some(s)) = recorders.try_recv() {
         mon.recorder(&s.payload().to_bytes(), &bar);
