@@ -138,6 +138,12 @@ fn kill_one(
     assert_ne!(restarted, victim);
     let (code, err) = finish(up, Duration::from_secs(120));
     assert_eq!(code, Some(0), "the run reached its end: {err}");
+    let m = json(&out);
+    assert_eq!(
+        m["stalls"],
+        serde_json::json!({}),
+        "a killed and restarted {subcommand} is not a stall: {m}"
+    );
     assert!(
         err.contains(&format!(
             "the {}",
@@ -149,7 +155,7 @@ fn kill_one(
         )),
         "the exit is logged: {err}"
     );
-    (json(&out), rec, err)
+    (m, rec, err)
 }
 
 /// Every part of a recording is read by `report`.
