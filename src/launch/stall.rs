@@ -27,8 +27,9 @@
 //!
 //! On both clocks a component without its token is never stalled (it is gone: supervision
 //! restarts it), and a token that appears or goes (a restart) gives the loop
-//! [`StallRules::newcomer_grace`] more (a waiting lockstep step's state is resent only that
-//! often). An episode starts when the rule first holds and ends when the component publishes
+//! [`StallRules::newcomer_grace`] more (`up` gives it 1 s: a restarted planner plans once it has
+//! the target, which a realtime simulator sends every 20 steps, a lockstep one with every resend
+//! of a waiting step's state). An episode starts when the rule first holds and ends when the component publishes
 //! again (or its token goes); each start is counted.
 
 use std::collections::BTreeMap;
@@ -92,8 +93,8 @@ pub struct StallRules {
     pub period: Duration,
     /// The recorder's status period.
     pub recorder_period: Duration,
-    /// More time for the loop after a token of the loop appears or goes (the simulator's
-    /// resend period).
+    /// More time for the loop after a token of the loop appears or goes (a restarted planner
+    /// waits for the simulator's next target).
     pub newcomer_grace: Duration,
 }
 
@@ -173,8 +174,8 @@ pub struct StallWatch {
     episodes: [u64; 4],
     /// The predictor the planner selected.
     selected: String,
-    /// Every token held: its key, its component and id.
-    tokens: BTreeMap<String, (Part, String)>,
+    /// Every token held: its key, its component and id, since when.
+    tokens: BTreeMap<String, (Part, String, Instant)>,
     /// Lockstep: the newest new step of the loop.
     last_progress: Option<Instant>,
     /// The newest appearance or loss of a loop component's token.
@@ -209,7 +210,8 @@ impl StallWatch {
             if !self.tokens.contains_key(key) && self.tokens.len() >= MAX_TOKENS {
                 return None;
             }
-            self.tokens.insert(key.to_string(), (part, id.to_string()));
+            self.tokens
+                .insert(key.to_string(), (part, id.to_string(), now));
         } else {
             self.tokens.remove(key)?;
         }
@@ -238,7 +240,15 @@ impl StallWatch {
     fn is_alive(&self, part: Part) -> bool {
         self.tokens
             .values()
-            .any(|(p, id)| *p == part && (part != Part::Predictor || *id == self.selected))
+            .any(|(p, id, _)| *p == part && (part != Part::Predictor || *id == self.selected))
+    }
+
+    /// Since when the selected predictor's oldest token is held.
+    fn selected_since(&self) -> Option<Instant> {
+        (self.tokens.values())
+            .filter(|(p, id, _)| *p == Part::Predictor && *id == self.selected)
+            .map(|(_, _, since)| *since)
+            .min()
     }
 
     /// An output received at `now`; returns the episodes it ends.
@@ -307,14 +317,12 @@ impl StallWatch {
     fn select(&mut self, id: &str, now: Instant) -> Option<StallEvent> {
         let ended = self.end(Part::Predictor, now, true);
         self.selected = id.to_string();
-        let alive = self.is_alive(Part::Predictor);
         let sim_k = self.tracks[Part::Simulator.index()].last_k;
         self.tracks[Part::Predictor.index()] = Track {
-            alive_since: alive.then_some(now),
+            alive_since: self.selected_since(),
             owed_since: sim_k.map(|_| now),
             ..Track::default()
         };
-        self.loop_changed = Some(now);
         ended
     }
 
@@ -472,11 +480,13 @@ mod tests {
                 lockstep,
                 period: P,
                 recorder_period: RECORDER_STATUS_PERIOD,
-                newcomer_grace: ms(200),
+                newcomer_grace: ms(1000),
             },
             "ar2",
         );
-        let t0 = Instant::now();
+        // The tokens 2 s before the run (a newcomer's grace is over by then).
+        let tokens = Instant::now();
+        let t0 = tokens + ms(2000);
         for (c, id) in [
             ("vehicle-sim", "sim"),
             ("planner", "planner"),
@@ -484,7 +494,10 @@ mod tests {
             ("predictor", "last"),
             ("view", "view"),
         ] {
-            assert_eq!(w.token(c, id, &format!("alive/{c}/{id}"), true, t0), None);
+            assert_eq!(
+                w.token(c, id, &format!("alive/{c}/{id}"), true, tokens),
+                None
+            );
         }
         (w, t0)
     }
@@ -717,8 +730,8 @@ mod tests {
         for k in 0..10 {
             step(&mut w, k, t0 + P * k as u32, true, true);
         }
-        // Killed: its token goes at once; a new one appears 1.5 s later and answers the next
-        // state.
+        // Killed: its token goes at once; a new one appears 1.5 s later and answers from the
+        // first state after the next target, 0.9 s after its token.
         assert_eq!(
             w.token(
                 "planner",
@@ -731,7 +744,7 @@ mod tests {
         );
         let mut t = t0 + ms(500);
         let mut events = Vec::new();
-        for k in 10..60 {
+        for k in 10..80 {
             if k == 40 {
                 w.token(
                     "planner",
@@ -741,7 +754,7 @@ mod tests {
                     t - ms(10),
                 );
             }
-            step(&mut w, k, t, k >= 40, true);
+            step(&mut w, k, t, k >= 58, true);
             events.extend(checks(&mut w, t, t + P));
             t += P;
         }

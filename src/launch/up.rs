@@ -94,6 +94,9 @@ impl UpMetrics {
 /// How long a child has to exit after its SIGTERM before it is killed.
 pub const STOP_GRACE: Duration = Duration::from_secs(1);
 
+/// The simulator sends the target at step 0 and every 20 steps (`vehicle-sim/src/node.rs`).
+const TARGET_EVERY_STEPS: u32 = 20;
+
 /// How often `up` looks for stalls.
 const STALL_CHECK: Duration = Duration::from_millis(10);
 
@@ -168,8 +171,8 @@ pub struct UpOptions {
     pub steps: u64,
     /// The control period (stalls are counted in it).
     pub period: Duration,
-    /// The simulator's resend period of a waiting lockstep step (a restarted component has
-    /// that long more before it can stall).
+    /// The simulator's resend period of a waiting lockstep step (a restarted component has at
+    /// least that long more before it can stall).
     pub resend: Duration,
     /// Draw the live summary.
     pub live: bool,
@@ -590,7 +593,9 @@ impl Monitor {
             lockstep: opts.clock == ClockKind::Lockstep,
             period: opts.period,
             recorder_period: RECORDER_STATUS_PERIOD,
-            newcomer_grace: opts.resend,
+            // A restarted planner plans once it has the target, which a realtime simulator
+            // sends every 20 steps, a lockstep one with every resend of a waiting step.
+            newcomer_grace: opts.resend.max(opts.period * TARGET_EVERY_STEPS),
         };
         Self {
             solve_us: Vec::new(),
@@ -1115,7 +1120,7 @@ mod tests {
             selected: "ar2",
         };
         mon.stalls.output(answer, t0);
-        mon.stalls.check(t0 + Duration::from_millis(400));
+        mon.stalls.check(t0 + Duration::from_millis(1500));
         let line = mon.line();
         assert!(
             line.contains("| stalls 1 (STALLED: vehicle-sim) |"),
