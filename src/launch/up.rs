@@ -1,5 +1,7 @@
 //! `auvms up`: every component as its own OS process on one Zenoh session, a live summary, the
-//! metrics table at the end, and a clean stop of every child. Each child is a direct
+//! metrics table at the end, and a clean stop of every child (SIGTERM, then SIGKILL after
+//! [`STOP_GRACE`], counted). The monitor also feeds what it receives to the stall detector
+//! ([`super::stall`]). Each child is a direct
 //! `auvms <subcommand>` process that gets one resolved scenario file (`--config`), the sea
 //! (`--motion`), the robot and the endpoints to connect to.
 
