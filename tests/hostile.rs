@@ -164,7 +164,12 @@ fn run(attack: Attack, dir: &Path) -> (serde_json::Value, u64) {
     let m: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     bus.close();
-    (m, sent.load(Ordering::Relaxed))
+    let sent = sent.load(Ordering::Relaxed);
+    eprintln!(
+        "{attack:?}: sent {sent}; pos_mean_mm {}, foreign_commands {}, conflicting_sources {}, dropped_messages {}",
+        m["pos_mean_mm"], m["foreign_commands"], m["conflicting_sources"], m["dropped_messages"]
+    );
+    (m, sent)
 }
 
 /// The fields of a lockstep run that must not change under an attack.
@@ -279,7 +284,9 @@ fn running_child(bus: &common::TestSession, keys: &Keys, up: u32, subcommand: &s
     let states = bus.subscribe(&keys.vehicle_state());
     let deadline = std::time::Instant::now() + Duration::from_secs(30);
     loop {
-        let pid = common::auvms_children(up, subcommand).first().copied();
+        let pid = common::procs::children_running(up, subcommand)
+            .first()
+            .copied();
         if let (Some(pid), Ok(Some(_))) = (pid, states.try_recv()) {
             return pid;
         }
@@ -311,8 +318,16 @@ fn a_flood_of_streams_and_switch_requests_leaves_the_loop_and_memory_alone() {
     let json = dir.path().join("up.json");
     let (up, bus) = start_realtime(robot, "16", &json);
     let planner = running_child(&bus, &keys, up.id(), "planner");
+    let others: Vec<(&str, u32)> = ["vehicle-sim", "predictor"]
+        .into_iter()
+        .map(|c| (c, running_child(&bus, &keys, up.id(), c)))
+        .collect();
     std::thread::sleep(Duration::from_secs(2));
     let before = common::rss_kib(planner).unwrap();
+    let others_before: Vec<u64> = others
+        .iter()
+        .map(|(_, p)| common::rss_kib(*p).unwrap())
+        .collect();
     let forecast = |src: &Source, k: u64| Forecast {
         header: src.header(k, 0),
         model: "flood".into(),
@@ -372,6 +387,16 @@ fn a_flood_of_streams_and_switch_requests_leaves_the_loop_and_memory_alone() {
     });
     std::thread::sleep(Duration::from_secs(2));
     let after = common::rss_kib(planner).unwrap();
+    for ((c, pid), b) in others.iter().zip(&others_before) {
+        let a = common::rss_kib(*pid).unwrap();
+        eprintln!(
+            "{c} RSS {:.1} -> {:.1} MiB under the flood",
+            mib(*b),
+            mib(a)
+        );
+        let growth = mib(a.saturating_sub(*b));
+        assert!(growth <= RSS_GROWTH_BOUND_MIB, "{c} grew {growth:.1} MiB");
+    }
     drop(tokens);
     let m = finish_realtime(up, &json);
     let growth = mib(after.saturating_sub(before));

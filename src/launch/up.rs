@@ -1127,7 +1127,7 @@ mod tests {
         assert!(mon.line().contains("| stalls 0 |"), "{}", mon.line());
         let t0 = Instant::now();
         for (c, id) in [("vehicle-sim", "sim"), ("planner", "planner")] {
-            let key = keys.alive(c, id);
+            let key = keys.alive(c, id, 1);
             mon.stalls.token(c, id, &key, true, t0);
         }
         mon.stalls.output(Output::State { k: 0 }, t0);
@@ -1169,6 +1169,7 @@ mod tests {
             missed_ticks: 0,
             stopped_ticks: 0,
             limit_violations: 0,
+            foreign_commands: 0,
             dropped: Default::default(),
             latency_p50_us: 1.0,
             latency_p99_us: 2.0,

@@ -297,35 +297,6 @@ pub fn downgrade_to_v1(src: &std::path::Path, dst: &std::path::Path) -> usize {
     rewritten
 }
 
-/// The children of `pid` running `auvms <subcommand>` (not zombies).
-#[allow(dead_code)]
-pub fn auvms_children(pid: u32, subcommand: &str) -> Vec<u32> {
-    let mut out = Vec::new();
-    for e in std::fs::read_dir("/proc").into_iter().flatten().flatten() {
-        let Ok(p) = e.file_name().to_string_lossy().parse::<u32>() else {
-            continue;
-        };
-        let Ok(stat) = std::fs::read_to_string(format!("/proc/{p}/stat")) else {
-            continue;
-        };
-        let Some((_, rest)) = stat.rsplit_once(')') else {
-            continue;
-        };
-        let fields: Vec<&str> = rest.split_whitespace().collect();
-        let parent = fields.get(1).and_then(|f| f.parse::<u32>().ok());
-        let cmdline = std::fs::read(format!("/proc/{p}/cmdline")).unwrap_or_default();
-        let sub = cmdline
-            .split(|b| *b == 0)
-            .nth(1)
-            .map(String::from_utf8_lossy);
-        if fields.first() != Some(&"Z") && parent == Some(pid) && sub.as_deref() == Some(subcommand)
-        {
-            out.push(p);
-        }
-    }
-    out
-}
-
 /// The resident set size of process `pid`, KiB.
 #[allow(dead_code)]
 pub fn rss_kib(pid: u32) -> Option<u64> {
