@@ -302,6 +302,42 @@ fn mib(kib: u64) -> f64 {
     kib as f64 / 1024.0
 }
 
+/// The resident memory of the run's components, from before a flood.
+struct Memory(Vec<(&'static str, u32, u64)>);
+
+impl Memory {
+    /// Once the run's states flow: the planner's, the simulator's and the predictor's.
+    fn before(bus: &common::TestSession, keys: &Keys, up: u32) -> Self {
+        let pids: Vec<(&'static str, u32)> = ["planner", "vehicle-sim", "predictor"]
+            .into_iter()
+            .map(|c| (c, running_child(bus, keys, up, c)))
+            .collect();
+        std::thread::sleep(Duration::from_secs(2));
+        Self(
+            pids.into_iter()
+                .map(|(c, pid)| (c, pid, common::rss_kib(pid).unwrap()))
+                .collect(),
+        )
+    }
+
+    /// Each one's growth is within the bound.
+    fn check(&self, what: &str) {
+        for (c, pid, before) in &self.0 {
+            let after = common::rss_kib(*pid).unwrap();
+            let growth = mib(after.saturating_sub(*before));
+            eprintln!(
+                "{c} RSS {:.1} -> {:.1} MiB under {what}",
+                mib(*before),
+                mib(after)
+            );
+            assert!(
+                growth <= RSS_GROWTH_BOUND_MIB,
+                "{c} grew {growth:.1} MiB under {what}"
+            );
+        }
+    }
+}
+
 /// Ends the run: its `--json`, after `up` exits 0.
 fn finish_realtime(child: std::process::Child, json: &Path) -> serde_json::Value {
     let out = common::wait_output(child, Duration::from_secs(120));
@@ -317,17 +353,7 @@ fn a_flood_of_streams_and_switch_requests_leaves_the_loop_and_memory_alone() {
     let keys = Keys::new(robot).unwrap();
     let json = dir.path().join("up.json");
     let (up, bus) = start_realtime(robot, "16", &json);
-    let planner = running_child(&bus, &keys, up.id(), "planner");
-    let others: Vec<(&str, u32)> = ["vehicle-sim", "predictor"]
-        .into_iter()
-        .map(|c| (c, running_child(&bus, &keys, up.id(), c)))
-        .collect();
-    std::thread::sleep(Duration::from_secs(2));
-    let before = common::rss_kib(planner).unwrap();
-    let others_before: Vec<u64> = others
-        .iter()
-        .map(|(_, p)| common::rss_kib(*p).unwrap())
-        .collect();
+    let memory = Memory::before(&bus, &keys, up.id());
     let forecast = |src: &Source, k: u64| Forecast {
         header: src.header(k, 0),
         model: "flood".into(),
@@ -386,29 +412,10 @@ fn a_flood_of_streams_and_switch_requests_leaves_the_loop_and_memory_alone() {
         tokens
     });
     std::thread::sleep(Duration::from_secs(2));
-    let after = common::rss_kib(planner).unwrap();
-    for ((c, pid), b) in others.iter().zip(&others_before) {
-        let a = common::rss_kib(*pid).unwrap();
-        eprintln!(
-            "{c} RSS {:.1} -> {:.1} MiB under the flood",
-            mib(*b),
-            mib(a)
-        );
-        let growth = mib(a.saturating_sub(*b));
-        assert!(growth <= RSS_GROWTH_BOUND_MIB, "{c} grew {growth:.1} MiB");
-    }
+    memory.check("the flood");
     drop(tokens);
     let m = finish_realtime(up, &json);
-    let growth = mib(after.saturating_sub(before));
-    eprintln!(
-        "planner RSS {:.1} -> {:.1} MiB under the flood; {m}",
-        mib(before),
-        mib(after)
-    );
-    assert!(
-        growth <= RSS_GROWTH_BOUND_MIB,
-        "planner grew {growth:.1} MiB"
-    );
+    eprintln!("{m}");
     assert!(n(&m, "missed_ticks") <= 2, "{m}");
     assert_eq!(n(&m, "arm_stopped_ticks"), 0, "{m}");
     assert_eq!(n(&m, "fallback_ticks"), 0, "the run stayed on ar2: {m}");
@@ -427,9 +434,7 @@ fn oversized_forecasts_are_dropped_before_decoding() {
     let keys = Keys::new(robot).unwrap();
     let json = dir.path().join("up.json");
     let (up, bus) = start_realtime(robot, "12", &json);
-    let planner = running_child(&bus, &keys, up.id(), "planner");
-    std::thread::sleep(Duration::from_secs(2));
-    let before = common::rss_kib(planner).unwrap();
+    let memory = Memory::before(&bus, &keys, up.id());
     // Valid forecasts of 115,000 rows (about 13 MB each) on the selected stream, 2 a second.
     let rogue = Source::new("ar2").unwrap();
     let big = |k: u64| Forecast {
@@ -449,18 +454,9 @@ fn oversized_forecasts_are_dropped_before_decoding() {
         std::thread::sleep(Duration::from_millis(500));
     }
     std::thread::sleep(Duration::from_secs(1));
-    let after = common::rss_kib(planner).unwrap();
+    memory.check("ten 13 MB forecasts");
     let m = finish_realtime(up, &json);
-    let growth = mib(after.saturating_sub(before));
-    eprintln!(
-        "planner RSS {:.1} -> {:.1} MiB; {m}",
-        mib(before),
-        mib(after)
-    );
-    assert!(
-        growth <= RSS_GROWTH_BOUND_MIB,
-        "planner grew {growth:.1} MiB"
-    );
+    eprintln!("{m}");
     assert!(n(&m, "missed_ticks") <= 2, "{m}");
     assert!(
         n(&m, "dropped_messages") >= 10,

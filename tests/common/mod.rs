@@ -90,14 +90,19 @@ pub struct TestSession {
     pub endpoint: String,
 }
 
+/// The one-thread runtime a test's session runs on.
+fn runtime() -> tokio::runtime::Runtime {
+    tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .enable_all()
+        .build()
+        .expect("runtime")
+}
+
 impl TestSession {
     /// Opens it.
     pub fn listen() -> Self {
-        let rt = tokio::runtime::Builder::new_multi_thread()
-            .worker_threads(1)
-            .enable_all()
-            .build()
-            .expect("runtime");
+        let rt = runtime();
         let endpoint = format!("tcp/127.0.0.1:{}", free_port());
         let mut cfg = zenoh::Config::default();
         cfg.insert_json5("scouting/multicast/enabled", "false")
@@ -118,11 +123,7 @@ impl TestSession {
     /// listens on no port.
     #[allow(dead_code)]
     pub fn connect(endpoint: &str) -> Self {
-        let rt = tokio::runtime::Builder::new_multi_thread()
-            .worker_threads(1)
-            .enable_all()
-            .build()
-            .expect("runtime");
+        let rt = runtime();
         let until = std::time::Instant::now() + std::time::Duration::from_secs(30);
         let addr = endpoint.trim_start_matches("tcp/");
         while std::net::TcpStream::connect(addr).is_err() {
