@@ -42,93 +42,70 @@ fn run(attack: Attack, dir: &Path) -> (serde_json::Value, u64) {
     let keys = Keys::new(&robot).unwrap();
     let sent = Arc::new(AtomicU64::new(0));
     let n = sent.clone();
-    let session = bus.session.clone();
-    let _attacker = bus.rt.block_on(async {
-        match attack {
-            Attack::None => None,
-            Attack::RacingCommands => {
-                // Answers every state at once, before the planner has solved, with its own
-                // source (named like the planner) and incarnation.
-                let rogue = Source::new("planner").unwrap();
-                let key = keys.arm_command();
-                Some(
-                    bus.session
-                        .declare_subscriber(keys.vehicle_state())
-                        .callback(move |s| {
-                            let Ok(st) = decode::<VehicleState>(&s.payload().to_bytes()) else {
-                                return;
-                            };
-                            let c = ArmCommand {
-                                header: rogue.header(st.header.k, st.header.stamp_ns),
-                                qdot_rad_s: [1.0; 6],
-                            };
-                            let _ = session.put(&key, encode(&c)).wait();
-                            n.fetch_add(1, Ordering::Relaxed);
-                        })
-                        .await
-                        .unwrap(),
-                )
-            }
-            Attack::ForgedCommandSeq | Attack::ForgedForecastSeq => {
-                // Captures the planner's (or the predictor's) first message after step 20 and
-                // sends it again with a sequence number far ahead.
-                let forecast = matches!(attack, Attack::ForgedForecastSeq);
-                let key = match forecast {
-                    true => keys.forecast("ar2"),
-                    false => keys.arm_command(),
+    // The attacker: what it listens to, where it answers, and its answer to a payload.
+    type Answer = Box<dyn Fn(&[u8]) -> Option<Vec<u8>> + Send + Sync>;
+    let attacker: Option<(String, String, Answer)> = match attack {
+        Attack::None => None,
+        Attack::RacingCommands => {
+            // Answers every state at once, before the planner has solved, with its own
+            // source (named like the planner) and incarnation.
+            let rogue = Source::new("planner").unwrap();
+            let answer = move |bytes: &[u8]| {
+                let st = decode::<VehicleState>(bytes).ok()?;
+                let c = ArmCommand {
+                    header: rogue.header(st.header.k, st.header.stamp_ns),
+                    qdot_rad_s: [1.0; 6],
                 };
-                let done = AtomicBool::new(false);
-                let k_of = move |bytes: &[u8]| -> Option<(u64, serde_json::Value)> {
-                    let v: serde_json::Value = serde_json::from_slice(bytes).ok()?;
-                    Some((v["header"]["k"].as_u64()?, v))
-                };
-                let out = key.clone();
-                Some(
-                    bus.session
-                        .declare_subscriber(key)
-                        .callback(move |s| {
-                            let Some((k, mut v)) = k_of(&s.payload().to_bytes()) else {
-                                return;
-                            };
-                            if k < 20 || done.swap(true, Ordering::SeqCst) {
-                                return;
-                            }
-                            v["header"]["seq"] = FAR_SEQ.into();
-                            let _ = session.put(&out, serde_json::to_vec(&v).unwrap()).wait();
-                            n.fetch_add(1, Ordering::Relaxed);
-                        })
-                        .await
-                        .unwrap(),
-                )
-            }
-            Attack::SpoofedForecasts => {
-                // A second publisher on the selected stream (named like its predictor, its own
-                // incarnation): a forecast for every step, as soon as the step's sample is out.
-                let rogue = Source::new("ar2").unwrap();
-                let key = keys.forecast("ar2");
-                Some(
-                    bus.session
-                        .declare_subscriber(keys.disturbance())
-                        .callback(move |s| {
-                            let Ok(d) = decode::<Disturbance>(&s.payload().to_bytes()) else {
-                                return;
-                            };
-                            let f = Forecast {
-                                header: rogue.header(d.header.k, d.header.stamp_ns),
-                                model: "ar2".into(),
-                                start_step: d.header.k,
-                                dt_secs: 0.05,
-                                steps: vec![[0.05, -0.05, 0.05, -0.05, 0.05, -0.05]; 5],
-                                recursion: None,
-                            };
-                            let _ = session.put(&key, encode(&f)).wait();
-                            n.fetch_add(1, Ordering::Relaxed);
-                        })
-                        .await
-                        .unwrap(),
-                )
-            }
+                Some(encode(&c))
+            };
+            Some((keys.vehicle_state(), keys.arm_command(), Box::new(answer)))
         }
+        Attack::ForgedCommandSeq | Attack::ForgedForecastSeq => {
+            // Captures the planner's (or the predictor's) first message after step 20 and
+            // sends it again with a sequence number far ahead.
+            let key = match attack {
+                Attack::ForgedForecastSeq => keys.forecast("ar2"),
+                _ => keys.arm_command(),
+            };
+            let done = AtomicBool::new(false);
+            let answer = move |bytes: &[u8]| {
+                let mut v: serde_json::Value = serde_json::from_slice(bytes).ok()?;
+                if v["header"]["k"].as_u64()? < 20 || done.swap(true, Ordering::SeqCst) {
+                    return None;
+                }
+                v["header"]["seq"] = FAR_SEQ.into();
+                serde_json::to_vec(&v).ok()
+            };
+            Some((key.clone(), key, Box::new(answer)))
+        }
+        Attack::SpoofedForecasts => {
+            // A second publisher on the selected stream (named like its predictor, its own
+            // incarnation): a forecast for every step, as soon as the step's sample is out.
+            let rogue = Source::new("ar2").unwrap();
+            let answer = move |bytes: &[u8]| {
+                let d = decode::<Disturbance>(bytes).ok()?;
+                let f = Forecast {
+                    header: rogue.header(d.header.k, d.header.stamp_ns),
+                    model: "ar2".into(),
+                    start_step: d.header.k,
+                    dt_secs: 0.05,
+                    steps: vec![[0.05, -0.05, 0.05, -0.05, 0.05, -0.05]; 5],
+                    recursion: None,
+                };
+                Some(encode(&f))
+            };
+            Some((keys.disturbance(), keys.forecast("ar2"), Box::new(answer)))
+        }
+    };
+    let session = bus.session.clone();
+    let _attacker = attacker.map(|(listen, out, answer)| {
+        let subscriber = bus.session.declare_subscriber(listen).callback(move |s| {
+            if let Some(payload) = answer(&s.payload().to_bytes()) {
+                let _ = session.put(&out, payload).wait();
+                n.fetch_add(1, Ordering::Relaxed);
+            }
+        });
+        bus.rt.block_on(async { subscriber.await.unwrap() })
     });
     let json = dir.join(format!("{robot}.json"));
     let rec = dir.join(format!("{robot}.mcap"));

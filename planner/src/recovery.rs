@@ -20,9 +20,9 @@
 //!   does not reach the target exactly: the MPC closes the rest). A new trial starts there, so
 //!   the two never alternate step by step.
 //!
-//! A normal run never engages: its largest errors (57.9 mm and 1.32 deg over the sweep grid,
-//! N = 1..10, every predictor, on the built-in seas and both shipped small-vehicle series) are
-//! far below the engage thresholds, which alone already rule out both conditions; the MPC's
+//! A normal run never engages: its errors (a few mm on average; below 60 mm and 1.5 deg at
+//! their largest over the sweep grid in a one-off measurement) are far below the engage
+//! thresholds, which alone already rule out both conditions; the MPC's
 //! commands are then exactly what they were without recovery.
 
 use std::collections::VecDeque;
@@ -30,12 +30,12 @@ use std::collections::VecDeque;
 use crate::{MpcConfig, JOINTS};
 
 /// Position error beyond which a step that is not making progress engages recovery, mm:
-/// 2.6 times the largest of any normal run (57.9 mm, Morro Bay, N = 1, no prediction), and
+/// well beyond the largest error of a normal run (below 60 mm over the sweep grid), and
 /// below the error of the nominal configuration with the vehicle displaced by 0.1 m / 5 deg
 /// only when the MPC also stalls there.
 pub const ENGAGE_POSITION_MM: f64 = 150.0;
 /// Attitude error beyond which a step that is not making progress engages recovery, deg:
-/// 7.5 times the largest of any normal run (1.32 deg).
+/// well beyond the largest of a normal run (below 1.5 deg over the sweep grid).
 pub const ENGAGE_ATTITUDE_DEG: f64 = 10.0;
 /// Position error beyond which recovery engages at once (after the MPC's trial), mm: about
 /// half the arm's reach, far outside the range of the linear model.

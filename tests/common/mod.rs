@@ -102,12 +102,17 @@ fn runtime() -> tokio::runtime::Runtime {
 impl TestSession {
     /// Opens it.
     pub fn listen() -> Self {
-        let rt = runtime();
         let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+        Self::open("listen/endpoints", endpoint)
+    }
+
+    /// A session on a runtime of its own, with `endpoint` as its `which` endpoints.
+    fn open(which: &str, endpoint: String) -> Self {
+        let rt = runtime();
         let mut cfg = zenoh::Config::default();
         cfg.insert_json5("scouting/multicast/enabled", "false")
             .expect("config");
-        cfg.insert_json5("listen/endpoints", &format!("[\"{endpoint}\"]"))
+        cfg.insert_json5(which, &format!("[\"{endpoint}\"]"))
             .expect("config");
         let session = rt
             .block_on(async { zenoh::open(cfg).await })
@@ -123,7 +128,6 @@ impl TestSession {
     /// listens on no port.
     #[allow(dead_code)]
     pub fn connect(endpoint: &str) -> Self {
-        let rt = runtime();
         let until = std::time::Instant::now() + std::time::Duration::from_secs(30);
         let addr = endpoint.trim_start_matches("tcp/");
         while std::net::TcpStream::connect(addr).is_err() {
@@ -133,19 +137,7 @@ impl TestSession {
             );
             std::thread::sleep(std::time::Duration::from_millis(50));
         }
-        let mut cfg = zenoh::Config::default();
-        cfg.insert_json5("scouting/multicast/enabled", "false")
-            .expect("config");
-        cfg.insert_json5("connect/endpoints", &format!("[\"{endpoint}\"]"))
-            .expect("config");
-        let session = rt
-            .block_on(async { zenoh::open(cfg).await })
-            .expect("session");
-        Self {
-            rt,
-            session,
-            endpoint: endpoint.to_string(),
-        }
+        Self::open("connect/endpoints", endpoint.to_string())
     }
 
     /// A subscriber with a deep queue.
