@@ -9,6 +9,7 @@
 //! (the in-process closed loop, the Table 2 sweep, evaluate, report, plots, benchmarks) and
 //! one file per command under `cli/`.
 
+pub mod certs;
 pub mod cli;
 pub mod lab;
 pub mod launch;

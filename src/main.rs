@@ -36,6 +36,7 @@ enum Command {
     Play(play::PlayArgs),
     Evaluate(evaluate::EvaluateArgs),
     View(view::ViewArgs),
+    Certs(certs::CertsArgs),
 }
 
 fn main() -> ExitCode {
@@ -92,6 +93,7 @@ fn main() -> ExitCode {
         Command::Ps(a) => ps::run(a),
         Command::Switch(a) => switch::run(a),
         Command::Schema => schema::run(),
+        Command::Certs(a) => certs::run(a),
         Command::Record(a) => record::run(a),
         Command::Recover(a) => recover::run(a),
         Command::Report(a) => report::run(a),

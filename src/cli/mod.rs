@@ -3,6 +3,7 @@
 //! sweep grid, `--jobs`, progress bars and JSON output.
 
 pub mod bench;
+pub mod certs;
 pub mod evaluate;
 pub mod planner;
 pub mod play;

@@ -1,0 +1,121 @@
+//! `auvms certs`: the project CA and one certificate per component, for a secure tether.
+
+use std::io::Write;
+use std::os::unix::fs::{OpenOptionsExt, PermissionsExt};
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+
+use crate::certs::{predictor_name, Ca, Issued, BASE_NAMES, VALID_DAYS};
+
+/// Make the project CA and a certificate per component for Zenoh's TLS transport with mutual
+/// authentication: `ca.pem`, `ca.key`, and `<name>.pem` + `<name>.key` for vehicle-sim,
+/// planner, recorder, router, operator (switch, ps, play), viewer (subscribe only) and each
+/// `predictor-<id>`. The common name is the certificate's name, which access control names;
+/// keys are written mode 0600, and an existing key is never overwritten.
+#[derive(clap::Args, Debug)]
+pub struct CertsArgs {
+    /// Directory to write (made if missing). If it already holds a CA (`ca.key`), only the
+    /// certificates of --add are made, signed by it; nothing there is touched.
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// A name or address the hosts are reached at, besides localhost and 127.0.0.1 (a subject
+    /// alternative name of every certificate made now; repeatable), e.g. --host topside.local.
+    #[arg(long = "host", value_name = "NAME")]
+    hosts: Vec<String>,
+    /// Also a certificate for a predictor: `predictor:<id>` (repeatable), e.g.
+    /// --add predictor:ar2; into an existing DIR as well.
+    #[arg(long = "add", value_name = "ROLE:ID")]
+    add: Vec<String>,
+}
+
+/// Writes `text` to a new file `path` with `mode`; refuses an existing one.
+fn write_new(path: &Path, text: &str, mode: u32) -> anyhow::Result<()> {
+    let mut f = std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .mode(mode)
+        .open(path)
+        .with_context(|| match path.exists() {
+            true => format!(
+                "refusing to overwrite {}: remove it first, or write into another --out",
+                path.display()
+            ),
+            false => format!("cannot create {}", path.display()),
+        })?;
+    f.write_all(text.as_bytes())
+        .with_context(|| format!("cannot write {}", path.display()))?;
+    // The mode asked for, whatever the umask made of it.
+    std::fs::set_permissions(path, std::fs::Permissions::from_mode(mode))
+        .with_context(|| format!("cannot set the mode of {}", path.display()))
+}
+
+/// Reads a private key file, refusing one that others may read.
+pub fn read_key(path: &Path) -> anyhow::Result<String> {
+    let meta =
+        std::fs::metadata(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let mode = meta.permissions().mode() & 0o777;
+    anyhow::ensure!(
+        mode & 0o077 == 0,
+        "{} has mode {mode:o}: a private key must be readable by its owner only (chmod 600 {})",
+        path.display(),
+        path.display()
+    );
+    std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))
+}
+
+fn write_pair(dir: &Path, name: &str, issued: &Issued) -> anyhow::Result<()> {
+    let (cert, key) = (
+        dir.join(format!("{name}.pem")),
+        dir.join(format!("{name}.key")),
+    );
+    // The key first: an existing key stops before anything is written.
+    write_new(&key, &issued.key_pem, 0o600)?;
+    write_new(&cert, &issued.cert_pem, 0o644)?;
+    println!("wrote {} and {}", cert.display(), key.display());
+    Ok(())
+}
+
+/// Runs `auvms certs`.
+pub fn run(a: CertsArgs) -> anyhow::Result<()> {
+    let mut names = Vec::new();
+    for add in &a.add {
+        match add.split_once(':') {
+            Some(("predictor", id)) => names.push(predictor_name(id)?),
+            _ => anyhow::bail!(
+                "--add {add}: only predictor:<id> can be added (the other roles are made with \
+                 the CA: {})",
+                BASE_NAMES.join(", ")
+            ),
+        }
+    }
+    std::fs::create_dir_all(&a.out).with_context(|| format!("cannot make {}", a.out.display()))?;
+    let (ca_pem, ca_key) = (a.out.join("ca.pem"), a.out.join("ca.key"));
+    let now = time::OffsetDateTime::now_utc();
+    let ca = if ca_key.exists() {
+        let cert = std::fs::read_to_string(&ca_pem)
+            .with_context(|| format!("{} has a ca.key but no readable ca.pem", a.out.display()))?;
+        Ca::from_pem(&cert, &read_key(&ca_key)?)?
+    } else {
+        anyhow::ensure!(
+            !ca_pem.exists(),
+            "{} has a ca.pem but no ca.key: cannot sign with it",
+            a.out.display()
+        );
+        let ca = Ca::new(now)?;
+        write_pair(&a.out, "ca", &ca.issued())?;
+        names.splice(0..0, BASE_NAMES.iter().map(|n| n.to_string()));
+        ca
+    };
+    anyhow::ensure!(
+        !names.is_empty(),
+        "{} already holds a CA and its certificates: give --add predictor:<id> for more",
+        a.out.display()
+    );
+    let until = now + time::Duration::days(VALID_DAYS);
+    for name in &names {
+        let issued = ca.issue(name, &a.hosts, now - time::Duration::days(1), until)?;
+        write_pair(&a.out, name, &issued)?;
+    }
+    Ok(())
+}

@@ -1,0 +1,133 @@
+//! `auvms certs` as a user runs it: the CA and every component's certificate, keys mode 0600,
+//! certificates an independent verifier (openssl) accepts, a later `--add` into the same
+//! directory without touching what is there, no key ever overwritten, a loose CA key refused.
+
+#![allow(clippy::expect_used, clippy::unwrap_used)]
+
+mod common;
+
+use std::os::unix::fs::PermissionsExt;
+use std::path::Path;
+
+fn openssl(args: &[&str]) -> std::process::Output {
+    std::process::Command::new("openssl")
+        .args(args)
+        .output()
+        .expect("openssl (installed by .ci/run)")
+}
+
+fn verify(dir: &Path, name: &str) {
+    let ca = dir.join("ca.pem");
+    let cert = dir.join(format!("{name}.pem"));
+    let out = openssl(&[
+        "verify",
+        "-CAfile",
+        ca.to_str().unwrap(),
+        cert.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{name}: {}", common::stderr(&out));
+}
+
+fn subject_and_sans(dir: &Path, name: &str) -> String {
+    let cert = dir.join(format!("{name}.pem"));
+    let out = openssl(&[
+        "x509",
+        "-in",
+        cert.to_str().unwrap(),
+        "-noout",
+        "-subject",
+        "-ext",
+        "subjectAltName",
+    ]);
+    assert!(out.status.success(), "{}", common::stderr(&out));
+    common::stdout(&out)
+}
+
+fn mode(path: &Path) -> u32 {
+    std::fs::metadata(path).unwrap().permissions().mode() & 0o777
+}
+
+#[test]
+fn certs_makes_a_ca_and_every_component_and_adds_predictors_later() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("certs");
+    let d = dir.to_str().unwrap();
+    let out = common::auvms(&[
+        "certs",
+        "--out",
+        d,
+        "--host",
+        "topside.local",
+        "--add",
+        "predictor:ar2",
+    ]);
+    assert!(out.status.success(), "{}", common::stderr(&out));
+    let names = [
+        "vehicle-sim",
+        "planner",
+        "recorder",
+        "router",
+        "operator",
+        "viewer",
+        "predictor-ar2",
+    ];
+    for name in names {
+        verify(&dir, name);
+        assert_eq!(mode(&dir.join(format!("{name}.key"))), 0o600, "{name}.key");
+        let text = subject_and_sans(&dir, name);
+        assert!(text.contains(&format!("CN = {name}")), "{text}");
+        for san in ["DNS:localhost", "IP Address:127.0.0.1", "DNS:topside.local"] {
+            assert!(text.contains(san), "{name}: {san} in {text}");
+        }
+        assert!(
+            common::stdout(&out).contains(&format!("{name}.key")),
+            "printed"
+        );
+    }
+    assert_eq!(mode(&dir.join("ca.key")), 0o600);
+    let before: Vec<Vec<u8>> = names
+        .iter()
+        .map(|n| std::fs::read(dir.join(format!("{n}.key"))).unwrap())
+        .collect();
+
+    // Later, into the same directory: only the new one, signed by the same CA.
+    let out = common::auvms(&["certs", "--out", d, "--add", "predictor:ar3"]);
+    assert!(out.status.success(), "{}", common::stderr(&out));
+    verify(&dir, "predictor-ar3");
+    let after: Vec<Vec<u8>> = names
+        .iter()
+        .map(|n| std::fs::read(dir.join(format!("{n}.key"))).unwrap())
+        .collect();
+    assert_eq!(before, after, "nothing there was touched");
+
+    // Never an existing key.
+    let out = common::auvms(&["certs", "--out", d, "--add", "predictor:ar3"]);
+    assert!(!out.status.success());
+    let err = common::stderr(&out);
+    assert!(
+        err.contains("refusing to overwrite") && err.contains("predictor-ar3.key"),
+        "{err}"
+    );
+
+    // Bad input: another role, a bad id, a CA key others may read.
+    for (args, says) in [
+        (vec!["--add", "planner:x"], "only predictor:<id>"),
+        (vec!["--add", "predictor:a b"], "predictor id"),
+    ] {
+        let mut all = vec!["certs", "--out", d];
+        all.extend(args);
+        let out = common::auvms(&all);
+        assert!(!out.status.success());
+        assert!(
+            common::stderr(&out).contains(says),
+            "{}",
+            common::stderr(&out)
+        );
+    }
+    std::fs::set_permissions(dir.join("ca.key"), std::fs::Permissions::from_mode(0o644)).unwrap();
+    let out = common::auvms(&["certs", "--out", d, "--add", "predictor:ar4"]);
+    assert!(!out.status.success());
+    let err = common::stderr(&out);
+    assert!(err.contains("ca.key") && err.contains("chmod 600"), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+}
