@@ -37,12 +37,44 @@ pub struct CommonArgs {
     /// A Zenoh configuration file (JSON5, see configs/zenoh/); the flags above override it.
     #[arg(long = "zenoh-config", value_name = "FILE")]
     pub zenoh_config: Option<PathBuf>,
+    /// Secure tether: TLS with mutual authentication and the key table's access control, with
+    /// the certificates `auvms certs --out DIR` made. Every endpoint is then tls/HOST:PORT
+    /// [default: connect to tls/127.0.0.1:7447; a peer listens on tls/127.0.0.1:0].
+    #[arg(long, value_name = "DIR")]
+    pub secure: Option<PathBuf>,
+    /// With --secure: the certificate of DIR to use (DIR/NAME.pem, DIR/NAME.key) [default: the
+    /// component's own: vehicle-sim, planner, recorder, predictor-<id>, operator for ps, switch
+    /// and play, viewer for view, router for up].
+    #[arg(long, value_name = "NAME", requires = "secure")]
+    pub cert: Option<String>,
+    /// The certificate a component uses under --secure unless --cert names another (set by
+    /// the command, see [`CommonArgs::as_component`]).
+    #[arg(skip)]
+    pub default_cert: Option<String>,
 }
 
 impl CommonArgs {
     /// The robot's keys.
     pub fn keys(&self) -> anyhow::Result<Keys> {
         Keys::new(&self.robot).map_err(|e| anyhow::anyhow!("--robot: {e}"))
+    }
+
+    /// These flags, for a component whose own certificate is `cert` (under --secure, unless
+    /// --cert names another).
+    pub fn as_component(&self, cert: impl Into<String>) -> Self {
+        Self {
+            default_cert: Some(cert.into()),
+            ..self.clone()
+        }
+    }
+
+    /// The certificate this component uses under --secure.
+    pub fn cert_name(&self) -> anyhow::Result<String> {
+        (self.cert.clone())
+            .or_else(|| self.default_cert.clone())
+            .ok_or_else(|| {
+                anyhow::anyhow!("--secure: give the certificate to use with --cert NAME")
+            })
     }
 
     /// Whether the session listens on an endpoint the user named (for the "port in use"
@@ -68,17 +100,23 @@ impl CommonArgs {
             Mode::Client => "\"client\"",
         };
         set(&mut cfg, "mode", mode)?;
+        let secure = self.secure.is_some();
+        let (default_listen, default_connect) = if secure {
+            ("tls/127.0.0.1:0", crate::secure::DEFAULT_SECURE_ENDPOINT)
+        } else {
+            ("tcp/127.0.0.1:0", DEFAULT_ENDPOINT)
+        };
         let listen: Vec<String> = if !self.listen.is_empty() {
             self.listen.clone()
         } else if self.zenoh_config.is_none() && self.mode == Mode::Peer {
-            vec!["tcp/127.0.0.1:0".into()]
+            vec![default_listen.into()]
         } else {
             Vec::new()
         };
         let connect: Vec<String> = if !self.connect.is_empty() {
             self.connect.clone()
         } else if self.zenoh_config.is_none() && self.listen.is_empty() {
-            vec![DEFAULT_ENDPOINT.into()]
+            vec![default_connect.into()]
         } else {
             Vec::new()
         };
@@ -97,6 +135,21 @@ impl CommonArgs {
             )?;
             // Keep trying while the other side starts.
             set(&mut cfg, "connect/timeout_ms", "-1")?;
+        }
+        if let Some(dir) = &self.secure {
+            for e in &self.listen {
+                crate::secure::check_tls_endpoint("--listen", e)?;
+            }
+            for e in &self.connect {
+                crate::secure::check_tls_endpoint("--connect", e)?;
+            }
+            let dir = crate::secure::CertDir::open(dir)?;
+            let what = (self.zenoh_config.as_ref()).map_or_else(
+                || "zenoh configuration".to_string(),
+                |p| format!("--zenoh-config {}", p.display()),
+            );
+            // Refuses any non-TLS endpoint the file brought.
+            crate::secure::apply(&mut cfg, &dir, &self.cert_name()?, &self.keys()?, &what)?;
         }
         Ok(cfg)
     }

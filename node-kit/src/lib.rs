@@ -6,12 +6,14 @@ mod clock;
 mod inbox;
 pub mod log;
 mod publish;
+pub mod secure;
 mod session;
 
 pub use args::{CommonArgs, Mode, DEFAULT_ENDPOINT};
 pub use clock::{epoch_ns, Clock, ClockKind, Pacing};
 pub use inbox::{drop_message, Inbox, RateLimit};
 pub use publish::{control_publisher, data_publisher, publish, put, Source};
+pub use secure::DEFAULT_SECURE_ENDPOINT;
 pub use session::{
     block_on, cap_zenoh_threads, die_with_parent, open_session, runtime, shutdown_signal,
     with_session, POLL, ZENOH_RUNTIME,

@@ -85,6 +85,9 @@ fn net(listen: Vec<String>, connect: Vec<String>) -> zenoh::Config {
         listen,
         mode: Mode::Peer,
         zenoh_config: None,
+        secure: None,
+        cert: None,
+        default_cert: None,
     }
     .zenoh_config()
     .unwrap()

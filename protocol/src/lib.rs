@@ -7,6 +7,7 @@
 //! sequence number per source and incarnation. Floats survive the wire bit for bit (shortest
 //! round-trip printing, `float_roundtrip` parsing).
 
+pub mod acl;
 pub mod foxglove;
 pub mod keys;
 mod log;

@@ -62,7 +62,7 @@ pub fn run(a: PlannerArgs) -> anyhow::Result<()> {
         startup_timeout: Duration::from_secs_f64(a.startup_timeout.max(0.0)),
     };
     let log_id = opts.id.clone();
-    with_session(&a.net.clone(), |session| async move {
+    with_session(&a.net.as_component("planner"), |session| async move {
         let _logs = node_kit::log::publish_logs(&session, &keys, "planner", &log_id).await?;
         let r = node::run(opts, &session, &keys, shutdown_signal()).await?;
         tracing::info!(

@@ -46,7 +46,10 @@ pub fn run(a: PredictorArgs) -> anyhow::Result<()> {
         clock: a.clock,
     };
     let log_id = opts.id.clone();
-    with_session(&a.net.clone(), |session| async move {
+    let net = a
+        .net
+        .as_component(format!("{}{}", protocol::acl::PREDICTOR_PREFIX, opts.id));
+    with_session(&net, |session| async move {
         let _logs = node_kit::log::publish_logs(&session, &keys, "predictor", &log_id).await?;
         let n = node::run(opts, &session, &keys, shutdown_signal()).await?;
         tracing::info!(forecasts = n, "predictor done");

@@ -75,7 +75,7 @@ pub fn run(a: RecordArgs) -> anyhow::Result<()> {
             },
         },
     };
-    with_session(&a.net.clone(), |session| async move {
+    with_session(&a.net.as_component("recorder"), |session| async move {
         let _logs = node_kit::log::publish_logs(&session, &keys, "recorder", &a.id).await?;
         let r = record::run(opts, &session, &keys, shutdown_signal()).await?;
         let s = r.stats;

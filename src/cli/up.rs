@@ -5,7 +5,9 @@ use std::time::Instant;
 
 use anyhow::Context;
 use clap::Args;
-use node_kit::{shutdown_signal, with_session, ClockKind, CommonArgs, DEFAULT_ENDPOINT};
+use node_kit::{
+    shutdown_signal, with_session, ClockKind, CommonArgs, DEFAULT_ENDPOINT, DEFAULT_SECURE_ENDPOINT,
+};
 
 use super::{write_json, ScenarioArgs};
 use crate::launch::up::{self, PredictorLaunch, SessionPredictor, UpMetrics, UpOptions};
@@ -130,11 +132,35 @@ pub fn run(a: UpArgs) -> anyhow::Result<()> {
         );
     }
     if net.listen.is_empty() && net.connect.is_empty() {
-        net.listen.push(DEFAULT_ENDPOINT.to_string());
+        net.listen.push(match net.secure {
+            Some(_) => DEFAULT_SECURE_ENDPOINT.to_string(),
+            None => DEFAULT_ENDPOINT.to_string(),
+        });
     }
+    let net = net.as_component("router");
     let keys = net.keys()?;
-    let child_connect = if net.connect.is_empty() {
-        net.listen.clone()
+    let secure = match &net.secure {
+        Some(dir) => {
+            // Checked here, so that a bad directory fails before anything starts.
+            net.zenoh_config()?;
+            Some(node_kit::secure::CertDir::open(dir)?.path().to_path_buf())
+        }
+        None => {
+            if let Some(e) = net.listen.iter().find(|e| !is_loopback_endpoint(e)) {
+                eprintln!(
+                    "warning: insecure: listening on {e} without --secure: anyone who reaches it \
+                     can command the arm. Make certificates with `auvms certs --out DIR` and \
+                     start with --secure DIR"
+                );
+            }
+            None
+        }
+    };
+    let child_connect: Vec<String> = if net.connect.is_empty() {
+        net.listen
+            .iter()
+            .map(|e| loopback_for_unspecified(e))
+            .collect()
     } else {
         net.connect.clone()
     };
@@ -174,6 +200,7 @@ pub fn run(a: UpArgs) -> anyhow::Result<()> {
         predictors,
         remote_wait: std::time::Duration::from_secs_f64(a.wait_secs),
         child_connect,
+        secure,
         steps: scn.steps() as u64,
         period: std::time::Duration::from_secs_f64(scn.timing.dt_secs),
         resend: std::time::Duration::from_secs_f64(scn.runtime.resend_period_secs),
@@ -226,6 +253,39 @@ pub fn run(a: UpArgs) -> anyhow::Result<()> {
     })
 }
 
+/// The host of an endpoint `proto/HOST:PORT` (brackets removed from an IPv6 address).
+fn endpoint_host(endpoint: &str) -> &str {
+    let addr = endpoint.split_once('/').map_or(endpoint, |(_, a)| a);
+    let addr = addr.split(['?', '#']).next().unwrap_or(addr);
+    let host = addr.rsplit_once(':').map_or(addr, |(h, _)| h);
+    host.trim_start_matches('[').trim_end_matches(']')
+}
+
+/// Whether an endpoint listens on loopback only (127.0.0.0/8, ::1, localhost).
+fn is_loopback_endpoint(endpoint: &str) -> bool {
+    let host = endpoint_host(endpoint);
+    host == "localhost"
+        || host
+            .parse::<std::net::IpAddr>()
+            .is_ok_and(|ip| ip.is_loopback())
+}
+
+/// The endpoint a child on this host connects to for one `up` listens on: an unspecified
+/// address (0.0.0.0, ::) becomes 127.0.0.1, the name a certificate carries.
+fn loopback_for_unspecified(endpoint: &str) -> String {
+    let host = endpoint_host(endpoint);
+    let unspecified = host
+        .parse::<std::net::IpAddr>()
+        .is_ok_and(|ip| ip.is_unspecified());
+    match (unspecified, endpoint.split_once('/')) {
+        (true, Some((proto, addr))) => {
+            let port = addr.rsplit_once(':').map_or("", |(_, p)| p);
+            format!("{proto}/127.0.0.1:{port}")
+        }
+        _ => endpoint.to_string(),
+    }
+}
+
 /// `up --fail-on-faults` on a run that had faults: `auvms` exits with [`EXIT_FAULTS`].
 #[derive(Debug, thiserror::Error)]
 #[error("the run had faults")]
@@ -233,6 +293,32 @@ pub struct Faults;
 
 /// The exit code of `up --fail-on-faults` after a run with faults.
 pub const EXIT_FAULTS: u8 = 2;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn loopback_endpoints_and_the_address_children_connect_to() {
+        assert!(is_loopback_endpoint("tcp/127.0.0.1:7447"));
+        assert!(is_loopback_endpoint("tls/localhost:7447"));
+        assert!(is_loopback_endpoint("tcp/[::1]:7447"));
+        assert!(!is_loopback_endpoint("tcp/0.0.0.0:7447"));
+        assert!(!is_loopback_endpoint("tls/10.0.0.1:7447"));
+        assert_eq!(
+            loopback_for_unspecified("tls/0.0.0.0:7447"),
+            "tls/127.0.0.1:7447"
+        );
+        assert_eq!(
+            loopback_for_unspecified("tcp/[::]:7447"),
+            "tcp/127.0.0.1:7447"
+        );
+        assert_eq!(
+            loopback_for_unspecified("tls/10.0.0.1:7447"),
+            "tls/10.0.0.1:7447"
+        );
+    }
+}
 
 fn table(m: &UpMetrics) -> Table {
     let mut t = Table::new([

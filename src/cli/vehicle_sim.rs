@@ -64,7 +64,7 @@ pub fn run(a: SimArgs) -> anyhow::Result<()> {
         spin: Duration::from_micros(a.spin_us),
     };
     let log_id = opts.id.clone();
-    with_session(&a.net.clone(), |session| async move {
+    with_session(&a.net.as_component("vehicle-sim"), |session| async move {
         let _logs = node_kit::log::publish_logs(&session, &keys, "vehicle-sim", &log_id).await?;
         let summary = node::run(opts, &session, &keys, shutdown_signal()).await?;
         tracing::info!(

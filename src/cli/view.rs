@@ -72,7 +72,7 @@ pub fn run(a: ViewArgs) -> anyhow::Result<()> {
         id: a.id.clone(),
         frames: Some(scn.system()?),
     };
-    with_session(&a.net.clone(), |session| async move {
+    with_session(&a.net.as_component("viewer"), |session| async move {
         let listening = |addr| println!("{}", view::connect_line(addr));
         let r = view::run(opts, &session, &keys, listening, shutdown_signal()).await?;
         let c = r.counts;

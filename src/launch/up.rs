@@ -176,6 +176,9 @@ pub struct UpOptions {
     pub remote_wait: Duration,
     /// Endpoints the children connect to (up's own listen endpoint, or --connect).
     pub child_connect: Vec<String>,
+    /// A secure tether: the certificate directory every child is started with (`--secure
+    /// DIR`; each child uses its own certificate of it).
+    pub secure: Option<PathBuf>,
     /// Steps in the run (for the progress display).
     pub steps: u64,
     /// The control period (stalls are counted in it).
@@ -251,6 +254,9 @@ fn start(opts: &UpOptions, name: &str, args: &[String]) -> anyhow::Result<Child>
         .kill_on_drop(true);
     for e in &opts.child_connect {
         cmd.arg("--connect").arg(e);
+    }
+    if let Some(dir) = &opts.secure {
+        cmd.arg("--secure").arg(dir);
     }
     cmd.spawn()
         .with_context(|| format!("cannot start {name} ({})", opts.exe.display()))
@@ -1109,6 +1115,7 @@ mod tests {
             predictors: vec![SessionPredictor::Local("ar2".parse().unwrap())],
             remote_wait: Duration::from_secs(30),
             child_connect: Vec::new(),
+            secure: None,
             steps: 200,
             period: Duration::from_millis(50),
             resend: Duration::from_millis(200),

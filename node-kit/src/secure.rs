@@ -1,0 +1,213 @@
+//! A secure tether: Zenoh's TLS transport with mutual authentication, the certificates that
+//! `auvms certs` writes, and the access control of the key table
+//! ([`protocol::acl::access_control`]) in every session.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context};
+use protocol::acl::{Role, PREDICTOR_PREFIX};
+use protocol::Keys;
+
+/// The endpoint a secure `auvms up` listens on by default, and secure components connect to.
+pub const DEFAULT_SECURE_ENDPOINT: &str = "tls/127.0.0.1:7447";
+
+/// The file name of the project CA's certificate in a certificate directory.
+pub const CA_FILE: &str = "ca.pem";
+
+/// A certificate directory (`ca.pem`, `<name>.pem` and `<name>.key`), checked.
+#[derive(Debug, Clone)]
+pub struct CertDir {
+    dir: PathBuf,
+}
+
+impl CertDir {
+    /// Opens `dir`: it must exist and hold a readable `ca.pem`.
+    pub fn open(dir: &Path) -> anyhow::Result<Self> {
+        let meta = std::fs::metadata(dir).map_err(|e| {
+            anyhow::anyhow!(
+                "--secure {}: {e} (make the certificates with `auvms certs --out {}`)",
+                dir.display(),
+                dir.display()
+            )
+        })?;
+        if !meta.is_dir() {
+            bail!(
+                "--secure {}: not a directory (give the directory `auvms certs --out DIR` wrote)",
+                dir.display()
+            );
+        }
+        let dir = dir
+            .canonicalize()
+            .with_context(|| format!("--secure {}", dir.display()))?;
+        let d = Self { dir };
+        read_pem(&d.dir.join(CA_FILE), "CERTIFICATE")?;
+        Ok(d)
+    }
+
+    /// The directory (absolute).
+    pub fn path(&self) -> &Path {
+        &self.dir
+    }
+
+    /// The CA's certificate.
+    pub fn ca(&self) -> PathBuf {
+        self.dir.join(CA_FILE)
+    }
+
+    /// The certificate and key of `name`, both checked: readable PEM, the key not readable by
+    /// group or others.
+    pub fn identity(&self, name: &str) -> anyhow::Result<(PathBuf, PathBuf)> {
+        let cert = self.dir.join(format!("{name}.pem"));
+        let key = self.dir.join(format!("{name}.key"));
+        read_pem(&cert, "CERTIFICATE").map_err(|e| {
+            anyhow::anyhow!(
+                "{e:#} (certificate '{name}': add a predictor's with `auvms certs --out {} --add \
+                 predictor:<id>`)",
+                self.dir.display()
+            )
+        })?;
+        check_key_mode(&key)?;
+        read_pem(&key, "PRIVATE KEY")?;
+        Ok((cert, key))
+    }
+
+    /// The predictor ids of the directory's `predictor-<id>.pem` certificates, sorted.
+    pub fn predictor_ids(&self) -> anyhow::Result<Vec<String>> {
+        let entries = std::fs::read_dir(&self.dir)
+            .with_context(|| format!("cannot list {}", self.dir.display()))?;
+        let mut ids = Vec::new();
+        for e in entries {
+            let e = e.with_context(|| format!("cannot list {}", self.dir.display()))?;
+            let name = e.file_name();
+            let Some(stem) = name.to_str().and_then(|n| n.strip_suffix(".pem")) else {
+                continue;
+            };
+            if let (true, Ok(Role::Predictor(id))) =
+                (stem.starts_with(PREDICTOR_PREFIX), Role::parse(stem))
+            {
+                ids.push(id);
+            }
+        }
+        ids.sort();
+        Ok(ids)
+    }
+}
+
+/// Reads a PEM file and checks it holds a block whose label ends with `label`.
+fn read_pem(path: &Path, label: &str) -> anyhow::Result<()> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| anyhow::anyhow!("cannot read {}: {e}", path.display()))?;
+    let ok = text
+        .lines()
+        .any(|l| l.starts_with("-----BEGIN ") && l.trim_end().ends_with(&format!("{label}-----")));
+    if !ok {
+        bail!("{}: not a PEM {label}", path.display());
+    }
+    Ok(())
+}
+
+/// A private key readable by group or others is refused.
+fn check_key_mode(path: &Path) -> anyhow::Result<()> {
+    let meta = std::fs::metadata(path)
+        .map_err(|e| anyhow::anyhow!("cannot read {}: {e}", path.display()))?;
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        let mode = meta.permissions().mode() & 0o777;
+        if mode & 0o077 != 0 {
+            bail!(
+                "{}: the private key is readable by others (mode {mode:o}): chmod 600 {}",
+                path.display(),
+                path.display()
+            );
+        }
+    }
+    #[cfg(not(unix))]
+    let _ = meta;
+    Ok(())
+}
+
+/// Refuses an endpoint that is not TLS.
+pub fn check_tls_endpoint(flag: &str, endpoint: &str) -> anyhow::Result<()> {
+    if !endpoint.starts_with("tls/") {
+        bail!(
+            "{flag} {endpoint}: under --secure every endpoint is tls/HOST:PORT (e.g. {}); a \
+             non-TLS link would bypass the certificates and the access control",
+            DEFAULT_SECURE_ENDPOINT
+        );
+    }
+    Ok(())
+}
+
+/// Every endpoint string in a configuration value (a list, or lists per mode).
+fn endpoints_in(v: &serde_json::Value, out: &mut Vec<String>) {
+    match v {
+        serde_json::Value::String(s) => out.push(s.clone()),
+        serde_json::Value::Array(a) => a.iter().for_each(|x| endpoints_in(x, out)),
+        serde_json::Value::Object(o) => o.values().for_each(|x| endpoints_in(x, out)),
+        _ => {}
+    }
+}
+
+/// Makes `cfg` secure: TLS links only, with mutual authentication by the certificate `cert`
+/// of `dir` against the directory's CA (server names checked, a link closed when its
+/// certificate expires), and the key table's access control for every role of the directory.
+/// Refuses any non-TLS endpoint already in `cfg`, naming `what` (the file it came from).
+pub fn apply(
+    cfg: &mut zenoh::Config,
+    dir: &CertDir,
+    cert: &str,
+    keys: &Keys,
+    what: &str,
+) -> anyhow::Result<()> {
+    let role = Role::parse(cert).map_err(|e| anyhow::anyhow!("--cert {cert}: {e}"))?;
+    for section in ["listen/endpoints", "connect/endpoints"] {
+        if let Ok(json) = cfg.get_json(section) {
+            let v: serde_json::Value = serde_json::from_str(&json).unwrap_or_default();
+            let mut found = Vec::new();
+            endpoints_in(&v, &mut found);
+            for e in found {
+                check_tls_endpoint(&format!("{what} {section}"), &e)?;
+            }
+        }
+    }
+    let (cert_file, key_file) = dir.identity(&role.cert_name())?;
+    let path = |p: &Path| serde_json::to_string(&p.to_string_lossy()).unwrap_or_default();
+    let set = |cfg: &mut zenoh::Config, key: &str, value: &str| {
+        cfg.insert_json5(key, value)
+            .map_err(|e| anyhow::anyhow!("zenoh configuration {key}: {e}"))
+    };
+    set(cfg, "transport/link/protocols", "[\"tls\"]")?;
+    set(
+        cfg,
+        "transport/link/tls/root_ca_certificate",
+        &path(&dir.ca()),
+    )?;
+    set(
+        cfg,
+        "transport/link/tls/listen_certificate",
+        &path(&cert_file),
+    )?;
+    set(
+        cfg,
+        "transport/link/tls/listen_private_key",
+        &path(&key_file),
+    )?;
+    set(
+        cfg,
+        "transport/link/tls/connect_certificate",
+        &path(&cert_file),
+    )?;
+    set(
+        cfg,
+        "transport/link/tls/connect_private_key",
+        &path(&key_file),
+    )?;
+    set(cfg, "transport/link/tls/enable_mtls", "true")?;
+    set(cfg, "transport/link/tls/verify_name_on_connect", "true")?;
+    set(cfg, "transport/link/tls/close_link_on_expiration", "true")?;
+    let roles = Role::all(&dir.predictor_ids()?);
+    let acl = protocol::acl::access_control(keys, &roles);
+    set(cfg, "access_control", &acl.to_string())?;
+    Ok(())
+}
