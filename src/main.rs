@@ -37,6 +37,7 @@ enum Command {
     Evaluate(evaluate::EvaluateArgs),
     View(view::ViewArgs),
     Certs(certs::CertsArgs),
+    Acl(acl::AclArgs),
 }
 
 fn main() -> ExitCode {
@@ -54,12 +55,17 @@ fn main() -> ExitCode {
             });
         let not_the_viewers =
             tracing_subscriber::filter::filter_fn(|m| !m.target().starts_with("foxglove"));
+        // A refused TLS peer is said once, by the refused-peer layer.
+        let not_refused_peers =
+            tracing_subscriber::filter::filter_fn(|m| !node_kit::secure::is_refused_peer_event(m));
         tracing_subscriber::registry()
             .with(
                 tracing_subscriber::fmt::layer()
                     .with_writer(std::io::stderr)
-                    .with_filter(stderr_filter),
+                    .with_filter(stderr_filter)
+                    .with_filter(not_refused_peers),
             )
+            .with(node_kit::secure::RefusedPeerLayer)
             .with(node_kit::log::layer().with_filter(not_the_viewers))
             .init();
     }
@@ -94,6 +100,7 @@ fn main() -> ExitCode {
         Command::Switch(a) => switch::run(a),
         Command::Schema => schema::run(),
         Command::Certs(a) => certs::run(a),
+        Command::Acl(a) => acl::run(a),
         Command::Record(a) => record::run(a),
         Command::Recover(a) => recover::run(a),
         Command::Report(a) => report::run(a),

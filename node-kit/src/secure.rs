@@ -127,6 +127,23 @@ fn check_key_mode(path: &Path) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Zenoh's `transport/link/tls` section of a secure session: its certificate for both
+/// directions, mutual authentication against the CA, server names checked, a link closed when
+/// its certificate expires.
+pub fn tls_section(ca: &Path, cert: &Path, key: &Path) -> serde_json::Value {
+    let p = |p: &Path| p.to_string_lossy().into_owned();
+    serde_json::json!({
+        "root_ca_certificate": p(ca),
+        "listen_certificate": p(cert),
+        "listen_private_key": p(key),
+        "connect_certificate": p(cert),
+        "connect_private_key": p(key),
+        "enable_mtls": true,
+        "verify_name_on_connect": true,
+        "close_link_on_expiration": true,
+    })
+}
+
 /// Refuses an endpoint that is not TLS.
 pub fn check_tls_endpoint(flag: &str, endpoint: &str) -> anyhow::Result<()> {
     if !endpoint.starts_with("tls/") {
@@ -172,42 +189,76 @@ pub fn apply(
         }
     }
     let (cert_file, key_file) = dir.identity(&role.cert_name())?;
-    let path = |p: &Path| serde_json::to_string(&p.to_string_lossy()).unwrap_or_default();
     let set = |cfg: &mut zenoh::Config, key: &str, value: &str| {
         cfg.insert_json5(key, value)
             .map_err(|e| anyhow::anyhow!("zenoh configuration {key}: {e}"))
     };
     set(cfg, "transport/link/protocols", "[\"tls\"]")?;
-    set(
-        cfg,
-        "transport/link/tls/root_ca_certificate",
-        &path(&dir.ca()),
-    )?;
-    set(
-        cfg,
-        "transport/link/tls/listen_certificate",
-        &path(&cert_file),
-    )?;
-    set(
-        cfg,
-        "transport/link/tls/listen_private_key",
-        &path(&key_file),
-    )?;
-    set(
-        cfg,
-        "transport/link/tls/connect_certificate",
-        &path(&cert_file),
-    )?;
-    set(
-        cfg,
-        "transport/link/tls/connect_private_key",
-        &path(&key_file),
-    )?;
-    set(cfg, "transport/link/tls/enable_mtls", "true")?;
-    set(cfg, "transport/link/tls/verify_name_on_connect", "true")?;
-    set(cfg, "transport/link/tls/close_link_on_expiration", "true")?;
+    let tls = tls_section(&dir.ca(), &cert_file, &key_file);
+    set(cfg, "transport/link/tls", &tls.to_string())?;
     let roles = Role::all(&dir.predictor_ids()?);
     let acl = protocol::acl::access_control(keys, &roles);
     set(cfg, "access_control", &acl.to_string())?;
     Ok(())
+}
+
+/// TLS connections this process refused (a peer without a certificate of the tether's CA, with
+/// an expired one, or failing the handshake otherwise).
+static REFUSED_PEERS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+
+/// How many TLS connections this process has refused so far.
+pub fn refused_peers() -> u64 {
+    REFUSED_PEERS.load(std::sync::atomic::Ordering::Relaxed)
+}
+
+/// Zenoh's TLS listener reports a failed handshake as a warning with advice about open
+/// files that does not apply; [`RefusedPeerLayer`] says it instead.
+fn is_refused_handshake(meta: &tracing::Metadata<'_>) -> bool {
+    meta.target() == "zenoh_link_tls::unicast" && *meta.level() == tracing::Level::WARN
+}
+
+/// Whether an event is one [`RefusedPeerLayer`] reports (for the standard error layer to
+/// leave out).
+pub fn is_refused_peer_event(meta: &tracing::Metadata<'_>) -> bool {
+    is_refused_handshake(meta)
+}
+
+/// A tracing layer that counts every TLS connection Zenoh's listener refused and says so on
+/// standard error, with the transport's reason: `refused a TLS peer: peer sent no
+/// certificates`.
+pub struct RefusedPeerLayer;
+
+struct MessageText(String);
+
+impl tracing::field::Visit for MessageText {
+    fn record_debug(&mut self, field: &tracing::field::Field, value: &dyn std::fmt::Debug) {
+        if field.name() == "message" {
+            self.0 = format!("{value:?}");
+        }
+    }
+}
+
+impl<S: tracing::Subscriber> tracing_subscriber::Layer<S> for RefusedPeerLayer {
+    fn on_event(
+        &self,
+        event: &tracing::Event<'_>,
+        _ctx: tracing_subscriber::layer::Context<'_, S>,
+    ) {
+        if !is_refused_handshake(event.metadata()) {
+            return;
+        }
+        let mut text = MessageText(String::new());
+        event.record(&mut text);
+        let Some(reason) = text.0.strip_suffix(". Hint: increase the system open file limit.")
+        else {
+            // Another warning of the TLS link: shown as it is.
+            eprintln!("warning: TLS: {}", text.0);
+            return;
+        };
+        let n = REFUSED_PEERS.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+        eprintln!(
+            "refused a TLS peer ({n} so far): {reason} (a peer needs a certificate of this \
+             tether's CA that has not expired: `auvms certs`)"
+        );
+    }
 }

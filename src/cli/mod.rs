@@ -2,6 +2,7 @@
 //! several commands share is here: the scenario flags and the scenario they resolve to, the
 //! sweep grid, `--jobs`, progress bars and JSON output.
 
+pub mod acl;
 pub mod bench;
 pub mod certs;
 pub mod evaluate;

@@ -138,6 +138,7 @@ pub fn run(a: UpArgs) -> anyhow::Result<()> {
         });
     }
     let net = net.as_component("router");
+    let is_secure = net.secure.is_some();
     let keys = net.keys()?;
     let secure = match &net.secure {
         Some(dir) => {
@@ -228,6 +229,12 @@ pub fn run(a: UpArgs) -> anyhow::Result<()> {
                     }
                 );
                 print!("{}", table(m));
+                if is_secure {
+                    println!(
+                        "secure tether: TLS with mutual authentication; {} connections refused",
+                        node_kit::secure::refused_peers()
+                    );
+                }
                 if let Some(path) = &a.json {
                     write_json(path, m)?;
                     println!("wrote {}", path.display());
