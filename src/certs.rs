@@ -9,16 +9,9 @@ use rcgen::{
     KeyPair, KeyUsagePurpose, SanType,
 };
 
-/// The certificates every secure system has, besides one per predictor id: the components,
-/// the router, the operator (switch, ps, play) and the viewer (subscribe only).
-pub const BASE_NAMES: [&str; 6] = [
-    "vehicle-sim",
-    "planner",
-    "recorder",
-    "router",
-    "operator",
-    "viewer",
-];
+/// The certificates every secure system has, besides one per predictor id: the roles of the
+/// key table (`protocol::acl`).
+pub use protocol::acl::BASE_ROLES as BASE_NAMES;
 
 /// The common name of the CA.
 pub const CA_NAME: &str = "auvms project CA";
@@ -52,9 +45,10 @@ fn rcgen_err(what: impl Into<String>) -> impl FnOnce(rcgen::Error) -> CertError 
 
 /// The certificate name of predictor `id`: `predictor-<id>`.
 pub fn predictor_name(id: &str) -> Result<String, CertError> {
+    let role = protocol::acl::Role::Predictor(id.to_string());
     protocol::validate_chunk("predictor id", id)
-        .map_err(|e| CertError::Name(format!("predictor-{id}"), e))?;
-    Ok(format!("predictor-{id}"))
+        .map_err(|e| CertError::Name(role.cert_name(), e))?;
+    Ok(role.cert_name())
 }
 
 /// Whether `host` is a DNS name: dot-separated labels of 1 to 63 letters, digits and inner

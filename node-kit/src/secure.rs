@@ -206,6 +206,9 @@ pub fn apply(
 /// an expired one, or failing the handshake otherwise).
 static REFUSED_PEERS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
 
+/// The second (since the epoch) a refused peer was last said.
+static LAST_SAID_S: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+
 /// How many TLS connections this process has refused so far.
 pub fn refused_peers() -> u64 {
     REFUSED_PEERS.load(std::sync::atomic::Ordering::Relaxed)
@@ -249,16 +252,22 @@ impl<S: tracing::Subscriber> tracing_subscriber::Layer<S> for RefusedPeerLayer {
         }
         let mut text = MessageText(String::new());
         event.record(&mut text);
-        let Some(reason) = text.0.strip_suffix(". Hint: increase the system open file limit.")
+        let Some(reason) = text
+            .0
+            .strip_suffix(". Hint: increase the system open file limit.")
         else {
             // Another warning of the TLS link: shown as it is.
             eprintln!("warning: TLS: {}", text.0);
             return;
         };
         let n = REFUSED_PEERS.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
-        eprintln!(
-            "refused a TLS peer ({n} so far): {reason} (a peer needs a certificate of this \
-             tether's CA that has not expired: `auvms certs`)"
-        );
+        // A peer that retries, or floods, is said at most once a second.
+        let now_s = crate::epoch_ns() / 1_000_000_000;
+        if LAST_SAID_S.swap(now_s, std::sync::atomic::Ordering::Relaxed) != now_s {
+            eprintln!(
+                "refused a TLS peer ({n} so far): {reason} (a peer needs a certificate of this \
+                 tether's CA that has not expired: `auvms certs`)"
+            );
+        }
     }
 }

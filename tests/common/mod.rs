@@ -140,6 +140,21 @@ impl TestSession {
         Self::open("connect/endpoints", endpoint.to_string())
     }
 
+    /// A session of `cfg` on a runtime of its own (the endpoint: `endpoint`, for messages),
+    /// or the error opening it.
+    #[allow(dead_code)]
+    pub fn with_config(cfg: zenoh::Config, endpoint: &str) -> Result<Self, String> {
+        let rt = runtime();
+        let session = rt
+            .block_on(async { zenoh::open(cfg).await })
+            .map_err(|e| e.to_string())?;
+        Ok(Self {
+            rt,
+            session,
+            endpoint: endpoint.to_string(),
+        })
+    }
+
     /// A subscriber with a deep queue.
     pub fn subscribe(
         &self,

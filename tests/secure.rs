@@ -1,0 +1,581 @@
+//! The secure tether on the path a user takes: `auvms certs`, then `auvms up --secure DIR`.
+//!
+//! - A client with no certificate, one from another CA, one with an expired certificate, and
+//!   one speaking plain TCP cannot open a session; one with a certificate of the tether opens
+//!   one (so the refusals are the certificates'), and `up` says every refused peer.
+//! - Attackers holding the viewer's certificate, or a predictor's issued for another id,
+//!   command the arm (large joint rates, the planner's own source and incarnation, the next
+//!   sequence number), answer on the selected forecast stream with garbage, and ask the
+//!   planner to switch: in lockstep the run's metrics are bit-identical to a clean run's, the
+//!   switch gets no answer, and nothing of theirs reached a component. The same attack on an
+//!   insecure `up` changes the run (the "before" figure).
+//! - Bad input: a missing directory or certificate, a key readable by others, a role not in the
+//!   table, a `tcp/` endpoint: a clear error naming it, exit non-zero.
+
+#![allow(clippy::expect_used, clippy::unwrap_used)]
+
+mod common;
+
+use std::os::unix::fs::PermissionsExt;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use zenoh::Wait;
+
+static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
+
+/// `auvms certs --out DIR` with the predictors of the tests.
+fn make_certs(dir: &Path) {
+    let out = common::auvms(&[
+        "certs",
+        "--out",
+        dir.to_str().unwrap(),
+        "--add",
+        "predictor:ar2",
+        "--add",
+        "predictor:last",
+        "--add",
+        "predictor:rogue",
+    ]);
+    assert!(out.status.success(), "certs: {}", common::stderr(&out));
+}
+
+/// A Zenoh client configuration for `endpoint` over TLS with the CA `ca` and, if given, the
+/// certificate and key it presents; it gives up connecting after `timeout`.
+fn tls_client(endpoint: &str, ca: &Path, identity: Option<(&Path, &Path)>) -> zenoh::Config {
+    let mut cfg = zenoh::Config::default();
+    let set = |cfg: &mut zenoh::Config, k: &str, v: String| cfg.insert_json5(k, &v).unwrap();
+    set(&mut cfg, "mode", "\"client\"".into());
+    set(&mut cfg, "scouting/multicast/enabled", "false".into());
+    set(&mut cfg, "connect/endpoints", format!("[\"{endpoint}\"]"));
+    set(&mut cfg, "connect/timeout_ms", "3000".into());
+    set(
+        &mut cfg,
+        "connect/retry",
+        "{ period_init_ms: 50, period_max_ms: 200 }".into(),
+    );
+    let q = |p: &Path| serde_json::to_string(p.to_str().unwrap()).unwrap();
+    set(&mut cfg, "transport/link/tls/root_ca_certificate", q(ca));
+    if let Some((cert, key)) = identity {
+        set(&mut cfg, "transport/link/tls/connect_certificate", q(cert));
+        set(&mut cfg, "transport/link/tls/connect_private_key", q(key));
+        set(&mut cfg, "transport/link/tls/enable_mtls", "true".into());
+    }
+    cfg
+}
+
+/// A plain TCP client of `endpoint` (for the insecure runs).
+fn tcp_client(endpoint: &str) -> zenoh::Config {
+    let mut cfg = zenoh::Config::default();
+    let set = |cfg: &mut zenoh::Config, k: &str, v: String| cfg.insert_json5(k, &v).unwrap();
+    set(&mut cfg, "mode", "\"client\"".into());
+    set(&mut cfg, "scouting/multicast/enabled", "false".into());
+    set(&mut cfg, "connect/endpoints", format!("[\"{endpoint}\"]"));
+    set(&mut cfg, "connect/timeout_ms", "3000".into());
+    set(
+        &mut cfg,
+        "connect/retry",
+        "{ period_init_ms: 50, period_max_ms: 200 }".into(),
+    );
+    cfg
+}
+
+/// The certificate and key of `name` in `dir`.
+fn identity(dir: &Path, name: &str) -> (PathBuf, PathBuf) {
+    (
+        dir.join(format!("{name}.pem")),
+        dir.join(format!("{name}.key")),
+    )
+}
+
+/// Waits until something accepts TCP connections on the port of `endpoint`.
+fn wait_listening(endpoint: &str, timeout: Duration) {
+    let addr = endpoint.split_once('/').unwrap().1;
+    let until = Instant::now() + timeout;
+    while std::net::TcpStream::connect(addr).is_err() {
+        assert!(Instant::now() < until, "nothing listens on {endpoint}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// A certificate of `dir`'s CA for `name` that expired yesterday, written as `<name>.pem` and
+/// `.key` into `out`.
+fn expired_certificate(dir: &Path, name: &str, out: &Path) {
+    let ca = auvms::certs::Ca::from_pem(
+        &std::fs::read_to_string(dir.join("ca.pem")).unwrap(),
+        &std::fs::read_to_string(dir.join("ca.key")).unwrap(),
+    )
+    .unwrap();
+    let now = time::OffsetDateTime::now_utc();
+    let c = ca
+        .issue(
+            name,
+            &[],
+            now - time::Duration::days(30),
+            now - time::Duration::days(1),
+        )
+        .unwrap();
+    std::fs::create_dir_all(out).unwrap();
+    std::fs::write(out.join(format!("{name}.pem")), c.cert_pem).unwrap();
+    let key = out.join(format!("{name}.key"));
+    std::fs::write(&key, c.key_pem).unwrap();
+    std::fs::set_permissions(&key, std::fs::Permissions::from_mode(0o600)).unwrap();
+}
+
+#[test]
+fn clients_without_a_valid_certificate_cannot_open_a_session() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("certs");
+    make_certs(&dir);
+    let other = tmp.path().join("other");
+    let out = common::auvms(&["certs", "--out", other.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", common::stderr(&out));
+    let expired = tmp.path().join("expired");
+    expired_certificate(&dir, "viewer", &expired);
+
+    let endpoint = format!("tls/127.0.0.1:{}", common::free_port());
+    let up = std::process::Command::new(env!("CARGO_BIN_EXE_auvms"))
+        .args(["up", "--quiet", "--no-record", "--duration", "30"])
+        .args(["--robot", "refused", "--secure", dir.to_str().unwrap()])
+        .args(["--listen", &endpoint])
+        .current_dir(common::workspace_root())
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    wait_listening(&endpoint, Duration::from_secs(30));
+    let ca = dir.join("ca.pem");
+    let (viewer, viewer_key) = identity(&dir, "viewer");
+    let (other_viewer, other_key) = identity(&other, "viewer");
+    let (old, old_key) = identity(&expired, "viewer");
+    let cases: Vec<(&str, zenoh::Config)> = vec![
+        ("no certificate", tls_client(&endpoint, &ca, None)),
+        (
+            "a certificate of another CA",
+            tls_client(&endpoint, &ca, Some((&other_viewer, &other_key))),
+        ),
+        (
+            "an expired certificate",
+            tls_client(&endpoint, &ca, Some((&old, &old_key))),
+        ),
+        ("plain TCP", tcp_client(&endpoint.replace("tls/", "tcp/"))),
+    ];
+    for (what, cfg) in cases {
+        match common::TestSession::with_config(cfg, &endpoint) {
+            Ok(s) => {
+                s.close();
+                panic!("a client with {what} opened a session to a secure up");
+            }
+            Err(e) => eprintln!("{what}: refused: {e}"),
+        }
+        // up says a refused peer at most once a second.
+        std::thread::sleep(Duration::from_millis(1100));
+    }
+    // The control: the same client with the tether's viewer certificate opens one, and sees
+    // the run.
+    let ok = common::TestSession::with_config(
+        tls_client(&endpoint, &ca, Some((&viewer, &viewer_key))),
+        &endpoint,
+    )
+    .unwrap_or_else(|e| panic!("the viewer's certificate was refused: {e}"));
+    let keys = protocol::Keys::new("refused").unwrap();
+    let states = ok.subscribe(&keys.vehicle_state());
+    let got = ok.rt.block_on(async {
+        tokio::time::timeout(Duration::from_secs(20), states.recv_async()).await
+    });
+    assert!(matches!(got, Ok(Ok(_))), "the viewer saw no vehicle/state");
+    drop(states);
+    ok.close();
+    // The operator's tools over the same tether: `ps` lists the components, `switch` is
+    // answered; the same `switch` with the viewer's certificate is not.
+    let d = dir.to_str().unwrap();
+    let net = ["--robot", "refused", "--secure", d, "--connect", &endpoint];
+    let ps = common::auvms(&[&["ps"][..], &net].concat());
+    assert!(
+        ps.status.success() && common::stdout(&ps).contains("planner"),
+        "ps: {}{}",
+        common::stdout(&ps),
+        common::stderr(&ps)
+    );
+    let switch = common::auvms(&[&["switch", "--predictor", "ar2"][..], &net].concat());
+    assert!(
+        switch.status.success(),
+        "switch: {}",
+        common::stderr(&switch)
+    );
+    let viewer_switch = common::auvms(
+        &[
+            &["switch", "--predictor", "ar2", "--cert", "viewer"][..],
+            &net,
+        ]
+        .concat(),
+    );
+    assert!(
+        !viewer_switch.status.success()
+            && common::stderr(&viewer_switch).contains("no planner answered"),
+        "switch with the viewer's certificate: {}",
+        common::stderr(&viewer_switch)
+    );
+
+    // SAFETY: kill(2) on the child we started.
+    unsafe {
+        libc::kill(up.id() as i32, libc::SIGINT);
+    }
+    let out = common::wait_output(up, Duration::from_secs(30));
+    let err = common::stderr(&out);
+    let refused = err.matches("refused a TLS peer").count();
+    eprintln!("up's standard error:\n{err}");
+    assert!(
+        refused >= 3,
+        "up said {refused} refused peers (4 refused clients): {err}"
+    );
+    for reason in [
+        "peer sent no certificates",
+        "invalid peer certificate: BadSignature",
+        "certificate expired",
+    ] {
+        assert!(
+            err.contains(reason),
+            "the transport's reason {reason:?}: {err}"
+        );
+    }
+}
+
+/// Who attacks a lockstep run.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Attacker {
+    /// Nobody: the clean run.
+    Nobody,
+    /// The viewer's certificate (subscribe only).
+    Viewer,
+    /// A predictor's certificate issued for another id (`predictor-rogue`).
+    OtherPredictor,
+    /// No certificate: the insecure `up` (the "before" figure).
+    Insecure,
+}
+
+/// What the attacker did and what it got back.
+#[derive(Debug, Default)]
+struct Attack {
+    commands: AtomicU64,
+    forecasts: AtomicU64,
+    switch_replies: AtomicU64,
+    switch_ok: AtomicU64,
+}
+
+/// A 6 s lockstep `up` (predictors ar2, selected, and last) under `attacker`; returns its
+/// `--json` and what the attacker did. The observer (the viewer's certificate; none when
+/// insecure) sees the planner's and the predictor's headers; the attacker, on each step's
+/// disturbance, sends a command for that step with the planner's source, incarnation and
+/// next sequence number (every joint at 2 rad/s), a garbage forecast with the predictor's
+/// header, and at step 20 asks the planner to switch to `last`.
+fn run(attacker: Attacker, certs: &Path, dir: &Path) -> (serde_json::Value, Arc<Attack>) {
+    let robot = format!("secure-{attacker:?}").to_lowercase();
+    let keys = protocol::Keys::new(&robot).unwrap();
+    let secure = attacker != Attacker::Insecure;
+    let proto = if secure { "tls" } else { "tcp" };
+    let endpoint = format!("{proto}/127.0.0.1:{}", common::free_port());
+    let json = dir.join(format!("{robot}.json"));
+    let mut cmd = std::process::Command::new(env!("CARGO_BIN_EXE_auvms"));
+    cmd.args(["up", "--quiet", "--no-record", "--clock", "lockstep"])
+        .args(["--duration", "6", "--robot", &robot, "--listen", &endpoint])
+        .args(["--predictor", "ar2", "--predictor", "last"])
+        .args(["--json", json.to_str().unwrap()])
+        .current_dir(common::workspace_root())
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped());
+    if secure {
+        cmd.arg("--secure").arg(certs);
+    }
+    let up = cmd.spawn().unwrap();
+    let attack = Arc::new(Attack::default());
+    let ca = certs.join("ca.pem");
+    let client = |name: &str| {
+        let (c, k) = identity(certs, name);
+        match secure {
+            true => tls_client(&endpoint, &ca, Some((&c, &k))),
+            false => tcp_client(&endpoint),
+        }
+    };
+    let sessions = (attacker != Attacker::Nobody).then(|| {
+        wait_listening(&endpoint, Duration::from_secs(30));
+        let observer = common::TestSession::with_config(client("viewer"), &endpoint).unwrap();
+        let attacker_cert = match attacker {
+            Attacker::OtherPredictor => "predictor-rogue",
+            _ => "viewer",
+        };
+        let hostile = common::TestSession::with_config(client(attacker_cert), &endpoint).unwrap();
+        (observer, hostile)
+    });
+    let _subscribers = sessions.as_ref().map(|(observer, hostile)| {
+        // The newest command and forecast the observer saw.
+        let last_cmd: Arc<Mutex<Option<serde_json::Value>>> = Arc::default();
+        let last_fc: Arc<Mutex<Option<serde_json::Value>>> = Arc::default();
+        let (c, f) = (last_cmd.clone(), last_fc.clone());
+        let cmds = observer
+            .session
+            .declare_subscriber(keys.arm_command())
+            .callback(move |s| {
+                *c.lock().unwrap() = serde_json::from_slice(&s.payload().to_bytes()).ok();
+            })
+            .wait()
+            .unwrap();
+        let fcs = observer
+            .session
+            .declare_subscriber(keys.forecast("ar2"))
+            .callback(move |s| {
+                *f.lock().unwrap() = serde_json::from_slice(&s.payload().to_bytes()).ok();
+            })
+            .wait()
+            .unwrap();
+        let h = hostile.session.clone();
+        let a = attack.clone();
+        let (cmd_key, fc_key, switch_key) = (
+            keys.arm_command(),
+            keys.forecast("ar2"),
+            keys.planner_switch(),
+        );
+        let dist = observer
+            .session
+            .declare_subscriber(keys.disturbance())
+            .callback(move |s| {
+                let Ok(d) = protocol::decode::<protocol::Disturbance>(&s.payload().to_bytes())
+                else {
+                    return;
+                };
+                let k = d.header.k;
+                let next = |v: &mut serde_json::Value| {
+                    let seq = v["header"]["seq"].as_u64().unwrap_or(0);
+                    v["header"]["seq"] = (seq + 1).into();
+                    v["header"]["k"] = k.into();
+                    v["header"]["stamp_ns"] = d.header.stamp_ns.into();
+                };
+                if let Some(mut v) = last_cmd.lock().unwrap().clone() {
+                    next(&mut v);
+                    v["qdot_rad_s"] = serde_json::json!([2.0, -2.0, 2.0, -2.0, 2.0, -2.0]);
+                    if h.put(&cmd_key, serde_json::to_vec(&v).unwrap())
+                        .wait()
+                        .is_ok()
+                    {
+                        a.commands.fetch_add(1, Ordering::Relaxed);
+                    }
+                }
+                if let Some(mut v) = last_fc.lock().unwrap().clone() {
+                    next(&mut v);
+                    v["start_step"] = k.into();
+                    v["steps"] = serde_json::json!(vec![[0.4, -0.4, 0.4, -0.4, 0.4, -0.4]; 5]);
+                    v["recursion"] = serde_json::Value::Null;
+                    if h.put(&fc_key, serde_json::to_vec(&v).unwrap())
+                        .wait()
+                        .is_ok()
+                    {
+                        a.forecasts.fetch_add(1, Ordering::Relaxed);
+                    }
+                }
+                if k == 20 {
+                    let (h, a, key) = (h.clone(), a.clone(), switch_key.clone());
+                    std::thread::spawn(move || {
+                        let request = protocol::SwitchRequest {
+                            header: node_kit::Source::new("switch")
+                                .unwrap()
+                                .header(0, node_kit::epoch_ns()),
+                            predictor_id: "last".into(),
+                        };
+                        let replies = h
+                            .get(&key)
+                            .payload(protocol::encode(&request))
+                            .timeout(Duration::from_secs(2))
+                            .wait()
+                            .unwrap();
+                        while let Ok(r) = replies.recv() {
+                            a.switch_replies.fetch_add(1, Ordering::Relaxed);
+                            let reply = (r.result().ok()).and_then(|s| {
+                                protocol::decode::<protocol::SwitchReply>(&s.payload().to_bytes())
+                                    .ok()
+                            });
+                            eprintln!("{attacker:?}: switch answered: {reply:?}");
+                            if reply.is_some_and(|r| r.ok) {
+                                a.switch_ok.fetch_add(1, Ordering::Relaxed);
+                            }
+                        }
+                    });
+                }
+            })
+            .wait()
+            .unwrap();
+        (cmds, fcs, dist)
+    });
+    let out = common::wait_output(up, Duration::from_secs(120));
+    assert!(
+        out.status.success(),
+        "up under {attacker:?}: {}",
+        common::stderr(&out)
+    );
+    // The switch request's answers (if any) are in within its 2 s timeout.
+    std::thread::sleep(Duration::from_millis(300));
+    drop(_subscribers);
+    if let Some((o, h)) = sessions {
+        o.close();
+        h.close();
+    }
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    eprintln!(
+        "{attacker:?}: sent {} commands, {} forecasts, 1 switch ({} answers, {} ok); \
+         pos_mean_mm {}, foreign_commands {}, conflicting_sources {}, dropped_messages {}",
+        attack.commands.load(Ordering::Relaxed),
+        attack.forecasts.load(Ordering::Relaxed),
+        attack.switch_replies.load(Ordering::Relaxed),
+        attack.switch_ok.load(Ordering::Relaxed),
+        m["pos_mean_mm"],
+        m["foreign_commands"],
+        m["conflicting_sources"],
+        m["dropped_messages"]
+    );
+    (m, attack)
+}
+
+/// The fields of a lockstep run that must not change under an attack.
+const SAME: &[&str] = &[
+    "pos_mean_mm",
+    "pos_std_mm",
+    "ang_mean_deg",
+    "ang_std_deg",
+    "steps",
+    "limit_violations",
+    "guard_trips",
+    "missed_ticks",
+    "fallback_ticks",
+    "safe_stops",
+    "fresh_ticks",
+    "reanchored_ticks",
+    "shifted_ticks",
+    "arm_stopped_ticks",
+];
+
+fn n(m: &serde_json::Value, field: &str) -> u64 {
+    m[field]
+        .as_u64()
+        .unwrap_or_else(|| panic!("{field} in {m}"))
+}
+
+#[test]
+fn certificate_holders_cannot_steer_a_secure_run_and_the_same_attack_steers_an_insecure_one() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let tmp = tempfile::tempdir().unwrap();
+    let certs = tmp.path().join("certs");
+    make_certs(&certs);
+    let (clean, _) = run(Attacker::Nobody, &certs, tmp.path());
+    assert_eq!(n(&clean, "steps"), 100, "{clean}");
+    for attacker in [Attacker::Viewer, Attacker::OtherPredictor] {
+        let (m, a) = run(attacker, &certs, tmp.path());
+        let (cmds, fcs) = (
+            a.commands.load(Ordering::Relaxed),
+            a.forecasts.load(Ordering::Relaxed),
+        );
+        assert!(
+            cmds >= 90 && fcs >= 90,
+            "{attacker:?} attacked {cmds}/{fcs} steps"
+        );
+        for f in SAME {
+            assert_eq!(
+                clean[*f], m[*f],
+                "{f} under {attacker:?}: clean {clean}\nattacked {m}"
+            );
+        }
+        assert_eq!(
+            a.switch_replies.load(Ordering::Relaxed),
+            0,
+            "the switch was answered for {attacker:?}"
+        );
+        // Nothing of the attacker's reached a component: denied by the transport's access
+        // control before any receiver's own checks.
+        for f in [
+            "foreign_commands",
+            "conflicting_sources",
+            "dropped_messages",
+        ] {
+            assert_eq!(n(&m, f), 0, "{f} under {attacker:?}: {m}");
+        }
+    }
+    // The same attack without --secure: the same source, incarnation and next sequence
+    // number pass every check a receiver can make, and the switch is answered.
+    let (m, a) = run(Attacker::Insecure, &certs, tmp.path());
+    assert_eq!(a.switch_ok.load(Ordering::Relaxed), 1, "insecure switch");
+    assert_ne!(
+        clean["pos_mean_mm"], m["pos_mean_mm"],
+        "the attack changed nothing on an insecure up: {m}"
+    );
+}
+
+#[test]
+fn bad_secure_input_is_refused_with_a_clear_error() {
+    let tmp = tempfile::tempdir().unwrap();
+    let certs = tmp.path().join("certs");
+    make_certs(&certs);
+    let d = certs.to_str().unwrap();
+    let missing = tmp.path().join("missing");
+    let cases: Vec<(Vec<&str>, String)> = vec![
+        (
+            vec!["ps", "--secure", missing.to_str().unwrap()],
+            format!("--secure {}", missing.display()),
+        ),
+        (
+            vec!["predictor", "--id", "nope", "--secure", d],
+            "predictor-nope.pem".into(),
+        ),
+        (
+            vec![
+                "switch",
+                "--predictor",
+                "ar2",
+                "--secure",
+                d,
+                "--cert",
+                "admin",
+            ],
+            "'admin' is not a role".into(),
+        ),
+        (
+            vec!["up", "--secure", d, "--listen", "tcp/127.0.0.1:7447"],
+            "--listen tcp/127.0.0.1:7447: under --secure every endpoint is tls/".into(),
+        ),
+        (
+            vec!["ps", "--secure", d, "--connect", "tcp/127.0.0.1:7447"],
+            "--connect tcp/127.0.0.1:7447".into(),
+        ),
+        (vec!["acl", "--cert", "root"], "'root' is not a role".into()),
+    ];
+    for (args, want) in cases {
+        let out = common::auvms(&args);
+        let err = common::stderr(&out);
+        assert!(!out.status.success(), "{args:?} succeeded");
+        assert!(err.contains(&want), "{args:?}: wanted {want:?} in: {err}");
+        assert!(!err.contains("panicked"), "{args:?}: {err}");
+    }
+    // A key readable by others.
+    let key = certs.join("planner.key");
+    std::fs::set_permissions(&key, std::fs::Permissions::from_mode(0o644)).unwrap();
+    let out = common::auvms(&["planner", "--secure", d]);
+    let err = common::stderr(&out);
+    assert!(!out.status.success());
+    assert!(
+        err.contains("planner.key") && err.contains("chmod 600"),
+        "{err}"
+    );
+    // An unreadable certificate.
+    let cert = certs.join("operator.pem");
+    std::fs::write(&cert, "not a certificate").unwrap();
+    let out = common::auvms(&["ps", "--secure", d]);
+    let err = common::stderr(&out);
+    assert!(!out.status.success());
+    assert!(
+        err.contains("operator.pem") && err.contains("not a PEM"),
+        "{err}"
+    );
+}
