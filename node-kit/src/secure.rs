@@ -178,9 +178,18 @@ pub fn apply(
     what: &str,
 ) -> anyhow::Result<()> {
     let role = Role::parse(cert).map_err(|e| anyhow::anyhow!("--cert {cert}: {e}"))?;
+    // Endpoints may be given per mode: only this session's mode counts.
+    let mode: String = (cfg.get_json("mode").ok())
+        .and_then(|m| serde_json::from_str(&m).ok())
+        .unwrap_or_else(|| "peer".to_string());
     for section in ["listen/endpoints", "connect/endpoints"] {
         if let Ok(json) = cfg.get_json(section) {
-            let v: serde_json::Value = serde_json::from_str(&json).unwrap_or_default();
+            let mut v: serde_json::Value = serde_json::from_str(&json).unwrap_or_default();
+            if let Some(for_mode) = v.get(&mode).cloned() {
+                v = for_mode;
+            } else if v.is_object() {
+                v = serde_json::Value::Null;
+            }
             let mut found = Vec::new();
             endpoints_in(&v, &mut found);
             for e in found {

@@ -455,11 +455,20 @@ async fn start_children(
                     .replace("[::]", "<onboard host>")
             },
         );
-        let hint = format!(
-            "start it on the topside host: auvms predictor --model ar2 --id {id} --mode client \
-             --connect {listen} --robot {} (and --listen tcp/0.0.0.0:7447 here)",
-            opts.robot
-        );
+        let hint = match &opts.secure {
+            None => format!(
+                "start it on the topside host: auvms predictor --model ar2 --id {id} --mode \
+                 client --connect {listen} --robot {} (and --listen tcp/0.0.0.0:7447 here)",
+                opts.robot
+            ),
+            Some(dir) => format!(
+                "start it on the topside host: auvms predictor --model ar2 --id {id} --mode \
+                 client --connect {listen} --robot {} --secure DIR, DIR holding ca.pem and \
+                 predictor-{id}.pem/.key from {} (and --listen tls/0.0.0.0:7447 here)",
+                opts.robot,
+                dir.display()
+            ),
+        };
         if opts.clock == ClockKind::Lockstep {
             eprintln!(
                 "auvms up: waiting up to {} s for the remote predictor '{id}' ({hint})",

@@ -1,0 +1,210 @@
+//! A real Zenoh router (zenohd 1.10.2, installed by .ci/run) between the onboard components
+//! and a topside predictor, as a tether network with several hosts is wired: zenohd in router
+//! mode, `up --connect` (the onboard components join through it as peers), and a predictor in
+//! client mode that connects to the router only. In plain TCP, and in TLS with mutual
+//! authentication and the access control of the key table on the router too (its
+//! configuration is `auvms acl --router`'s). The lockstep run with the topside predictor
+//! selected must equal the same run with that predictor onboard, bit for bit.
+
+#![allow(clippy::expect_used, clippy::unwrap_used)]
+
+mod common;
+
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// zenohd on PATH, or None with the reason printed (a failure under CI).
+fn zenohd() -> Option<&'static str> {
+    let ok = Command::new("zenohd")
+        .arg("--help")
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success());
+    if ok {
+        return Some("zenohd");
+    }
+    assert!(
+        std::env::var("CI").as_deref() != Ok("true"),
+        "zenohd is not on PATH (.ci/run installs it: cargo install zenohd --version =1.10.2 --locked)"
+    );
+    eprintln!("skipped: zenohd is not on PATH (cargo install zenohd --version =1.10.2 --locked)");
+    None
+}
+
+/// A child that is killed when dropped.
+struct Killed(Child);
+
+impl Drop for Killed {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// Starts zenohd with `config` and waits until it accepts connections on `port`.
+fn start_router(config: &Path, port: u16) -> Killed {
+    let child = Command::new("zenohd")
+        .arg("-c")
+        .arg(config)
+        .env("RUST_LOG", "warn")
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .unwrap();
+    let until = Instant::now() + Duration::from_secs(30);
+    while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
+        assert!(Instant::now() < until, "zenohd does not listen on {port}");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    Killed(child)
+}
+
+/// A lockstep `up` of 6 s on `robot` with `extra` flags; its `--json`.
+fn up(robot: &str, dir: &Path, extra: &[&str]) -> serde_json::Value {
+    let json = dir.join(format!("{robot}.json"));
+    let child = Command::new(env!("CARGO_BIN_EXE_auvms"))
+        .args(["up", "--quiet", "--no-record", "--clock", "lockstep"])
+        .args(["--duration", "6", "--robot", robot])
+        .args(["--json", json.to_str().unwrap()])
+        .args(extra)
+        .current_dir(common::workspace_root())
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let out = common::wait_output(child, Duration::from_secs(120));
+    assert!(
+        out.status.success(),
+        "up {extra:?}: {}",
+        common::stderr(&out)
+    );
+    serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap()
+}
+
+/// The topside predictor: ar2 with id `topside`, a client of the router only.
+fn topside_predictor(robot: &str, endpoint: &str, secure: Option<&Path>) -> Killed {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_auvms"));
+    cmd.args([
+        "predictor",
+        "--model",
+        "ar2",
+        "--id",
+        "topside",
+        "--clock",
+        "lockstep",
+    ])
+    .args(["--robot", robot, "--mode", "client", "--connect", endpoint])
+    .current_dir(common::workspace_root())
+    .stdin(Stdio::null())
+    .stdout(Stdio::null())
+    .stderr(Stdio::inherit());
+    if let Some(dir) = secure {
+        cmd.arg("--secure").arg(dir);
+    }
+    Killed(cmd.spawn().unwrap())
+}
+
+const SAME: &[&str] = &[
+    "pos_mean_mm",
+    "pos_std_mm",
+    "ang_mean_deg",
+    "ang_std_deg",
+    "steps",
+    "missed_ticks",
+    "fallback_ticks",
+];
+
+fn assert_same(onboard: &serde_json::Value, routed: &serde_json::Value, what: &str) {
+    for f in SAME {
+        assert_eq!(
+            onboard[*f], routed[*f],
+            "{f} {what}: onboard {onboard}\nthrough zenohd {routed}"
+        );
+    }
+}
+
+#[test]
+fn onboard_and_topside_through_zenohd_in_tcp_and_in_tls() {
+    let Some(_) = zenohd() else { return };
+    let tmp = tempfile::tempdir().unwrap();
+    // The reference: the same predictor onboard, in one `up`.
+    let onboard = up("routed", tmp.path(), &["--predictor", "ar2:topside"]);
+    assert_eq!(onboard["steps"], 100, "{onboard}");
+
+    // Plain TCP.
+    let port = common::free_port();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let config = tmp.path().join("router-tcp.json5");
+    std::fs::write(
+        &config,
+        serde_json::json!({
+            "mode": "router",
+            "listen": { "endpoints": [endpoint] },
+            "scouting": { "multicast": { "enabled": false } },
+        })
+        .to_string(),
+    )
+    .unwrap();
+    let router = start_router(&config, port);
+    let _topside = topside_predictor("routed", &endpoint, None);
+    let tcp = up(
+        "routed",
+        tmp.path(),
+        &["--remote-predictor", "topside", "--connect", &endpoint],
+    );
+    assert_same(&onboard, &tcp, "in TCP");
+    drop(_topside);
+    drop(router);
+
+    // TLS, the router's configuration from `auvms acl --router`.
+    let certs = tmp.path().join("certs");
+    let d = certs.to_str().unwrap();
+    let out = common::auvms(&["certs", "--out", d, "--add", "predictor:topside"]);
+    assert!(out.status.success(), "{}", common::stderr(&out));
+    let port = common::free_port();
+    let endpoint = format!("tls/127.0.0.1:{port}");
+    let out = common::auvms(&[
+        "acl", "--robot", "routed", "--router", "--certs", d, "--listen", &endpoint,
+    ]);
+    assert!(out.status.success(), "{}", common::stderr(&out));
+    let config = tmp.path().join("router-tls.json5");
+    std::fs::write(&config, common::stdout(&out)).unwrap();
+    let _router = start_router(&config, port);
+    // A client without a certificate is refused by the router itself.
+    let mut plain = zenoh::Config::default();
+    plain.insert_json5("mode", "\"client\"").unwrap();
+    plain
+        .insert_json5("connect/endpoints", &format!("[\"{endpoint}\"]"))
+        .unwrap();
+    plain.insert_json5("connect/timeout_ms", "2000").unwrap();
+    let ca = serde_json::to_string(certs.join("ca.pem").to_str().unwrap()).unwrap();
+    plain
+        .insert_json5("transport/link/tls/root_ca_certificate", &ca)
+        .unwrap();
+    assert!(
+        common::TestSession::with_config(plain, &endpoint).is_err(),
+        "zenohd took a client without a certificate"
+    );
+    let _topside = topside_predictor("routed", &endpoint, Some(&certs));
+    let tls = up(
+        "routed",
+        tmp.path(),
+        &[
+            "--remote-predictor",
+            "topside",
+            "--connect",
+            &endpoint,
+            "--secure",
+            d,
+        ],
+    );
+    assert_same(&onboard, &tls, "in TLS");
+    eprintln!(
+        "pos_mean_mm onboard {}, through zenohd in TCP {}, in TLS {}",
+        onboard["pos_mean_mm"], tcp["pos_mean_mm"], tls["pos_mean_mm"]
+    );
+}
