@@ -5,6 +5,9 @@
 //! re-anchoring off, shifts the late forecast as before). The test checks and prints what each
 //! costs against the predictor onboard.
 //!
+//! The last run goes over TLS with mutual authentication and the access control of the key
+//! table (`--secure` on every process, the secure tether).
+//!
 //! Skips with a printed reason where namespaces cannot be made, except under CI=true.
 
 #![allow(clippy::expect_used, clippy::unwrap_used)]
@@ -238,8 +241,16 @@ fn topside_run(
     motion: Option<&std::path::Path>,
     seconds: u32,
     tag: &str,
+    secure: Option<&std::path::Path>,
 ) -> (serde_json::Value, serde_json::Value) {
     let dir = tempfile::tempdir().unwrap();
+    // Over TLS (`--secure DIR` on every process), or plain TCP.
+    let proto = if secure.is_some() { "tls" } else { "tcp" };
+    let onboard_ep = format!("{proto}/10.201.0.1:7447");
+    let secure_flags: Vec<&str> = match secure {
+        Some(d) => vec!["--secure", d.to_str().unwrap()],
+        None => Vec::new(),
+    };
     let summary = dir.path().join("summary.json");
     let report = dir.path().join("report.json");
     let robot = format!("top{tag}");
@@ -250,12 +261,49 @@ fn topside_run(
     }
     let sea: Vec<&str> = sea.iter().map(String::as_str).collect();
     let config = shift_only_config(dir.path());
+    // In TCP the planner listens for the others. Over TLS a Zenoh router (zenohd, the
+    // `router` certificate, `auvms acl --router`'s configuration) listens onboard and forwards
+    // for the topside client: a session that forwards for others must hold the router's
+    // certificate, for the access control to take what it forwards.
+    let _router = secure.map(|d| {
+        let out = common::auvms(&[
+            "acl",
+            "--robot",
+            &robot,
+            "--router",
+            "--certs",
+            d.to_str().unwrap(),
+            "--listen",
+            &onboard_ep,
+        ]);
+        assert!(out.status.success(), "{}", common::stderr(&out));
+        let cfg = dir.path().join("router.json5");
+        std::fs::write(&cfg, common::stdout(&out)).unwrap();
+        let router = Proc(
+            Command::new("ip")
+                .args(["netns", "exec", &hosts.onboard, "zenohd", "-c"])
+                .arg(&cfg)
+                .env("RUST_LOG", "warn")
+                .stdin(Stdio::null())
+                .stdout(Stdio::null())
+                .stderr(Stdio::inherit())
+                .spawn()
+                .expect("zenohd"),
+        );
+        std::thread::sleep(Duration::from_millis(500));
+        router
+    });
+    let role = if secure.is_some() {
+        "--connect"
+    } else {
+        "--listen"
+    };
     let mut planner_args = vec![
         "planner",
         "--robot",
         &robot,
-        "--listen",
-        "tcp/10.201.0.1:7447",
+        role,
+        &onboard_ep,
         "--predictor",
         "the-predictor",
         "--report-json",
@@ -265,6 +313,7 @@ fn topside_run(
         planner_args.extend(["--config", config.to_str().unwrap()]);
     }
     planner_args.extend(&sea);
+    planner_args.extend(&secure_flags);
     let mut planner = in_ns(&hosts.onboard, &planner_args);
     let predictor_args = |connect: String| -> Vec<String> {
         [
@@ -281,11 +330,12 @@ fn topside_run(
             &connect,
         ]
         .iter()
+        .chain(&secure_flags)
         .map(|a| a.to_string())
         .collect()
     };
     let _predictor = if placement == Placement::Onboard {
-        let args = predictor_args("tcp/10.201.0.1:7447".into());
+        let args = predictor_args(onboard_ep.clone());
         in_ns(
             &hosts.onboard,
             &args.iter().map(String::as_str).collect::<Vec<_>>(),
@@ -297,7 +347,7 @@ fn topside_run(
             delay,
             stop.clone(),
         );
-        let args = predictor_args(format!("tcp/127.0.0.1:{relay_port}"));
+        let args = predictor_args(format!("{proto}/127.0.0.1:{relay_port}"));
         in_ns(
             &hosts.topside,
             &args.iter().map(String::as_str).collect::<Vec<_>>(),
@@ -309,13 +359,14 @@ fn topside_run(
         "--robot",
         &robot,
         "--connect",
-        "tcp/10.201.0.1:7447",
+        &onboard_ep,
         "--duration",
         &duration,
         "--summary-json",
         summary.to_str().unwrap(),
     ];
     sim_args.extend(&sea);
+    sim_args.extend(&secure_flags);
     let mut sim = in_ns(&hosts.onboard, &sim_args);
     assert!(
         wait_exit(&mut sim, Duration::from_secs(u64::from(seconds) + 60)),
@@ -383,6 +434,7 @@ fn one_sea(hosts: &Hosts, sea: &str, motion: Option<&std::path::Path>, seconds: 
         motion,
         seconds,
         "on",
+        None,
     );
     let (last, _) = topside_run(
         hosts,
@@ -390,6 +442,7 @@ fn one_sea(hosts: &Hosts, sea: &str, motion: Option<&std::path::Path>, seconds: 
         motion,
         seconds,
         "last",
+        None,
     );
     assert!(
         count(&onboard_r, "fresh_ticks") * 10 >= ticks * 9,
@@ -404,6 +457,7 @@ fn one_sea(hosts: &Hosts, sea: &str, motion: Option<&std::path::Path>, seconds: 
             motion,
             seconds,
             &format!("s{ms}"),
+            None,
         );
         let (re, re_r) = topside_run(
             hosts,
@@ -411,6 +465,7 @@ fn one_sea(hosts: &Hosts, sea: &str, motion: Option<&std::path::Path>, seconds: 
             motion,
             seconds,
             &format!("r{ms}"),
+            None,
         );
         println!(
             "{sea}, {ms} ms one way: shifted {:.3} mm {shifted_r}\n  re-anchored {:.3} mm {re_r}",
@@ -498,6 +553,7 @@ fn a_topside_predictor_sends_its_model_and_pays_at_every_delay() {
         None,
         seconds,
         "rls-top",
+        None,
     );
     println!(
         "rls16, built-in sea, 60 s: onboard (in-process, as a lockstep or realtime run onboard \
@@ -512,6 +568,64 @@ fn a_topside_predictor_sends_its_model_and_pays_at_every_delay() {
         mm(&re) <= 1.05 * onboard,
         "rls16 re-anchored topside at 100 ms {:.3} mm within 5 % of onboard {onboard:.3} mm",
         mm(&re)
+    );
+    // The same tether over TLS with mutual authentication and the access control of the key
+    // table (`--secure` on every process; the planner's certificate names the onboard
+    // address): AR(2) topside behind 50 ms one way, re-anchored, pays what it pays in TCP.
+    let zenohd = Command::new("zenohd")
+        .arg("--help")
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success());
+    assert!(
+        zenohd || !ci,
+        "CI=true and zenohd is not on PATH (.ci/run installs it)"
+    );
+    if !zenohd {
+        println!("SKIP (TLS part): zenohd is not on PATH (cargo install zenohd --version =1.10.2 --locked)");
+        return;
+    }
+    let certs = tempfile::tempdir().unwrap();
+    let d = certs.path().join("certs");
+    let out = common::auvms(&[
+        "certs",
+        "--out",
+        d.to_str().unwrap(),
+        "--host",
+        "10.201.0.1",
+        "--add",
+        "predictor:the-predictor",
+    ]);
+    assert!(out.status.success(), "{}", common::stderr(&out));
+    let seconds = 20;
+    let (tls, tls_r) = topside_run(
+        &hosts,
+        (
+            "ar2",
+            Placement::TopsideReanchored,
+            Duration::from_millis(50),
+        ),
+        None,
+        seconds,
+        "tls",
+        Some(&d),
+    );
+    let same_age = in_process("ar2", 2, None, seconds);
+    println!(
+        "over TLS, AR(2) topside behind 50 ms one way, re-anchored: {:.3} mm (the in-process \
+         model 2 steps old: {same_age:.3} mm) {tls_r}",
+        mm(&tls)
+    );
+    assert!(
+        count(&tls_r, "reanchored_ticks") * 10 >= u64::from(seconds) * 20 * 9,
+        "over TLS: {tls_r}"
+    );
+    assert!(
+        (mm(&tls) - same_age).abs() <= 0.04 * same_age,
+        "over TLS: re-anchored topside {:.3} mm against the in-process model 2 steps old \
+         {same_age:.3} mm",
+        mm(&tls)
     );
     if std::env::var("AUVMS_TOPSIDE_SEAS").is_ok_and(|v| v == "all") {
         for (sea, file) in [
