@@ -10,8 +10,18 @@ use std::process::Command;
 /// other terms (MPL-2.0 section 3.3). It comes in through zenoh (zenoh-util -> shellexpand ->
 /// dirs -> dirs-sys -> option-ext); a change to an MPL-2.0 crate's own files would have to be
 /// published under MPL-2.0.
-const ALLOWED: [&str; 13] = [
+///
+/// CDLA-Permissive-2.0 (Community Data License Agreement, Permissive 2.0), a permissive licence
+/// for data: it may be used, modified and shared, results from it under any terms, and only the
+/// data itself, when shared, must come with the licence text. It covers webpki-roots (Mozilla's
+/// list of public root CAs, as data), which zenoh's TLS transport (`transport_tls`, the secure
+/// tether) brings in: zenoh-link-tls -> webpki-roots. auvms distributes no modified copy of
+/// that list. A secure session trusts the project CA for the peers it accepts; when it
+/// connects, zenoh also trusts those public roots for the server, whose common name then names
+/// no role of the key table, so the access control denies it everything.
+const ALLOWED: [&str; 14] = [
     "MPL-2.0",
+    "CDLA-Permissive-2.0",
     "MIT",
     "Apache-2.0",
     "BSD-2-Clause",

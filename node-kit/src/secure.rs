@@ -36,9 +36,9 @@ impl CertDir {
                 dir.display()
             );
         }
-        let dir = dir
-            .canonicalize()
-            .with_context(|| format!("--secure {}", dir.display()))?;
+        // Absolute (children and routers may run elsewhere), as the user named it.
+        let dir =
+            std::path::absolute(dir).with_context(|| format!("--secure {}", dir.display()))?;
         let d = Self { dir };
         read_pem(&d.dir.join(CA_FILE), "CERTIFICATE")?;
         Ok(d)
