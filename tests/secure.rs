@@ -148,6 +148,38 @@ fn clients_without_a_valid_certificate_cannot_open_a_session() {
         .spawn()
         .unwrap();
     wait_listening(&endpoint, Duration::from_secs(30));
+    // Every port that up or any of its children listens on speaks TLS only: a plain TCP
+    // client is refused on each (before, each child also listened on a plain TCP port of its
+    // own, which bypassed the access control).
+    for sub in ["vehicle-sim", "planner", "predictor"] {
+        common::procs::wait_child(up.id(), sub, Duration::from_secs(30));
+    }
+    let mut pids = vec![up.id()];
+    for sub in ["vehicle-sim", "planner", "predictor"] {
+        pids.extend(common::procs::children_running(up.id(), sub));
+    }
+    let mut ports = Vec::new();
+    let until = Instant::now() + Duration::from_secs(20);
+    // A child listens once its session is open.
+    while ports.len() < pids.len() && Instant::now() < until {
+        ports = pids
+            .iter()
+            .flat_map(|p| common::procs::listening_ports(*p))
+            .collect();
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    assert!(
+        ports.len() >= pids.len(),
+        "listening ports {ports:?} of {pids:?}"
+    );
+    for port in &ports {
+        let plain = tcp_client(&format!("tcp/127.0.0.1:{port}"));
+        if let Ok(s) = common::TestSession::with_config(plain, &endpoint) {
+            s.close();
+            panic!("port {port} of a secure up took a plain TCP session");
+        }
+    }
+    eprintln!("ports of up and its children {ports:?}: plain TCP refused on each");
     let ca = dir.join("ca.pem");
     let (viewer, viewer_key) = identity(&dir, "viewer");
     let (other_viewer, other_key) = identity(&other, "viewer");
@@ -578,4 +610,31 @@ fn bad_secure_input_is_refused_with_a_clear_error() {
         err.contains("operator.pem") && err.contains("not a PEM"),
         "{err}"
     );
+}
+
+#[test]
+fn an_insecure_up_listening_beyond_loopback_says_so_once() {
+    for (listen, warnings) in [("0.0.0.0", 1), ("127.0.0.1", 0)] {
+        let endpoint = format!("tcp/{listen}:{}", common::free_port());
+        let out = common::auvms(&[
+            "up",
+            "--quiet",
+            "--no-record",
+            "--clock",
+            "lockstep",
+            "--duration",
+            "2",
+            "--robot",
+            "warned",
+            "--listen",
+            &endpoint,
+        ]);
+        let err = common::stderr(&out);
+        assert!(out.status.success(), "{err}");
+        assert_eq!(
+            err.matches("warning: insecure").count(),
+            warnings,
+            "{endpoint}: {err}"
+        );
+    }
 }
