@@ -313,7 +313,9 @@ fn run(attacker: Attacker, certs: &Path, dir: &Path) -> (serde_json::Value, Arc<
     let endpoint = format!("{proto}/127.0.0.1:{}", common::free_port());
     let json = dir.join(format!("{robot}.json"));
     let mut cmd = std::process::Command::new(env!("CARGO_BIN_EXE_auvms"));
-    cmd.args(["up", "--quiet", "--no-record", "--clock", "lockstep"])
+    let rec = dir.join(format!("{robot}.mcap"));
+    cmd.args(["up", "--quiet", "--clock", "lockstep"])
+        .args(["--record", rec.to_str().unwrap()])
         .args(["--duration", "6", "--robot", &robot, "--listen", &endpoint])
         .args(["--predictor", "ar2", "--predictor", "last"])
         .args(["--json", json.to_str().unwrap()])
@@ -504,6 +506,26 @@ fn certificate_holders_cannot_steer_a_secure_run_and_the_same_attack_steers_an_i
     make_certs(&certs);
     let (clean, _) = run(Attacker::Nobody, &certs, tmp.path());
     assert_eq!(n(&clean, "steps"), 100, "{clean}");
+    // The recorder (its own certificate) recorded the secure session: the report from the
+    // file alone gives the run's figures bit for bit.
+    let rec = tmp.path().join("secure-nobody.mcap");
+    let report_json = tmp.path().join("report.json");
+    let out = common::auvms(&[
+        "report",
+        rec.to_str().unwrap(),
+        "--json",
+        report_json.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "report: {}", common::stderr(&out));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&report_json).unwrap()).unwrap();
+    for f in ["pos_mean_mm", "pos_std_mm", "ang_mean_deg", "ang_std_deg"] {
+        assert_eq!(
+            report[f].as_f64().unwrap().to_bits(),
+            clean[f].as_f64().unwrap().to_bits(),
+            "{f}: the report of the secure recording"
+        );
+    }
     for attacker in [Attacker::Viewer, Attacker::OtherPredictor] {
         let (m, a) = run(attacker, &certs, tmp.path());
         let (cmds, fcs) = (
