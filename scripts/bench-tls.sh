@@ -22,7 +22,7 @@ rounds=${ROUNDS:-2}
 port=$((20000 + RANDOM % 20000))
 out=$(mktemp -d)
 trap 'rm -rf "$out"' EXIT
-"$B" certs --out "$out/certs" >/dev/null
+"$B" certs --out "$out/certs" --add predictor:ar2 >/dev/null
 
 line() {
   python3 - "$1" <<'PY'

@@ -136,6 +136,10 @@ fn clients_without_a_valid_certificate_cannot_open_a_session() {
     let expired = tmp.path().join("expired");
     expired_certificate(&dir, "viewer", &expired);
 
+    // A recording to play on the secure tether (made without it).
+    let played = tmp.path().join("played.mcap");
+    common::up_recorded("play-src", &played, "2", &[]);
+
     let endpoint = format!("tls/127.0.0.1:{}", common::free_port());
     let up = std::process::Command::new(env!("CARGO_BIN_EXE_auvms"))
         .args(["up", "--quiet", "--no-record", "--duration", "30"])
@@ -222,6 +226,59 @@ fn clients_without_a_valid_certificate_cannot_open_a_session() {
     assert!(matches!(got, Ok(Ok(_))), "the viewer saw no vehicle/state");
     drop(states);
     ok.close();
+    // `play` with the operator's certificate: into the replay sandbox, the viewer receives
+    // it; onto the robot's live keys, nothing of it reaches anyone.
+    let watcher = common::TestSession::with_config(
+        tls_client(&endpoint, &ca, Some((&viewer, &viewer_key))),
+        &endpoint,
+    )
+    .unwrap();
+    let sandbox = watcher.subscribe("auvms/refused-replay/arm/command");
+    let live = watcher.subscribe(&keys.arm_command());
+    let play = |to: &str| {
+        let remap = format!("auvms/play-src={to}");
+        let out = common::auvms(&[
+            "play",
+            played.to_str().unwrap(),
+            "--speed",
+            "10",
+            "--remap",
+            &remap,
+            "--secure",
+            dir.to_str().unwrap(),
+            "--connect",
+            &endpoint,
+        ]);
+        assert!(
+            out.status.success(),
+            "play to {to}: {}",
+            common::stderr(&out)
+        );
+    };
+    let header_of = |s: &zenoh::sample::Sample| {
+        let v: serde_json::Value = serde_json::from_slice(&s.payload().to_bytes()).unwrap();
+        (
+            v["header"]["source"].as_str().unwrap_or("").to_string(),
+            v["header"]["incarnation"].as_u64().unwrap_or(0),
+        )
+    };
+    play("auvms/refused-replay");
+    let replayed: std::collections::HashSet<(String, u64)> =
+        sandbox.drain().map(|s| header_of(&s)).collect();
+    assert!(
+        !replayed.is_empty(),
+        "nothing played into the sandbox arrived"
+    );
+    while live.try_recv().ok().flatten().is_some() {}
+    play("auvms/refused");
+    let leaked = live
+        .drain()
+        .filter(|s| replayed.contains(&header_of(s)))
+        .count();
+    assert_eq!(leaked, 0, "played commands reached the live arm/command");
+    drop((sandbox, live));
+    watcher.close();
+
     // The operator's tools over the same tether: `ps` lists the components, `switch` is
     // answered; the same `switch` with the viewer's certificate is not.
     let d = dir.to_str().unwrap();
@@ -612,6 +669,25 @@ fn bad_secure_input_is_refused_with_a_clear_error() {
         assert!(err.contains(&want), "{args:?}: wanted {want:?} in: {err}");
         assert!(!err.contains("panicked"), "{args:?}: {err}");
     }
+    // `acl --cert NAME`: one certificate's rules, in words, from the key table.
+    let planner = common::stdout(&common::auvms(&["acl", "--cert", "planner"]));
+    let put = |text: &str| {
+        text.lines()
+            .find(|l| l.starts_with("//   put:"))
+            .unwrap_or_default()
+            .to_string()
+    };
+    assert!(
+        put(&planner).contains("auvms/spir/arm/command"),
+        "{planner}"
+    );
+    let viewer = common::stdout(&common::auvms(&["acl", "--cert", "viewer"]));
+    assert_eq!(put(&viewer), "//   put: auvms/spir-replay/**", "{viewer}");
+    let other = common::stdout(&common::auvms(&["acl", "--cert", "predictor-rogue"]));
+    assert!(
+        put(&other).contains("forecast/rogue") && !put(&other).contains("forecast/ar2"),
+        "{other}"
+    );
     // A key readable by others.
     let key = certs.join("planner.key");
     std::fs::set_permissions(&key, std::fs::Permissions::from_mode(0o644)).unwrap();

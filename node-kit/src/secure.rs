@@ -54,21 +54,41 @@ impl CertDir {
         self.dir.join(CA_FILE)
     }
 
+    /// The certificate of `name` (without its key: a remote role's), checked.
+    pub fn certificate(&self, name: &str) -> anyhow::Result<PathBuf> {
+        let cert = self.dir.join(format!("{name}.pem"));
+        read_pem(&cert, "CERTIFICATE").map_err(|e| self.advice(e, name))?;
+        Ok(cert)
+    }
+
     /// The certificate and key of `name`, both checked: readable PEM, the key not readable by
     /// group or others.
     pub fn identity(&self, name: &str) -> anyhow::Result<(PathBuf, PathBuf)> {
         let cert = self.dir.join(format!("{name}.pem"));
         let key = self.dir.join(format!("{name}.key"));
-        read_pem(&cert, "CERTIFICATE").map_err(|e| {
-            anyhow::anyhow!(
-                "{e:#} (certificate '{name}': add a predictor's with `auvms certs --out {} --add \
-                 predictor:<id>`)",
-                self.dir.display()
-            )
-        })?;
-        check_key_mode(&key)?;
-        read_pem(&key, "PRIVATE KEY")?;
+        read_pem(&cert, "CERTIFICATE").map_err(|e| self.advice(e, name))?;
+        check_key_mode(&key).map_err(|e| self.advice(e, name))?;
+        read_pem(&key, "PRIVATE KEY").map_err(|e| self.advice(e, name))?;
         Ok((cert, key))
+    }
+
+    /// `e`, with how to make the certificate `name` when it is missing.
+    fn advice(&self, e: anyhow::Error, name: &str) -> anyhow::Error {
+        let text = format!("{e:#}");
+        if !text.contains("No such file") {
+            return e;
+        }
+        let d = self.dir.display();
+        match name.strip_prefix(PREDICTOR_PREFIX) {
+            Some(id) => anyhow::anyhow!(
+                "{text}: no certificate for predictor '{id}': add it with `auvms certs --out {d} \
+                 --add predictor:{id}`"
+            ),
+            None => anyhow::anyhow!(
+                "{text}: no certificate '{name}' (`auvms certs --out DIR` makes one for every \
+                 role; --cert names one of them)"
+            ),
+        }
     }
 
     /// The predictor ids of the directory's `predictor-<id>.pem` certificates, sorted.

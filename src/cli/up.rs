@@ -142,9 +142,27 @@ pub fn run(a: UpArgs) -> anyhow::Result<()> {
     let keys = net.keys()?;
     let secure = match &net.secure {
         Some(dir) => {
-            // Checked here, so that a bad directory fails before anything starts.
+            // Checked here, so that a bad directory or a missing certificate fails before
+            // anything starts: up's own, every child's, and every remote predictor's (which
+            // the access control must name).
             net.zenoh_config()?;
-            Some(node_kit::secure::CertDir::open(dir)?.path().to_path_buf())
+            let certs = node_kit::secure::CertDir::open(dir)?;
+            let mut own = vec!["vehicle-sim".to_string(), "planner".to_string()];
+            if !a.no_record {
+                own.push("recorder".into());
+            }
+            for p in &predictors {
+                let name = protocol::acl::Role::Predictor(p.id().to_string()).cert_name();
+                let found = match p {
+                    SessionPredictor::Local(_) => certs.identity(&name).map(|_| ()),
+                    SessionPredictor::Remote(_) => certs.certificate(&name).map(|_| ()),
+                };
+                found?;
+            }
+            for name in own {
+                certs.identity(&name)?;
+            }
+            Some(certs.path().to_path_buf())
         }
         None => {
             if let Some(e) = net.listen.iter().find(|e| !is_loopback_endpoint(e)) {
@@ -301,32 +319,6 @@ pub struct Faults;
 /// The exit code of `up --fail-on-faults` after a run with faults.
 pub const EXIT_FAULTS: u8 = 2;
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn loopback_endpoints_and_the_address_children_connect_to() {
-        assert!(is_loopback_endpoint("tcp/127.0.0.1:7447"));
-        assert!(is_loopback_endpoint("tls/localhost:7447"));
-        assert!(is_loopback_endpoint("tcp/[::1]:7447"));
-        assert!(!is_loopback_endpoint("tcp/0.0.0.0:7447"));
-        assert!(!is_loopback_endpoint("tls/10.0.0.1:7447"));
-        assert_eq!(
-            loopback_for_unspecified("tls/0.0.0.0:7447"),
-            "tls/127.0.0.1:7447"
-        );
-        assert_eq!(
-            loopback_for_unspecified("tcp/[::]:7447"),
-            "tcp/127.0.0.1:7447"
-        );
-        assert_eq!(
-            loopback_for_unspecified("tls/10.0.0.1:7447"),
-            "tls/10.0.0.1:7447"
-        );
-    }
-}
-
 fn table(m: &UpMetrics) -> Table {
     let mut t = Table::new([
         "predictor",
@@ -373,4 +365,30 @@ fn table(m: &UpMetrics) -> Table {
         r.limit_violations.to_string(),
     ]);
     t
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn loopback_endpoints_and_the_address_children_connect_to() {
+        assert!(is_loopback_endpoint("tcp/127.0.0.1:7447"));
+        assert!(is_loopback_endpoint("tls/localhost:7447"));
+        assert!(is_loopback_endpoint("tcp/[::1]:7447"));
+        assert!(!is_loopback_endpoint("tcp/0.0.0.0:7447"));
+        assert!(!is_loopback_endpoint("tls/10.0.0.1:7447"));
+        assert_eq!(
+            loopback_for_unspecified("tls/0.0.0.0:7447"),
+            "tls/127.0.0.1:7447"
+        );
+        assert_eq!(
+            loopback_for_unspecified("tcp/[::]:7447"),
+            "tcp/127.0.0.1:7447"
+        );
+        assert_eq!(
+            loopback_for_unspecified("tls/10.0.0.1:7447"),
+            "tls/10.0.0.1:7447"
+        );
+    }
 }
