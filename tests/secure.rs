@@ -142,7 +142,7 @@ fn clients_without_a_valid_certificate_cannot_open_a_session() {
 
     let endpoint = format!("tls/127.0.0.1:{}", common::free_port());
     let up = std::process::Command::new(env!("CARGO_BIN_EXE_auvms"))
-        .args(["up", "--quiet", "--no-record", "--duration", "30"])
+        .args(["up", "--quiet", "--no-record", "--duration", "120"])
         .args(["--robot", "refused", "--secure", dir.to_str().unwrap()])
         .args(["--listen", &endpoint])
         .current_dir(common::workspace_root())
@@ -244,6 +244,8 @@ fn clients_without_a_valid_certificate_cannot_open_a_session() {
             "10",
             "--remap",
             &remap,
+            "--robot",
+            "refused",
             "--secure",
             dir.to_str().unwrap(),
             "--connect",
@@ -263,6 +265,7 @@ fn clients_without_a_valid_certificate_cannot_open_a_session() {
         )
     };
     play("auvms/refused-replay");
+    std::thread::sleep(Duration::from_millis(300));
     let replayed: std::collections::HashSet<(String, u64)> =
         sandbox.drain().map(|s| header_of(&s)).collect();
     assert!(
@@ -271,6 +274,7 @@ fn clients_without_a_valid_certificate_cannot_open_a_session() {
     );
     while live.try_recv().ok().flatten().is_some() {}
     play("auvms/refused");
+    std::thread::sleep(Duration::from_millis(300));
     let leaked = live
         .drain()
         .filter(|s| replayed.contains(&header_of(s)))

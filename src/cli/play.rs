@@ -14,10 +14,11 @@ use crate::recording::read_recording_file;
 /// scaled: for a viewer, another tool, or a predictor under test that only listens. Connects
 /// to a running system (tcp/127.0.0.1:7447) unless told otherwise.
 ///
-/// Messages go out on their recorded keys (`--robot` is not used); `--remap` moves them,
-/// e.g. `--remap auvms/spir=auvms/replay`, so that a live system is not disturbed. On a secure
-/// tether (`--secure DIR`) the operator's certificate may publish only in the replay sandbox
-/// `auvms/<robot>-replay/**`: `--remap auvms/spir=auvms/spir-replay`.
+/// Messages go out on their recorded keys (`--robot` does not change them); `--remap` moves
+/// them, e.g. `--remap auvms/spir=auvms/replay`, so that a live system is not disturbed. On a
+/// secure tether (`--secure DIR`) the operator's certificate may publish only in the replay
+/// sandbox `auvms/<robot>-replay/**` of the robot `--robot` names (its access control):
+/// `--robot spir --remap auvms/spir=auvms/spir-replay`.
 #[derive(Args, Debug)]
 pub struct PlayArgs {
     /// The recording (.mcap).
