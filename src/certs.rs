@@ -132,8 +132,11 @@ impl Ca {
         dn.push(DnType::CommonName, name);
         params.distinguished_name = dn;
         let mut sans = vec!["localhost".to_string(), "127.0.0.1".to_string()];
-        sans.extend(hosts.iter().cloned());
-        sans.dedup();
+        for host in hosts {
+            if !sans.contains(host) {
+                sans.push(host.clone());
+            }
+        }
         for host in &sans {
             let san = match host.parse::<IpAddr>() {
                 Ok(ip) => SanType::IpAddress(ip),

@@ -40,34 +40,42 @@ enum Command {
     Acl(acl::AclArgs),
 }
 
+/// What standard error shows without RUST_LOG.
+const DEFAULT_STDERR_LOG: &str = "warn,foxglove::websocket::connected_client=off";
+
+/// The process's tracing subscriber. Standard error shows what RUST_LOG selects (warnings by
+/// default); the log layer publishes INFO and above on the robot's log key once a node
+/// attaches its publisher. The live view's WebSocket server logs every bad message a viewer
+/// sends: a peer could flood the log, so those are off on standard error unless RUST_LOG asks,
+/// and never published. Every layer is filtered, so nothing below what some layer takes is
+/// ever built (Zenoh's `trace!` calls sit on its hot paths).
+fn log_subscriber(
+    stderr_filter: tracing_subscriber::EnvFilter,
+) -> impl tracing::Subscriber + Send + Sync {
+    use tracing_subscriber::filter::FilterExt;
+    use tracing_subscriber::prelude::*;
+    // A refused TLS peer is said once, by the refused-peer layer. One filter per layer
+    // (combined with `and`): a filter stacked on a filtered layer would let through what the
+    // inner one refuses, as far as the callsites are concerned.
+    let not_refused_peers =
+        tracing_subscriber::filter::filter_fn(|m| !node_kit::secure::is_refused_peer_event(m));
+    tracing_subscriber::registry()
+        .with(
+            tracing_subscriber::fmt::layer()
+                .with_writer(std::io::stderr)
+                .with_filter(stderr_filter.and(not_refused_peers)),
+        )
+        .with(node_kit::secure::refused_peer_layer())
+        .with(node_kit::log::layer())
+}
+
 fn main() -> ExitCode {
     node_kit::cap_zenoh_threads();
-    // Standard error shows what RUST_LOG selects (warnings by default); the log layer
-    // publishes INFO and above on the robot's log key once a node attaches its publisher.
-    // The live view's WebSocket server logs every bad message a viewer sends: a peer could
-    // flood the log, so those are off on standard error unless RUST_LOG asks, and never
-    // published.
     {
-        use tracing_subscriber::prelude::*;
-        let stderr_filter =
-            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
-                tracing_subscriber::EnvFilter::new("warn,foxglove::websocket::connected_client=off")
-            });
-        let not_the_viewers =
-            tracing_subscriber::filter::filter_fn(|m| !m.target().starts_with("foxglove"));
-        // A refused TLS peer is said once, by the refused-peer layer.
-        let not_refused_peers =
-            tracing_subscriber::filter::filter_fn(|m| !node_kit::secure::is_refused_peer_event(m));
-        tracing_subscriber::registry()
-            .with(
-                tracing_subscriber::fmt::layer()
-                    .with_writer(std::io::stderr)
-                    .with_filter(stderr_filter)
-                    .with_filter(not_refused_peers),
-            )
-            .with(node_kit::secure::RefusedPeerLayer)
-            .with(node_kit::log::layer().with_filter(not_the_viewers))
-            .init();
+        use tracing_subscriber::util::SubscriberInitExt;
+        let stderr_filter = tracing_subscriber::EnvFilter::try_from_default_env()
+            .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(DEFAULT_STDERR_LOG));
+        log_subscriber(stderr_filter).init();
     }
     let matches = Cli::command().get_matches();
     let cli = match Cli::from_arg_matches(&matches) {
@@ -125,5 +133,23 @@ fn main() -> ExitCode {
             }
             ExitCode::FAILURE
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    /// Without RUST_LOG, no layer takes a DEBUG or TRACE event, so Zenoh's are never built;
+    /// the refused-peer warnings of the TLS link and INFO for the log key still are.
+    #[test]
+    fn the_subscriber_takes_nothing_below_what_a_layer_shows() {
+        let stderr = tracing_subscriber::EnvFilter::new(super::DEFAULT_STDERR_LOG);
+        tracing::subscriber::with_default(super::log_subscriber(stderr), || {
+            use tracing::Level;
+            assert!(!tracing::enabled!(target: "zenoh::net::routing", Level::TRACE));
+            assert!(!tracing::enabled!(target: "zenoh_link_tls::unicast", Level::DEBUG));
+            assert!(!tracing::enabled!(target: "zenoh_transport", Level::DEBUG));
+            assert!(tracing::enabled!(target: "zenoh_link_tls::unicast", Level::WARN));
+            assert!(tracing::enabled!(target: "planner", Level::INFO));
+        });
     }
 }

@@ -58,6 +58,10 @@ fn certs_makes_a_ca_and_every_component_and_adds_predictors_later() {
         d,
         "--host",
         "topside.local",
+        "--host",
+        "localhost",
+        "--host",
+        "topside.local",
         "--add",
         "predictor:ar2",
     ]);
@@ -77,7 +81,8 @@ fn certs_makes_a_ca_and_every_component_and_adds_predictors_later() {
         let text = subject_and_sans(&dir, name);
         assert!(text.contains(&format!("CN = {name}")), "{text}");
         for san in ["DNS:localhost", "IP Address:127.0.0.1", "DNS:topside.local"] {
-            assert!(text.contains(san), "{name}: {san} in {text}");
+            // Each name once, however often --host gives it.
+            assert_eq!(text.matches(san).count(), 1, "{name}: {san} in {text}");
         }
         assert!(
             common::stdout(&out).contains(&format!("{name}.key")),
@@ -130,4 +135,26 @@ fn certs_makes_a_ca_and_every_component_and_adds_predictors_later() {
     let err = common::stderr(&out);
     assert!(err.contains("ca.key") && err.contains("chmod 600"), "{err}");
     assert!(!err.contains("panicked"), "{err}");
+
+    // A directory with a component's key but no CA: refused before anything is written, so
+    // no new CA ends up beside the old key.
+    let half = tmp.path().join("half");
+    std::fs::create_dir_all(&half).unwrap();
+    std::fs::write(half.join("planner.key"), "old").unwrap();
+    let out = common::auvms(&["certs", "--out", half.to_str().unwrap()]);
+    assert!(!out.status.success());
+    let err = common::stderr(&out);
+    assert!(
+        err.contains("refusing to overwrite") && err.contains("planner.key"),
+        "{err}"
+    );
+    let left: Vec<_> = std::fs::read_dir(&half)
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(
+        left,
+        ["planner.key"],
+        "certs wrote into a refused directory"
+    );
 }

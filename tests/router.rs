@@ -189,6 +189,89 @@ fn onboard_and_topside_through_zenohd_in_tcp_and_in_tls() {
         common::TestSession::with_config(plain, &endpoint).is_err(),
         "zenohd took a client without a certificate"
     );
+    // zenohd enforces the key table on what it forwards: the simulator's certificate receives
+    // the planner's commands through it, and none of the same put with the viewer's.
+    let client = |name: &str| {
+        let mut cfg = zenoh::Config::default();
+        let set = |cfg: &mut zenoh::Config, k: &str, v: &str| cfg.insert_json5(k, v).unwrap();
+        set(&mut cfg, "mode", "\"client\"");
+        set(&mut cfg, "connect/endpoints", &format!("[\"{endpoint}\"]"));
+        set(&mut cfg, "connect/timeout_ms", "5000");
+        let q = |f: &str| serde_json::to_string(certs.join(f).to_str().unwrap()).unwrap();
+        set(
+            &mut cfg,
+            "transport/link/tls/root_ca_certificate",
+            &q("ca.pem"),
+        );
+        set(
+            &mut cfg,
+            "transport/link/tls/connect_certificate",
+            &q(&format!("{name}.pem")),
+        );
+        set(
+            &mut cfg,
+            "transport/link/tls/connect_private_key",
+            &q(&format!("{name}.key")),
+        );
+        set(&mut cfg, "transport/link/tls/enable_mtls", "true");
+        common::TestSession::with_config(cfg, &endpoint)
+            .unwrap_or_else(|e| panic!("{name} through zenohd: {e}"))
+    };
+    let key = protocol::Keys::new("routed").unwrap().arm_command();
+    let (sim, planner, viewer) = (client("vehicle-sim"), client("planner"), client("viewer"));
+    let commands = sim.subscribe(&key);
+    let put = |s: &common::TestSession, text: &str| {
+        s.rt.block_on(async { s.session.put(&key, text.to_string()).await })
+            .unwrap()
+    };
+    // Every payload the simulator receives within `within`.
+    let received = |within: Duration| {
+        let until = Instant::now() + within;
+        let mut got: Vec<String> = Vec::new();
+        loop {
+            while let Ok(Some(s)) = commands.try_recv() {
+                got.push(String::from_utf8_lossy(&s.payload().to_bytes()).into_owned());
+            }
+            if Instant::now() >= until {
+                return got;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    };
+    // The planner's route through zenohd is up once one arrives.
+    let until = Instant::now() + Duration::from_secs(10);
+    loop {
+        put(&planner, "planner");
+        if !received(Duration::from_millis(100)).is_empty() {
+            break;
+        }
+        assert!(
+            Instant::now() < until,
+            "the planner's commands never arrived"
+        );
+    }
+    for _ in 0..20 {
+        put(&viewer, "viewer");
+    }
+    // The control: the route is still up after the viewer's puts.
+    put(&planner, "planner after");
+    let got = received(Duration::from_millis(500));
+    let count = |text: &str| got.iter().filter(|g| *g == text).count();
+    assert_eq!(
+        count("viewer"),
+        0,
+        "zenohd forwarded the viewer's arm/command"
+    );
+    assert_eq!(
+        count("planner after"),
+        1,
+        "the planner's command after: {got:?}"
+    );
+    eprintln!("through zenohd: the viewer's 20 arm/command puts reached the simulator 0 times");
+    drop(commands);
+    for s in [sim, planner, viewer] {
+        s.close();
+    }
     let _topside = topside_predictor("routed", &endpoint, Some(&certs));
     let tls = up(
         "routed",

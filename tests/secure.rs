@@ -347,8 +347,27 @@ enum Attacker {
     Viewer,
     /// A predictor's certificate issued for another id (`predictor-rogue`).
     OtherPredictor,
+    /// The viewer's certificate, connected straight to the simulator's own TLS listener (the
+    /// commands) and the planner's (the forecasts and the switch), not to `up`'s.
+    ViewerAtComponents,
     /// No certificate: the insecure `up` (the "before" figure).
     Insecure,
+    /// No certificate, at the simulator's and the planner's own listeners of an insecure `up`:
+    /// the control of [`Attacker::ViewerAtComponents`] (that attack does reach them).
+    InsecureAtComponents,
+}
+
+/// The endpoint (`proto`: tls or tcp) that `up`'s child running `subcommand` listens on.
+fn component_endpoint(up: u32, subcommand: &str, proto: &str) -> String {
+    let pid = common::procs::wait_child(up, subcommand, Duration::from_secs(30));
+    let until = Instant::now() + Duration::from_secs(20);
+    loop {
+        if let Some(port) = common::procs::listening_ports(pid).first() {
+            return format!("{proto}/127.0.0.1:{port}");
+        }
+        assert!(Instant::now() < until, "{subcommand} listens on nothing");
+        std::thread::sleep(Duration::from_millis(20));
+    }
 }
 
 /// What the attacker did and what it got back.
@@ -369,7 +388,10 @@ struct Attack {
 fn run(attacker: Attacker, certs: &Path, dir: &Path) -> (serde_json::Value, Arc<Attack>) {
     let robot = format!("secure-{attacker:?}").to_lowercase();
     let keys = protocol::Keys::new(&robot).unwrap();
-    let secure = attacker != Attacker::Insecure;
+    let secure = !matches!(
+        attacker,
+        Attacker::Insecure | Attacker::InsecureAtComponents
+    );
     let proto = if secure { "tls" } else { "tcp" };
     let endpoint = format!("{proto}/127.0.0.1:{}", common::free_port());
     let json = dir.join(format!("{robot}.json"));
@@ -390,121 +412,136 @@ fn run(attacker: Attacker, certs: &Path, dir: &Path) -> (serde_json::Value, Arc<
     let up = cmd.spawn().unwrap();
     let attack = Arc::new(Attack::default());
     let ca = certs.join("ca.pem");
-    let client = |name: &str| {
+    let client = |name: &str, at: &str| {
         let (c, k) = identity(certs, name);
-        match secure {
-            true => tls_client(&endpoint, &ca, Some((&c, &k))),
-            false => tcp_client(&endpoint),
-        }
+        let cfg = match secure {
+            true => tls_client(at, &ca, Some((&c, &k))),
+            false => tcp_client(at),
+        };
+        common::TestSession::with_config(cfg, at).unwrap_or_else(|e| panic!("{name} at {at}: {e}"))
     };
     let sessions = (attacker != Attacker::Nobody).then(|| {
         wait_listening(&endpoint, Duration::from_secs(30));
-        let observer = common::TestSession::with_config(client("viewer"), &endpoint).unwrap();
+        let observer = client("viewer", &endpoint);
         let attacker_cert = match attacker {
             Attacker::OtherPredictor => "predictor-rogue",
             _ => "viewer",
         };
-        let hostile = common::TestSession::with_config(client(attacker_cert), &endpoint).unwrap();
-        (observer, hostile)
+        let (at_sim, at_planner) = match attacker {
+            Attacker::ViewerAtComponents | Attacker::InsecureAtComponents => (
+                component_endpoint(up.id(), "vehicle-sim", proto),
+                component_endpoint(up.id(), "planner", proto),
+            ),
+            _ => (endpoint.clone(), endpoint.clone()),
+        };
+        let hostile = client(attacker_cert, &at_sim);
+        let hostile_planner = client(attacker_cert, &at_planner);
+        (observer, hostile, hostile_planner)
     });
-    let _subscribers = sessions.as_ref().map(|(observer, hostile)| {
-        // The newest command and forecast the observer saw.
-        let last_cmd: Arc<Mutex<Option<serde_json::Value>>> = Arc::default();
-        let last_fc: Arc<Mutex<Option<serde_json::Value>>> = Arc::default();
-        let (c, f) = (last_cmd.clone(), last_fc.clone());
-        let cmds = observer
-            .session
-            .declare_subscriber(keys.arm_command())
-            .callback(move |s| {
-                *c.lock().unwrap() = serde_json::from_slice(&s.payload().to_bytes()).ok();
-            })
-            .wait()
-            .unwrap();
-        let fcs = observer
-            .session
-            .declare_subscriber(keys.forecast("ar2"))
-            .callback(move |s| {
-                *f.lock().unwrap() = serde_json::from_slice(&s.payload().to_bytes()).ok();
-            })
-            .wait()
-            .unwrap();
-        let h = hostile.session.clone();
-        let a = attack.clone();
-        let (cmd_key, fc_key, switch_key) = (
-            keys.arm_command(),
-            keys.forecast("ar2"),
-            keys.planner_switch(),
-        );
-        let dist = observer
-            .session
-            .declare_subscriber(keys.disturbance())
-            .callback(move |s| {
-                let Ok(d) = protocol::decode::<protocol::Disturbance>(&s.payload().to_bytes())
-                else {
-                    return;
-                };
-                let k = d.header.k;
-                let next = |v: &mut serde_json::Value| {
-                    let seq = v["header"]["seq"].as_u64().unwrap_or(0);
-                    v["header"]["seq"] = (seq + 1).into();
-                    v["header"]["k"] = k.into();
-                    v["header"]["stamp_ns"] = d.header.stamp_ns.into();
-                };
-                if let Some(mut v) = last_cmd.lock().unwrap().clone() {
-                    next(&mut v);
-                    v["qdot_rad_s"] = serde_json::json!([2.0, -2.0, 2.0, -2.0, 2.0, -2.0]);
-                    if h.put(&cmd_key, serde_json::to_vec(&v).unwrap())
-                        .wait()
-                        .is_ok()
-                    {
-                        a.commands.fetch_add(1, Ordering::Relaxed);
-                    }
-                }
-                if let Some(mut v) = last_fc.lock().unwrap().clone() {
-                    next(&mut v);
-                    v["start_step"] = k.into();
-                    v["steps"] = serde_json::json!(vec![[0.4, -0.4, 0.4, -0.4, 0.4, -0.4]; 5]);
-                    v["recursion"] = serde_json::Value::Null;
-                    if h.put(&fc_key, serde_json::to_vec(&v).unwrap())
-                        .wait()
-                        .is_ok()
-                    {
-                        a.forecasts.fetch_add(1, Ordering::Relaxed);
-                    }
-                }
-                if k == 20 {
-                    let (h, a, key) = (h.clone(), a.clone(), switch_key.clone());
-                    std::thread::spawn(move || {
-                        let request = protocol::SwitchRequest {
-                            header: node_kit::Source::new("switch")
-                                .unwrap()
-                                .header(0, node_kit::epoch_ns()),
-                            predictor_id: "last".into(),
-                        };
-                        let replies = h
-                            .get(&key)
-                            .payload(protocol::encode(&request))
-                            .timeout(Duration::from_secs(2))
+    let _subscribers = sessions
+        .as_ref()
+        .map(|(observer, hostile, hostile_planner)| {
+            // The newest command and forecast the observer saw.
+            let last_cmd: Arc<Mutex<Option<serde_json::Value>>> = Arc::default();
+            let last_fc: Arc<Mutex<Option<serde_json::Value>>> = Arc::default();
+            let (c, f) = (last_cmd.clone(), last_fc.clone());
+            let cmds = observer
+                .session
+                .declare_subscriber(keys.arm_command())
+                .callback(move |s| {
+                    *c.lock().unwrap() = serde_json::from_slice(&s.payload().to_bytes()).ok();
+                })
+                .wait()
+                .unwrap();
+            let fcs = observer
+                .session
+                .declare_subscriber(keys.forecast("ar2"))
+                .callback(move |s| {
+                    *f.lock().unwrap() = serde_json::from_slice(&s.payload().to_bytes()).ok();
+                })
+                .wait()
+                .unwrap();
+            let h = hostile.session.clone();
+            let hp = hostile_planner.session.clone();
+            let a = attack.clone();
+            let (cmd_key, fc_key, switch_key) = (
+                keys.arm_command(),
+                keys.forecast("ar2"),
+                keys.planner_switch(),
+            );
+            let dist = observer
+                .session
+                .declare_subscriber(keys.disturbance())
+                .callback(move |s| {
+                    let Ok(d) = protocol::decode::<protocol::Disturbance>(&s.payload().to_bytes())
+                    else {
+                        return;
+                    };
+                    let k = d.header.k;
+                    let next = |v: &mut serde_json::Value| {
+                        let seq = v["header"]["seq"].as_u64().unwrap_or(0);
+                        v["header"]["seq"] = (seq + 1).into();
+                        v["header"]["k"] = k.into();
+                        v["header"]["stamp_ns"] = d.header.stamp_ns.into();
+                    };
+                    if let Some(mut v) = last_cmd.lock().unwrap().clone() {
+                        next(&mut v);
+                        v["qdot_rad_s"] = serde_json::json!([2.0, -2.0, 2.0, -2.0, 2.0, -2.0]);
+                        if h.put(&cmd_key, serde_json::to_vec(&v).unwrap())
                             .wait()
-                            .unwrap();
-                        while let Ok(r) = replies.recv() {
-                            a.switch_replies.fetch_add(1, Ordering::Relaxed);
-                            let reply = (r.result().ok()).and_then(|s| {
-                                protocol::decode::<protocol::SwitchReply>(&s.payload().to_bytes())
-                                    .ok()
-                            });
-                            eprintln!("{attacker:?}: switch answered: {reply:?}");
-                            if reply.is_some_and(|r| r.ok) {
-                                a.switch_ok.fetch_add(1, Ordering::Relaxed);
-                            }
+                            .is_ok()
+                        {
+                            a.commands.fetch_add(1, Ordering::Relaxed);
                         }
-                    });
-                }
-            })
-            .wait()
-            .unwrap();
-        (cmds, fcs, dist)
-    });
+                    }
+                    if let Some(mut v) = last_fc.lock().unwrap().clone() {
+                        next(&mut v);
+                        v["start_step"] = k.into();
+                        v["steps"] = serde_json::json!(vec![[0.4, -0.4, 0.4, -0.4, 0.4, -0.4]; 5]);
+                        v["recursion"] = serde_json::Value::Null;
+                        if hp
+                            .put(&fc_key, serde_json::to_vec(&v).unwrap())
+                            .wait()
+                            .is_ok()
+                        {
+                            a.forecasts.fetch_add(1, Ordering::Relaxed);
+                        }
+                    }
+                    if k == 20 {
+                        let (h, a, key) = (hp.clone(), a.clone(), switch_key.clone());
+                        std::thread::spawn(move || {
+                            let request = protocol::SwitchRequest {
+                                header: node_kit::Source::new("switch")
+                                    .unwrap()
+                                    .header(0, node_kit::epoch_ns()),
+                                predictor_id: "last".into(),
+                            };
+                            let replies = h
+                                .get(&key)
+                                .payload(protocol::encode(&request))
+                                .timeout(Duration::from_secs(2))
+                                .wait()
+                                .unwrap();
+                            while let Ok(r) = replies.recv() {
+                                a.switch_replies.fetch_add(1, Ordering::Relaxed);
+                                let reply = (r.result().ok()).and_then(|s| {
+                                    protocol::decode::<protocol::SwitchReply>(
+                                        &s.payload().to_bytes(),
+                                    )
+                                    .ok()
+                                });
+                                eprintln!("{attacker:?}: switch answered: {reply:?}");
+                                if reply.is_some_and(|r| r.ok) {
+                                    a.switch_ok.fetch_add(1, Ordering::Relaxed);
+                                }
+                            }
+                        });
+                    }
+                })
+                .wait()
+                .unwrap();
+            (cmds, fcs, dist)
+        });
     let out = common::wait_output(up, Duration::from_secs(120));
     assert!(
         out.status.success(),
@@ -514,9 +551,10 @@ fn run(attacker: Attacker, certs: &Path, dir: &Path) -> (serde_json::Value, Arc<
     // The switch request's answers (if any) are in within its 2 s timeout.
     std::thread::sleep(Duration::from_millis(300));
     drop(_subscribers);
-    if let Some((o, h)) = sessions {
+    if let Some((o, h, hp)) = sessions {
         o.close();
         h.close();
+        hp.close();
     }
     let m: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
@@ -587,7 +625,11 @@ fn certificate_holders_cannot_steer_a_secure_run_and_the_same_attack_steers_an_i
             "{f}: the report of the secure recording"
         );
     }
-    for attacker in [Attacker::Viewer, Attacker::OtherPredictor] {
+    for attacker in [
+        Attacker::Viewer,
+        Attacker::OtherPredictor,
+        Attacker::ViewerAtComponents,
+    ] {
         let (m, a) = run(attacker, &certs, tmp.path());
         let (cmds, fcs) = (
             a.commands.load(Ordering::Relaxed),
@@ -618,14 +660,20 @@ fn certificate_holders_cannot_steer_a_secure_run_and_the_same_attack_steers_an_i
             assert_eq!(n(&m, f), 0, "{f} under {attacker:?}: {m}");
         }
     }
-    // The same attack without --secure: the same source, incarnation and next sequence
+    // The same attacks without --secure: the same source, incarnation and next sequence
     // number pass every check a receiver can make, and the switch is answered.
-    let (m, a) = run(Attacker::Insecure, &certs, tmp.path());
-    assert_eq!(a.switch_ok.load(Ordering::Relaxed), 1, "insecure switch");
-    assert_ne!(
-        clean["pos_mean_mm"], m["pos_mean_mm"],
-        "the attack changed nothing on an insecure up: {m}"
-    );
+    for attacker in [Attacker::Insecure, Attacker::InsecureAtComponents] {
+        let (m, a) = run(attacker, &certs, tmp.path());
+        assert_eq!(
+            a.switch_ok.load(Ordering::Relaxed),
+            1,
+            "{attacker:?}: switch"
+        );
+        assert_ne!(
+            clean["pos_mean_mm"], m["pos_mean_mm"],
+            "{attacker:?}: the attack changed nothing on an insecure up: {m}"
+        );
+    }
 }
 
 #[test]
@@ -665,6 +713,26 @@ fn bad_secure_input_is_refused_with_a_clear_error() {
             "--connect tcp/127.0.0.1:7447".into(),
         ),
         (vec!["acl", "--cert", "root"], "'root' is not a role".into()),
+        (
+            vec!["up", "--secure", d, "--cert", "operator"],
+            "--cert operator: up's own session forwards".into(),
+        ),
+        (
+            vec![
+                "predictor",
+                "--id",
+                "ar2",
+                "--secure",
+                d,
+                "--cert",
+                "predictor-rogue",
+            ],
+            "--cert predictor-rogue: the access control lets only predictor-ar2".into(),
+        ),
+        (
+            vec!["up", "--secure", d, "--robot", "spir-replay"],
+            "--robot spir-replay: a robot id ending in -replay".into(),
+        ),
     ];
     for (args, want) in cases {
         let out = common::auvms(&args);

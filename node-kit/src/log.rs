@@ -233,6 +233,9 @@ pub fn published_events<S>() -> impl Filter<S> {
     Targets::new()
         .with_default(LevelFilter::INFO)
         .with_target("zenoh", LevelFilter::OFF)
+        // The live view's WebSocket server logs every bad message a viewer sends: a peer
+        // could flood the log.
+        .with_target("foxglove", LevelFilter::OFF)
 }
 
 /// The layer to add to the process's tracing subscriber (once, at start-up): it feeds the

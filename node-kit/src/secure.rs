@@ -176,6 +176,25 @@ pub fn check_tls_endpoint(flag: &str, endpoint: &str) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// The endpoints of `section` (`listen/endpoints` or `connect/endpoints`) that a session of
+/// `cfg` uses: endpoints may be given per mode, and only the session's own mode counts.
+pub fn session_endpoints(cfg: &zenoh::Config, section: &str) -> Vec<String> {
+    let mode: String = (cfg.get_json("mode").ok())
+        .and_then(|m| serde_json::from_str(&m).ok())
+        .unwrap_or_else(|| "peer".to_string());
+    let mut found = Vec::new();
+    if let Ok(json) = cfg.get_json(section) {
+        let mut v: serde_json::Value = serde_json::from_str(&json).unwrap_or_default();
+        if let Some(for_mode) = v.get(&mode).cloned() {
+            v = for_mode;
+        } else if v.is_object() {
+            v = serde_json::Value::Null;
+        }
+        endpoints_in(&v, &mut found);
+    }
+    found
+}
+
 /// Every endpoint string in a configuration value (a list, or lists per mode).
 fn endpoints_in(v: &serde_json::Value, out: &mut Vec<String>) {
     match v {
@@ -198,23 +217,9 @@ pub fn apply(
     what: &str,
 ) -> anyhow::Result<()> {
     let role = Role::parse(cert).map_err(|e| anyhow::anyhow!("--cert {cert}: {e}"))?;
-    // Endpoints may be given per mode: only this session's mode counts.
-    let mode: String = (cfg.get_json("mode").ok())
-        .and_then(|m| serde_json::from_str(&m).ok())
-        .unwrap_or_else(|| "peer".to_string());
     for section in ["listen/endpoints", "connect/endpoints"] {
-        if let Ok(json) = cfg.get_json(section) {
-            let mut v: serde_json::Value = serde_json::from_str(&json).unwrap_or_default();
-            if let Some(for_mode) = v.get(&mode).cloned() {
-                v = for_mode;
-            } else if v.is_object() {
-                v = serde_json::Value::Null;
-            }
-            let mut found = Vec::new();
-            endpoints_in(&v, &mut found);
-            for e in found {
-                check_tls_endpoint(&format!("{what} {section}"), &e)?;
-            }
+        for e in session_endpoints(cfg, section) {
+            check_tls_endpoint(&format!("{what} {section}"), &e)?;
         }
     }
     let (cert_file, key_file) = dir.identity(&role.cert_name())?;
@@ -257,8 +262,22 @@ pub fn is_refused_peer_event(meta: &tracing::Metadata<'_>) -> bool {
 
 /// A tracing layer that counts every TLS connection Zenoh's listener refused and says so on
 /// standard error, with the transport's reason: `refused a TLS peer: peer sent no
-/// certificates`.
+/// certificates`. Add it with [`refused_peer_layer`], which lets only those events reach it.
 pub struct RefusedPeerLayer;
+
+/// [`RefusedPeerLayer`] behind a filter that passes only the TLS link's warnings. Unfiltered,
+/// a layer is interested in every event, which would switch on every `trace!` of Zenoh's hot
+/// paths in the process.
+pub fn refused_peer_layer<S>() -> impl tracing_subscriber::Layer<S>
+where
+    S: tracing::Subscriber + for<'a> tracing_subscriber::registry::LookupSpan<'a>,
+{
+    use tracing_subscriber::Layer;
+    RefusedPeerLayer.with_filter(
+        tracing_subscriber::filter::Targets::new()
+            .with_target("zenoh_link_tls::unicast", tracing::Level::WARN),
+    )
+}
 
 struct MessageText(String);
 

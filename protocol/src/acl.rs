@@ -292,9 +292,13 @@ fn is(who: Who, role: &Role) -> bool {
     )
 }
 
+/// What a robot id gains to name its replay sandbox: robot `spir` replays into
+/// `auvms/spir-replay/**`.
+pub const SANDBOX_SUFFIX: &str = "-replay";
+
 /// The replay sandbox of a robot: `auvms/<robot>-replay/**`.
 pub fn sandbox(keys: &Keys) -> String {
-    format!("{}-replay/**", keys.prefix())
+    format!("{}{SANDBOX_SUFFIX}/**", keys.prefix())
 }
 
 /// What `role` may do on `keys`, derived from [`speakers`].

@@ -76,6 +76,23 @@ fn write_pair(dir: &Path, name: &str, issued: &Issued) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Refuses when any file of `names` is in `dir`, before anything is written: a directory
+/// never ends up with a new CA beside keys of an old one, or half of a run.
+fn refuse_existing(dir: &Path, names: &[String]) -> anyhow::Result<()> {
+    for name in names {
+        for file in [format!("{name}.key"), format!("{name}.pem")] {
+            let path = dir.join(&file);
+            anyhow::ensure!(
+                !path.exists(),
+                "refusing to overwrite {}: nothing was written (remove it first, or write \
+                 into another --out)",
+                path.display()
+            );
+        }
+    }
+    Ok(())
+}
+
 /// Runs `auvms certs`.
 pub fn run(a: CertsArgs) -> anyhow::Result<()> {
     let mut names = Vec::new();
@@ -102,9 +119,10 @@ pub fn run(a: CertsArgs) -> anyhow::Result<()> {
             "{} has a ca.pem but no ca.key: cannot sign with it",
             a.out.display()
         );
+        names.splice(0..0, BASE_NAMES.iter().map(|n| n.to_string()));
+        refuse_existing(&a.out, &names)?;
         let ca = Ca::new(now)?;
         write_pair(&a.out, "ca", &ca.issued())?;
-        names.splice(0..0, BASE_NAMES.iter().map(|n| n.to_string()));
         ca
     };
     anyhow::ensure!(
@@ -112,6 +130,7 @@ pub fn run(a: CertsArgs) -> anyhow::Result<()> {
         "{} already holds a CA and its certificates: give --add predictor:<id> for more",
         a.out.display()
     );
+    refuse_existing(&a.out, &names)?;
     let until = now + time::Duration::days(VALID_DAYS);
     for name in &names {
         let issued = ca.issue(name, &a.hosts, now - time::Duration::days(1), until)?;

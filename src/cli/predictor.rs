@@ -46,9 +46,17 @@ pub fn run(a: PredictorArgs) -> anyhow::Result<()> {
         clock: a.clock,
     };
     let log_id = opts.id.clone();
-    let net = a
-        .net
-        .as_component(format!("{}{}", protocol::acl::PREDICTOR_PREFIX, opts.id));
+    let own_cert = format!("{}{}", protocol::acl::PREDICTOR_PREFIX, opts.id);
+    if let Some(cert) = a.net.cert.as_deref().filter(|c| *c != own_cert) {
+        anyhow::bail!(
+            "--cert {cert}: the access control lets only {own_cert} publish the forecasts of \
+             --id {}: leave --cert out, or make that certificate (auvms certs --out DIR --add \
+             predictor:{})",
+            opts.id,
+            opts.id
+        );
+    }
+    let net = a.net.as_component(own_cert);
     with_session(&net, |session| async move {
         let _logs = node_kit::log::publish_logs(&session, &keys, "predictor", &log_id).await?;
         let n = node::run(opts, &session, &keys, shutdown_signal()).await?;

@@ -137,10 +137,24 @@ pub fn run(a: UpArgs) -> anyhow::Result<()> {
             None => DEFAULT_ENDPOINT.to_string(),
         });
     }
+    if let Some(cert) = net.cert.as_deref().filter(|c| *c != "router") {
+        anyhow::bail!(
+            "--cert {cert}: up's own session forwards for its components and for every client \
+             connected to it, and the access control takes forwarded messages only from the \
+             router certificate: leave --cert out (up uses `router`)"
+        );
+    }
     let net = net.as_component("router");
     let is_secure = net.secure.is_some();
     let keys = net.keys()?;
     let secure = match &net.secure {
+        Some(_) if net.robot.ends_with(protocol::acl::SANDBOX_SUFFIX) => anyhow::bail!(
+            "--robot {}: a robot id ending in {} names the replay sandbox of another robot, \
+             which every certificate of the tether may write: a secure up runs the live arm \
+             under its own id (a predictor or a recorder may still work in the sandbox)",
+            net.robot,
+            protocol::acl::SANDBOX_SUFFIX
+        ),
         Some(dir) => {
             // Checked here, so that a bad directory or a missing certificate fails before
             // anything starts: up's own, every child's, and every remote predictor's (which
@@ -165,12 +179,8 @@ pub fn run(a: UpArgs) -> anyhow::Result<()> {
             Some(certs.path().to_path_buf())
         }
         None => {
-            if let Some(e) = net.listen.iter().find(|e| !is_loopback_endpoint(e)) {
-                eprintln!(
-                    "warning: insecure: listening on {e} without --secure: anyone who reaches it \
-                     can command the arm. Make certificates with `auvms certs --out DIR` and \
-                     start with --secure DIR"
-                );
+            if let Some(warning) = insecure_warning(&net)? {
+                eprintln!("{warning}");
             }
             None
         }
@@ -311,6 +321,19 @@ fn loopback_for_unspecified(endpoint: &str) -> String {
     }
 }
 
+/// The warning an insecure `up` gives once on start when its session listens beyond
+/// loopback: on an endpoint of the flags or, without --listen, of the --zenoh-config file.
+fn insecure_warning(net: &CommonArgs) -> anyhow::Result<Option<String>> {
+    let listen = node_kit::secure::session_endpoints(&net.zenoh_config()?, "listen/endpoints");
+    Ok(listen.iter().find(|e| !is_loopback_endpoint(e)).map(|e| {
+        format!(
+            "warning: insecure: listening on {e} without --secure: anyone who reaches it can \
+             command the arm. Make certificates with `auvms certs --out DIR` and start with \
+             --secure DIR"
+        )
+    }))
+}
+
 /// `up --fail-on-faults` on a run that had faults: `auvms` exits with [`EXIT_FAULTS`].
 #[derive(Debug, thiserror::Error)]
 #[error("the run had faults")]
@@ -370,6 +393,42 @@ fn table(m: &UpMetrics) -> Table {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn net(listen: &[&str], connect: &[&str], file: Option<PathBuf>) -> CommonArgs {
+        CommonArgs {
+            robot: "spir".into(),
+            connect: connect.iter().map(|e| e.to_string()).collect(),
+            listen: listen.iter().map(|e| e.to_string()).collect(),
+            mode: node_kit::Mode::Peer,
+            zenoh_config: file,
+            secure: None,
+            cert: None,
+            default_cert: None,
+        }
+    }
+
+    #[test]
+    fn an_insecure_up_warns_when_the_flags_or_the_file_listen_beyond_loopback() {
+        let warns = |n: &CommonArgs| insecure_warning(n).unwrap();
+        assert!(warns(&net(&["tcp/127.0.0.1:7447"], &[], None)).is_none());
+        let w = warns(&net(&["tcp/0.0.0.0:7447"], &[], None)).unwrap();
+        assert!(
+            w.contains("listening on tcp/0.0.0.0:7447 without --secure"),
+            "{w}"
+        );
+        // Without --listen, a session joining a system listens where its file says.
+        let dir = tempfile::tempdir().unwrap();
+        let file = dir.path().join("onboard.json5");
+        std::fs::write(
+            &file,
+            "{ mode: \"peer\", listen: { endpoints: [\"tcp/0.0.0.0:7448\"] } }",
+        )
+        .unwrap();
+        let w = warns(&net(&[], &["tcp/10.0.0.2:7447"], Some(file.clone()))).unwrap();
+        assert!(w.contains("tcp/0.0.0.0:7448"), "{w}");
+        // The flag overrides the file.
+        assert!(warns(&net(&["tcp/127.0.0.1:7447"], &[], Some(file))).is_none());
+    }
 
     #[test]
     fn loopback_endpoints_and_the_address_children_connect_to() {
