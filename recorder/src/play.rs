@@ -70,12 +70,14 @@ pub fn plan(
     select: impl Fn(&str) -> bool,
     remap: &[Remap],
 ) -> Vec<PlayItem> {
-    // The run's clock starts at its first message; log lines are stamped on wall time (in
-    // lockstep another clock), so they do not move the start.
+    // The run's clock starts at its first message. Log lines and the recorder's status are
+    // stamped on wall time (in lockstep another clock, and the recorder's first status comes
+    // before the run's first step by however long the start took), so they do not move it.
     let on_run_clock = |m: &&crate::RecordedMessage| {
         !m.schema.as_deref().is_some_and(|s| {
             protocol::foxglove::is_foxglove_schema(s)
                 || s == <protocol::LogLine as protocol::Message>::NAME
+                || s == <protocol::RecorderStatus as protocol::Message>::NAME
         })
     };
     let Some(t0) = rec
@@ -191,6 +193,18 @@ mod tests {
         assert_eq!(part.iter().map(|i| i.index).collect::<Vec<_>>(), [3, 0]);
         assert_eq!(part[0].offset_ns, 0);
         assert_eq!(part[1].offset_ns, 500_000_000);
+        // Messages stamped on wall time, before the run's first: the window is the same.
+        let mut early = rec.clone();
+        for schema in [
+            <protocol::RecorderStatus as protocol::Message>::NAME,
+            <protocol::LogLine as protocol::Message>::NAME,
+        ] {
+            early
+                .messages
+                .push(msg("auvms/spir/early", Some(schema), 100_000_000));
+        }
+        let same = plan(&early, &window, |t| !t.ends_with("/early"), &[]);
+        assert_eq!(same.iter().map(|i| i.index).collect::<Vec<_>>(), [3, 0]);
         let only_a = plan(&rec, &PlayWindow::default(), |t| t.ends_with("/a"), &[]);
         assert_eq!(
             only_a.iter().map(|i| i.index).collect::<Vec<_>>(),
