@@ -320,11 +320,18 @@ fn in_lockstep_a_killed_planner_holds_the_step_and_the_arm_never_stops() {
         11_980,
         "the metrics' steps (from 1 s on) of all 12,000: {m}"
     );
-    assert_eq!(
-        n(&m, "fresh_ticks"),
-        12_000,
-        "every tick planned on its forecast: {m}"
+    // Every tick planned on its forecast. The counts are the planners' own, from each
+    // incarnation's last status: the killed planner publishes a tick's command before its
+    // status, so a kill between the two leaves that one tick (planned fresh and applied)
+    // uncounted.
+    let fresh = n(&m, "fresh_ticks");
+    assert!(
+        (11_999..=12_000).contains(&fresh),
+        "every tick planned on its forecast (the killed planner's last uncounted at most): {m}"
     );
+    for f in ["reanchored_ticks", "shifted_ticks", "fallback_ticks"] {
+        assert_eq!(n(&m, f), 0, "{f}: {m}");
+    }
     assert_eq!(n(&m, "arm_stopped_ticks"), 0, "{m}");
     assert_eq!(n(&m, "missed_ticks"), 0, "{m}");
     report_reads(&rec);
