@@ -16,6 +16,7 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
+use common::n;
 use node_kit::Source;
 use protocol::{decode, encode, ArmCommand, Disturbance, Forecast, Keys, VehicleState};
 use zenoh::Wait;
@@ -149,37 +150,8 @@ fn run(attack: Attack, dir: &Path) -> (serde_json::Value, u64) {
     (m, sent)
 }
 
-/// The fields of a lockstep run that must not change under an attack.
-const SAME: &[&str] = &[
-    "pos_mean_mm",
-    "pos_std_mm",
-    "ang_mean_deg",
-    "ang_std_deg",
-    "steps",
-    "limit_violations",
-    "guard_trips",
-    "missed_ticks",
-    "fallback_ticks",
-    "safe_stops",
-    "fresh_ticks",
-    "reanchored_ticks",
-    "shifted_ticks",
-    "arm_stopped_ticks",
-];
-
-fn n(m: &serde_json::Value, field: &str) -> u64 {
-    m[field]
-        .as_u64()
-        .unwrap_or_else(|| panic!("{field} in {m}"))
-}
-
 fn assert_same(clean: &serde_json::Value, attacked: &serde_json::Value, attack: Attack) {
-    for f in SAME {
-        assert_eq!(
-            clean[*f], attacked[*f],
-            "{f} under {attack:?}: clean {clean}\nattacked {attacked}"
-        );
-    }
+    common::assert_same_run(clean, attacked, &format!("{attack:?}"));
 }
 
 #[test]

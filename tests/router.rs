@@ -192,28 +192,11 @@ fn onboard_and_topside_through_zenohd_in_tcp_and_in_tls() {
     // zenohd enforces the key table on what it forwards: the simulator's certificate receives
     // the planner's commands through it, and none of the same put with the viewer's.
     let client = |name: &str| {
-        let mut cfg = zenoh::Config::default();
-        let set = |cfg: &mut zenoh::Config, k: &str, v: &str| cfg.insert_json5(k, v).unwrap();
-        set(&mut cfg, "mode", "\"client\"");
-        set(&mut cfg, "connect/endpoints", &format!("[\"{endpoint}\"]"));
-        set(&mut cfg, "connect/timeout_ms", "5000");
-        let q = |f: &str| serde_json::to_string(certs.join(f).to_str().unwrap()).unwrap();
-        set(
-            &mut cfg,
-            "transport/link/tls/root_ca_certificate",
-            &q("ca.pem"),
+        let (cert, key) = (
+            certs.join(format!("{name}.pem")),
+            certs.join(format!("{name}.key")),
         );
-        set(
-            &mut cfg,
-            "transport/link/tls/connect_certificate",
-            &q(&format!("{name}.pem")),
-        );
-        set(
-            &mut cfg,
-            "transport/link/tls/connect_private_key",
-            &q(&format!("{name}.key")),
-        );
-        set(&mut cfg, "transport/link/tls/enable_mtls", "true");
+        let cfg = common::tls_client(&endpoint, &certs.join("ca.pem"), Some((&cert, &key)));
         common::TestSession::with_config(cfg, &endpoint)
             .unwrap_or_else(|e| panic!("{name} through zenohd: {e}"))
     };

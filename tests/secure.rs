@@ -16,6 +16,7 @@
 
 mod common;
 
+use common::{n, tls_client};
 use std::os::unix::fs::PermissionsExt;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -40,30 +41,6 @@ fn make_certs(dir: &Path) {
         "predictor:rogue",
     ]);
     assert!(out.status.success(), "certs: {}", common::stderr(&out));
-}
-
-/// A Zenoh client configuration for `endpoint` over TLS with the CA `ca` and, if given, the
-/// certificate and key it presents; it gives up connecting after `timeout`.
-fn tls_client(endpoint: &str, ca: &Path, identity: Option<(&Path, &Path)>) -> zenoh::Config {
-    let mut cfg = zenoh::Config::default();
-    let set = |cfg: &mut zenoh::Config, k: &str, v: String| cfg.insert_json5(k, &v).unwrap();
-    set(&mut cfg, "mode", "\"client\"".into());
-    set(&mut cfg, "scouting/multicast/enabled", "false".into());
-    set(&mut cfg, "connect/endpoints", format!("[\"{endpoint}\"]"));
-    set(&mut cfg, "connect/timeout_ms", "3000".into());
-    set(
-        &mut cfg,
-        "connect/retry",
-        "{ period_init_ms: 50, period_max_ms: 200 }".into(),
-    );
-    let q = |p: &Path| serde_json::to_string(p.to_str().unwrap()).unwrap();
-    set(&mut cfg, "transport/link/tls/root_ca_certificate", q(ca));
-    if let Some((cert, key)) = identity {
-        set(&mut cfg, "transport/link/tls/connect_certificate", q(cert));
-        set(&mut cfg, "transport/link/tls/connect_private_key", q(key));
-        set(&mut cfg, "transport/link/tls/enable_mtls", "true".into());
-    }
-    cfg
 }
 
 /// A plain TCP client of `endpoint` (for the insecure runs).
@@ -573,30 +550,6 @@ fn run(attacker: Attacker, certs: &Path, dir: &Path) -> (serde_json::Value, Arc<
     (m, attack)
 }
 
-/// The fields of a lockstep run that must not change under an attack.
-const SAME: &[&str] = &[
-    "pos_mean_mm",
-    "pos_std_mm",
-    "ang_mean_deg",
-    "ang_std_deg",
-    "steps",
-    "limit_violations",
-    "guard_trips",
-    "missed_ticks",
-    "fallback_ticks",
-    "safe_stops",
-    "fresh_ticks",
-    "reanchored_ticks",
-    "shifted_ticks",
-    "arm_stopped_ticks",
-];
-
-fn n(m: &serde_json::Value, field: &str) -> u64 {
-    m[field]
-        .as_u64()
-        .unwrap_or_else(|| panic!("{field} in {m}"))
-}
-
 #[test]
 fn certificate_holders_cannot_steer_a_secure_run_and_the_same_attack_steers_an_insecure_one() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
@@ -639,12 +592,7 @@ fn certificate_holders_cannot_steer_a_secure_run_and_the_same_attack_steers_an_i
             cmds >= 90 && fcs >= 90,
             "{attacker:?} attacked {cmds}/{fcs} steps"
         );
-        for f in SAME {
-            assert_eq!(
-                clean[*f], m[*f],
-                "{f} under {attacker:?}: clean {clean}\nattacked {m}"
-            );
-        }
+        common::assert_same_run(&clean, &m, &format!("{attacker:?}"));
         assert_eq!(
             a.switch_replies.load(Ordering::Relaxed),
             0,

@@ -312,3 +312,66 @@ pub fn rss_kib(pid: u32) -> Option<u64> {
     let line = status.lines().find(|l| l.starts_with("VmRSS:"))?;
     line.split_whitespace().nth(1)?.parse().ok()
 }
+
+/// The fields of a lockstep run that must not change under an attack.
+pub const SAME_UNDER_ATTACK: &[&str] = &[
+    "pos_mean_mm",
+    "pos_std_mm",
+    "ang_mean_deg",
+    "ang_std_deg",
+    "steps",
+    "limit_violations",
+    "guard_trips",
+    "missed_ticks",
+    "fallback_ticks",
+    "safe_stops",
+    "fresh_ticks",
+    "reanchored_ticks",
+    "shifted_ticks",
+    "arm_stopped_ticks",
+];
+
+/// A counter of a run's `--json`.
+pub fn n(m: &serde_json::Value, field: &str) -> u64 {
+    m[field]
+        .as_u64()
+        .unwrap_or_else(|| panic!("{field} in {m}"))
+}
+
+/// Every field of [`SAME_UNDER_ATTACK`] is the same in `clean` and `attacked`.
+pub fn assert_same_run(clean: &serde_json::Value, attacked: &serde_json::Value, what: &str) {
+    for f in SAME_UNDER_ATTACK {
+        assert_eq!(
+            clean[*f], attacked[*f],
+            "{f} under {what}: clean {clean}\nattacked {attacked}"
+        );
+    }
+}
+
+/// A Zenoh client configuration for `endpoint` over TLS with the CA `ca` and, if given, the
+/// certificate and key it presents (mutual authentication); it gives up connecting after 3 s.
+pub fn tls_client(
+    endpoint: &str,
+    ca: &std::path::Path,
+    identity: Option<(&std::path::Path, &std::path::Path)>,
+) -> zenoh::Config {
+    let mut cfg = zenoh::Config::default();
+    let set = |cfg: &mut zenoh::Config, k: &str, v: String| cfg.insert_json5(k, &v).unwrap();
+    set(&mut cfg, "mode", "\"client\"".into());
+    set(&mut cfg, "scouting/multicast/enabled", "false".into());
+    set(&mut cfg, "connect/endpoints", format!("[\"{endpoint}\"]"));
+    set(&mut cfg, "connect/timeout_ms", "3000".into());
+    set(
+        &mut cfg,
+        "connect/retry",
+        "{ period_init_ms: 50, period_max_ms: 200 }".into(),
+    );
+    let q = |p: &std::path::Path| serde_json::to_string(p.to_str().unwrap()).unwrap();
+    set(&mut cfg, "transport/link/tls/root_ca_certificate", q(ca));
+    if let Some((cert, key)) = identity {
+        set(&mut cfg, "transport/link/tls/connect_certificate", q(cert));
+        set(&mut cfg, "transport/link/tls/connect_private_key", q(key));
+        set(&mut cfg, "transport/link/tls/enable_mtls", "true".into());
+    }
+    cfg
+}
