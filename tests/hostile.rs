@@ -203,6 +203,9 @@ fn start_realtime(
     json: &Path,
 ) -> (std::process::Child, common::TestSession) {
     let listen = format!("tcp/127.0.0.1:{}", common::free_port());
+    // AUVMS_UP_NICE=0 reruns a flood at the default priority (ARCHITECTURE.md, CPU priority).
+    let nice = std::env::var("AUVMS_UP_NICE")
+        .unwrap_or_else(|_| node_kit::priority::CONTROL_NICE.to_string());
     let up = std::process::Command::new(env!("CARGO_BIN_EXE_auvms"))
         .args([
             "up",
@@ -219,6 +222,7 @@ fn start_realtime(
             "--json",
             json.to_str().unwrap(),
         ])
+        .arg(format!("--nice={nice}"))
         .current_dir(common::workspace_root())
         .stdin(std::process::Stdio::null())
         .stdout(std::process::Stdio::piped())
@@ -287,6 +291,34 @@ impl Memory {
     }
 }
 
+/// The nice value of process `pid` (field 19 of `/proc/<pid>/stat`).
+fn nice_of(pid: u32) -> i32 {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap();
+    let fields = &stat[stat.rfind(')').unwrap() + 2..]; // from field 3 on
+    fields.split_whitespace().nth(16).unwrap().parse().unwrap()
+}
+
+/// `up` and the children it started run at `--nice`'s default (which needs root: without it
+/// up warns and runs as it was started; CI runs as root).
+fn control_processes_run_at_the_control_priority(up: u32, memory: &Memory) {
+    // SAFETY: geteuid has no arguments and cannot fail.
+    if unsafe { libc::geteuid() } != 0 {
+        assert!(
+            std::env::var("CI").as_deref() != Ok("true"),
+            "CI runs as root: up's priority must be checked"
+        );
+        eprintln!("skipping the priority check: not root, up cannot raise its priority");
+        return;
+    }
+    let nice = std::env::var("AUVMS_UP_NICE").map_or(node_kit::priority::CONTROL_NICE, |n| {
+        n.parse().expect("AUVMS_UP_NICE: a nice value")
+    });
+    assert_eq!(nice_of(up), nice, "up");
+    for (c, pid, _) in &memory.0 {
+        assert_eq!(nice_of(*pid), nice, "{c}, started by up");
+    }
+}
+
 /// Ends the run: its `--json`, after `up` exits 0.
 fn finish_realtime(child: std::process::Child, json: &Path) -> serde_json::Value {
     let out = common::wait_output(child, Duration::from_secs(120));
@@ -303,6 +335,7 @@ fn a_flood_of_streams_and_switch_requests_leaves_the_loop_and_memory_alone() {
     let json = dir.path().join("up.json");
     let (up, bus) = start_realtime(robot, "16", &json);
     let memory = Memory::before(&bus, &keys, up.id());
+    control_processes_run_at_the_control_priority(up.id(), &memory);
     let forecast = |src: &Source, k: u64| Forecast {
         header: src.header(k, 0),
         model: "flood".into(),

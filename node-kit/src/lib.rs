@@ -5,6 +5,7 @@ mod args;
 mod clock;
 mod inbox;
 pub mod log;
+pub mod priority;
 mod publish;
 pub mod secure;
 mod session;

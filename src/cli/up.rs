@@ -43,6 +43,13 @@ pub struct UpArgs {
     /// Lockstep with a remote predictor selected: seconds to wait for it to join.
     #[arg(long = "wait", value_name = "SECS", default_value_t = 30.0)]
     wait_secs: f64,
+    /// The CPU priority (nice value, -20 highest to 19 lowest) of up and every process it
+    /// starts, so that other work on the computer does not delay the loop. Raising it needs
+    /// root or CAP_SYS_NICE; without them up warns and runs at the priority it was given.
+    #[arg(long, value_name = "NICE", default_value_t = node_kit::priority::CONTROL_NICE,
+          allow_negative_numbers = true,
+          value_parser = clap::value_parser!(i32).range(-20..=19))]
+    nice: i32,
     /// Whether the first predictor flag given was --remote-predictor (set from the command
     /// line's order by the parser's caller).
     #[arg(skip)]
@@ -237,6 +244,13 @@ pub fn run(a: UpArgs) -> anyhow::Result<()> {
         record,
         foxglove: a.foxglove,
     };
+    // Before the session's threads and the children start: they inherit it.
+    if let Err(e) = node_kit::priority::set_process_nice(a.nice) {
+        tracing::warn!(
+            "--nice {}: {e}; the loop runs at the priority up was given",
+            a.nice
+        );
+    }
     with_session(&net, |session| async move {
         let _logs = node_kit::log::publish_logs(&session, &keys, "up", "up").await?;
         let started = Instant::now();
