@@ -431,8 +431,11 @@ fn oversized_forecasts_are_dropped_before_decoding() {
     assert!(payload.len() > 12_000_000, "{} bytes", payload.len());
     for k in 0..10 {
         let p = encode(&big(k));
-        bus.rt
-            .block_on(async { bus.session.put(keys.forecast("ar2"), p).await.unwrap() });
+        // Blocking, not dropped on the way when a queue is full (Zenoh's default for data):
+        // each one is to reach the planner, whose own bound is what this test checks.
+        let put = bus.session.put(keys.forecast("ar2"), p);
+        let put = put.congestion_control(zenoh::qos::CongestionControl::Block);
+        bus.rt.block_on(async { put.await.unwrap() });
         std::thread::sleep(Duration::from_millis(500));
     }
     std::thread::sleep(Duration::from_secs(1));
