@@ -203,9 +203,6 @@ fn start_realtime(
     json: &Path,
 ) -> (std::process::Child, common::TestSession) {
     let listen = format!("tcp/127.0.0.1:{}", common::free_port());
-    // AUVMS_UP_NICE=0 reruns a flood at the default priority (ARCHITECTURE.md, CPU priority).
-    let nice = std::env::var("AUVMS_UP_NICE")
-        .unwrap_or_else(|_| node_kit::priority::CONTROL_NICE.to_string());
     let up = std::process::Command::new(env!("CARGO_BIN_EXE_auvms"))
         .args([
             "up",
@@ -222,7 +219,7 @@ fn start_realtime(
             "--json",
             json.to_str().unwrap(),
         ])
-        .arg(format!("--nice={nice}"))
+        .arg(format!("--nice={}", up_nice()))
         .current_dir(common::workspace_root())
         .stdin(std::process::Stdio::null())
         .stdout(std::process::Stdio::piped())
@@ -291,6 +288,14 @@ impl Memory {
     }
 }
 
+/// The `--nice` the realtime runs give `up`: its default, or `AUVMS_UP_NICE` (0 reruns a
+/// flood at the default priority: ARCHITECTURE.md, CPU priority).
+fn up_nice() -> i32 {
+    std::env::var("AUVMS_UP_NICE").map_or(node_kit::priority::CONTROL_NICE, |n| {
+        n.parse().expect("AUVMS_UP_NICE: a nice value")
+    })
+}
+
 /// The nice value of process `pid` (field 19 of `/proc/<pid>/stat`).
 fn nice_of(pid: u32) -> i32 {
     let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap();
@@ -310,9 +315,7 @@ fn control_processes_run_at_the_control_priority(up: u32, memory: &Memory) {
         eprintln!("skipping the priority check: not root, up cannot raise its priority");
         return;
     }
-    let nice = std::env::var("AUVMS_UP_NICE").map_or(node_kit::priority::CONTROL_NICE, |n| {
-        n.parse().expect("AUVMS_UP_NICE: a nice value")
-    });
+    let nice = up_nice();
     assert_eq!(nice_of(up), nice, "up");
     for (c, pid, _) in &memory.0 {
         assert_eq!(nice_of(*pid), nice, "{c}, started by up");
