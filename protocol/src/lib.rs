@@ -8,6 +8,7 @@
 //! round-trip printing, `float_roundtrip` parsing).
 
 pub mod acl;
+mod component;
 pub mod foxglove;
 pub mod keys;
 mod log;
@@ -18,6 +19,7 @@ mod upgrade;
 mod validate;
 pub mod wire;
 
+pub use component::Component;
 pub use keys::{validate_chunk, Keys, Token, Topic};
 pub use log::{LogLine, LOG_LEVELS, MAX_LOG_MESSAGE_BYTES, MAX_LOG_NAME_BYTES};
 pub use messages::*;
