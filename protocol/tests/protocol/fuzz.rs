@@ -6,8 +6,7 @@
 
 #![allow(clippy::expect_used, clippy::unwrap_used)]
 
-#[path = "support/examples.rs"]
-mod examples;
+use crate::examples;
 
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::time::Instant;

@@ -3,9 +3,8 @@
 
 #![allow(clippy::expect_used, clippy::unwrap_used)]
 
-mod common;
-#[path = "../protocol/tests/support/viewer.rs"]
-mod viewer;
+use crate::common;
+use crate::viewer;
 
 use std::fs;
 use std::path::Path;

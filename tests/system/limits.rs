@@ -3,7 +3,7 @@
 
 #![allow(clippy::expect_used, clippy::unwrap_used)]
 
-mod common;
+use crate::common;
 
 use auvms::lab::closed_loop::{self, RunSpec};
 use auvms::scenario::Scenario;

@@ -4,14 +4,12 @@
 
 #![allow(clippy::expect_used, clippy::unwrap_used)]
 
-#[path = "support/viewer.rs"]
-mod viewer;
+use crate::viewer;
 
 use protocol::*;
 use serde_json::{json, Value};
 
-#[path = "support/examples.rs"]
-mod examples;
+use crate::examples;
 
 use examples::{examples, header, R};
 

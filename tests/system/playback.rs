@@ -3,7 +3,7 @@
 
 #![allow(clippy::expect_used, clippy::unwrap_used)]
 
-mod common;
+use crate::common;
 
 /// Plays `file` with `flags` into a listening session in this process, subscribed to
 /// `listen_to`; returns every (key, payload) received, in arrival order.
