@@ -9,6 +9,8 @@
 
 pub mod arm;
 pub mod auvms;
+#[cfg(any(test, feature = "test-fixtures"))]
+pub mod fixtures;
 pub mod so3;
 
 pub use arm::{Arm, DhRow, Transform, JOINTS};

@@ -7,43 +7,16 @@
 
 use kinematics::so3::{
     body_rates_from_euler_rates, euler_from_rotation, euler_rates_from_body_rates, exp_so3,
-    left_jacobian_inverse, log_so3, rot_y, rotation_from_euler,
+    left_jacobian_inverse, log_so3, rotation_from_euler,
 };
 use kinematics::{
-    eta_from_transform, eta_rate, integrate_body_velocity, pose_error, transform_from_eta, Arm,
-    Auvms, DhRow, Mount, Transform,
+    eta_from_transform, eta_rate, integrate_body_velocity, pose_error, transform_from_eta,
+    Transform,
 };
 use nalgebra::{Matrix3, Matrix6, Vector3, Vector6};
 use proptest::prelude::*;
 
 const H: f64 = 1e-6;
-
-fn reference_auvms() -> Auvms {
-    let pi2 = std::f64::consts::FRAC_PI_2;
-    let rows = [
-        (0.0, pi2, 0.089159),
-        (-0.425, 0.0, 0.0),
-        (-0.39225, 0.0, 0.0),
-        (0.0, pi2, 0.10915),
-        (0.0, -pi2, 0.09465),
-        (0.0, 0.0, 0.0823),
-    ]
-    .map(|(a, alpha, d)| DhRow {
-        a_m: a,
-        alpha_rad: alpha,
-        d_m: d,
-        theta_offset_rad: 0.0,
-    });
-    Auvms {
-        arm: Arm::new(rows).expect("finite table"),
-        mount: Mount {
-            body_to_base: Transform {
-                rotation: rot_y(pi2),
-                translation: Vector3::new(0.4, 0.0, 0.2),
-            },
-        },
-    }
-}
 
 /// The spatial velocity `[p_dot; omega]` between two poses a small step apart.
 fn spatial_fd(plus: &Transform, minus: &Transform, h: f64) -> Vector6<f64> {
@@ -80,7 +53,7 @@ proptest! {
 
     #[test]
     fn arm_jacobian_matches_finite_differences(q in joints()) {
-        let arm = reference_auvms().arm;
+        let arm = kinematics::fixtures::reference_system().arm;
         let (_, jac) = arm.forward_and_jacobian(&q);
         let mut fd = Matrix6::zeros();
         for j in 0..6 {
@@ -94,7 +67,7 @@ proptest! {
 
     #[test]
     fn joint_map_matches_finite_differences(q in joints(), veh in vehicle()) {
-        let sys = reference_auvms();
+        let sys = kinematics::fixtures::reference_system();
         let s = sys.ee_state(&veh, &q);
         let mut fd = Matrix6::zeros();
         for j in 0..6 {
@@ -108,7 +81,7 @@ proptest! {
 
     #[test]
     fn body_velocity_map_matches_finite_differences(q in joints(), veh in vehicle()) {
-        let sys = reference_auvms();
+        let sys = kinematics::fixtures::reference_system();
         let s = sys.ee_state(&veh, &q);
         let mut fd = Matrix6::zeros();
         for j in 0..6 {
@@ -123,7 +96,7 @@ proptest! {
 
     #[test]
     fn euler_velocity_map_matches_finite_differences(q in joints(), veh in vehicle()) {
-        let sys = reference_auvms();
+        let sys = kinematics::fixtures::reference_system();
         let s = sys.ee_state(&veh, &q);
         let e = eta_from_transform(&s.ee);
         // Stay clear of the Euler singularity of the end effector's own attitude.
@@ -156,7 +129,7 @@ proptest! {
 
     #[test]
     fn error_model_matches_finite_differences(q in joints(), veh in vehicle(), dq in joints()) {
-        let sys = reference_auvms();
+        let sys = kinematics::fixtures::reference_system();
         // A target near (but not at) the current pose, as in closed loop.
         let mut q_target = q;
         for i in 0..6 { q_target[i] += 0.05 * dq[i] / 3.1; }
@@ -242,7 +215,7 @@ proptest! {
 fn reference_start_pose_matches_the_scenario() {
     // REFERENCE_SCENARIO.md: from q0 and eta0 = 0 the end effector starts at
     // [0.638, -0.109, 0.798] m with roll/pitch/yaw (0, 0, -90 deg).
-    let sys = reference_auvms();
+    let sys = kinematics::fixtures::reference_system();
     let q0 = [0.0, -1.2, 1.6, -0.4, 1.5708, 0.0];
     let eta = sys.ee_eta(&Transform::identity(), &q0);
     let expected = [0.638, -0.109, 0.798];
@@ -257,7 +230,7 @@ fn reference_start_pose_matches_the_scenario() {
 #[test]
 fn discrete_model_predicts_one_step() {
     // x_{k+1} = x_k + B u_k to first order: the error after a small step is O(dT^2).
-    let sys = reference_auvms();
+    let sys = kinematics::fixtures::reference_system();
     let veh = transform_from_eta(&Vector6::new(0.1, -0.2, 0.3, 0.1, -0.2, 0.5));
     let q = [0.0, -1.2, 1.6, -0.4, 1.5708, 0.0];
     let qdot = [0.3, -0.2, 0.1, 0.4, -0.5, 0.2];

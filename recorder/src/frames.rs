@@ -135,36 +135,8 @@ pub(crate) mod tests {
     use super::*;
     use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 
-    /// The reference scenario's arm (the UR5 table) and mount (configs/reference.toml).
-    pub(crate) fn reference_system() -> kinematics::Auvms {
-        use kinematics::{Arm, DhRow, Mount, Transform};
-        let h = std::f64::consts::FRAC_PI_2;
-        let dh = [
-            [0.0, h, 0.089159, 0.0],
-            [-0.425, 0.0, 0.0, 0.0],
-            [-0.39225, 0.0, 0.0, 0.0],
-            [0.0, h, 0.10915, 0.0],
-            [0.0, -h, 0.09465, 0.0],
-            [0.0, 0.0, 0.0823, 0.0],
-        ];
-        let rows = dh.map(|r| DhRow {
-            a_m: r[0],
-            alpha_rad: r[1],
-            d_m: r[2],
-            theta_offset_rad: r[3],
-        });
-        kinematics::Auvms {
-            arm: Arm::new(rows).unwrap(),
-            mount: Mount {
-                body_to_base: Transform {
-                    rotation: kinematics::so3::rotation_from_euler(&nalgebra::Vector3::new(
-                        0.0, h, 0.0,
-                    )),
-                    translation: nalgebra::Vector3::new(0.4, 0.0, 0.2),
-                },
-            },
-        }
-    }
+    /// The reference scenario's arm and mount, the fixture the workspace's tests share.
+    pub(crate) use kinematics::fixtures::reference_system;
 
     /// A state at pose `eta` with joint angles `q`, stamped 1.500000123 s.
     pub(crate) fn state(eta: [f64; 6], q: [f64; 6]) -> VehicleState {

@@ -49,10 +49,11 @@ fn mode(path: &Path) -> u32 {
 
 #[test]
 fn certs_makes_a_ca_and_every_component_and_adds_predictors_later() {
+    let _any = common::parallel();
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("certs");
     let d = dir.to_str().unwrap();
-    let out = common::auvms(&[
+    let out = common::auvms_ok(&[
         "certs",
         "--out",
         d,
@@ -65,7 +66,6 @@ fn certs_makes_a_ca_and_every_component_and_adds_predictors_later() {
         "--add",
         "predictor:ar2",
     ]);
-    assert!(out.status.success(), "{}", common::stderr(&out));
     let names = [
         "vehicle-sim",
         "planner",
@@ -96,8 +96,7 @@ fn certs_makes_a_ca_and_every_component_and_adds_predictors_later() {
         .collect();
 
     // Later, into the same directory: only the new one, signed by the same CA.
-    let out = common::auvms(&["certs", "--out", d, "--add", "predictor:ar3"]);
-    assert!(out.status.success(), "{}", common::stderr(&out));
+    common::auvms_ok(&["certs", "--out", d, "--add", "predictor:ar3"]);
     verify(&dir, "predictor-ar3");
     let after: Vec<Vec<u8>> = names
         .iter()

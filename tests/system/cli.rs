@@ -44,6 +44,7 @@ fn assert_fails(args: &[&str], needles: &[&str]) {
 
 #[test]
 fn bad_motion_files_are_reported_with_file_and_line() {
+    let _any = common::parallel();
     let dir = tempfile::tempdir().expect("tmp");
     let d = dir.path();
     let missing = write(
@@ -109,6 +110,7 @@ fn bad_motion_files_are_reported_with_file_and_line() {
 
 #[test]
 fn bad_configuration_values_name_the_field_and_range() {
+    let _any = common::parallel();
     let dir = tempfile::tempdir().expect("tmp");
     let d = dir.path();
     let cfg = write(d, "bad.toml", "[mpc]\nhorizon = 0\n");
@@ -207,6 +209,7 @@ fn bad_configuration_values_name_the_field_and_range() {
 
 #[test]
 fn sweep_json_has_exactly_the_documented_fields() {
+    let _any = common::parallel();
     let dir = tempfile::tempdir().expect("tmp");
     let json = dir.path().join("r.json");
     let csv_dir = dir.path().join("series");
@@ -301,6 +304,7 @@ fn sweep_json_has_exactly_the_documented_fields() {
 
 #[test]
 fn predict_writes_one_row_per_origin_and_step() {
+    let _any = common::parallel();
     let dir = tempfile::tempdir().expect("tmp");
     let d = dir.path();
     // 1, 2, 3, 5, 8, ... : AR(2) on a window of 4 recovers a1 = a2 = 1 exactly.
@@ -370,6 +374,7 @@ fn predict_writes_one_row_per_origin_and_step() {
 
 #[test]
 fn help_explains_every_command() {
+    let _any = common::parallel();
     for cmd in ["sweep", "predict", "plot", "bench"] {
         let o = auvms(&[cmd, "--help"]);
         assert!(o.status.success());
@@ -381,6 +386,7 @@ fn help_explains_every_command() {
 
 #[test]
 fn report_rejects_missing_foreign_and_corrupt_files_clearly() {
+    let _any = common::parallel();
     let dir = tempfile::tempdir().expect("tmp");
     let d = dir.path();
     assert_fails(
@@ -416,6 +422,7 @@ fn report_rejects_missing_foreign_and_corrupt_files_clearly() {
 
 #[test]
 fn every_schema_auvms_schema_prints_opens_in_a_viewer() {
+    let _any = common::parallel();
     let o = auvms(&["schema"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let doc: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();

@@ -12,17 +12,12 @@ use crate::common;
 
 use std::io::{BufRead, BufReader, Read};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
+use std::process::Command;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use protocol::{decode, Keys, RecorderStatus};
-
-/// Whether this run must not skip (CI=true).
-fn in_ci() -> bool {
-    std::env::var("CI").is_ok_and(|v| v == "true")
-}
 
 /// A tmpfs mounted on a fresh temporary directory, unmounted when dropped (also when the
 /// test fails).
@@ -48,7 +43,7 @@ impl Tmpfs {
                     Err(e) => format!("cannot run mount: {e}"),
                 };
                 assert!(
-                    !in_ci(),
+                    !common::in_ci(),
                     "CI=true and a tmpfs cannot be mounted (the test needs root): {why}"
                 );
                 println!("SKIP: cannot mount a tmpfs (run as root, or with CAP_SYS_ADMIN): {why}");
@@ -76,19 +71,6 @@ impl Drop for Tmpfs {
                 .status();
         }
     }
-}
-
-/// Whether python3 has `modules`; under CI=true their absence fails.
-fn python_has(modules: &str) -> bool {
-    let ok = Command::new("python3")
-        .args(["-c", &format!("import {modules}")])
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if !ok {
-        assert!(!in_ci(), "CI=true and python3 cannot import {modules}");
-        println!("SKIP: python3 cannot import {modules} (pip install mcap)");
-    }
-    ok
 }
 
 /// The messages of a file as the Python mcap library reads them: `stream` (the stream reader,
@@ -128,16 +110,7 @@ print(json.dumps({"messages": count, "digest": digest.hexdigest(), "tail": tail}
 "#;
 
 fn py_read(how: &str, file: &Path) -> serde_json::Value {
-    let out = Command::new("python3")
-        .args(["-c", PY_READ, how, file.to_str().unwrap()])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).unwrap()
+    common::python_json(PY_READ, &[how, file.to_str().unwrap()])
 }
 
 /// The run: 300 s of lockstep (6,000 steps, about 12 s of wall time on the development
@@ -179,85 +152,133 @@ fn watch_size(
     })
 }
 
+/// A run onto a full disk, as seen from outside: what up and the recorder said, when, and
+/// how the file grew.
+struct FullRun {
+    /// The temporary directory of the files that are not on the full disk.
+    work: tempfile::TempDir,
+    /// The recording, on the full disk.
+    rec: PathBuf,
+    /// up's `--json`.
+    up_json: PathBuf,
+    /// When up exited.
+    ended: Instant,
+    /// Every size of the recording, with when it was seen.
+    sizes: Vec<(Instant, u64)>,
+    /// up's standard error and output, line by line, with when each was read.
+    err_lines: Vec<Line>,
+    out_lines: Vec<Line>,
+    /// The recorder's statuses, with when they arrived.
+    received: Vec<(Instant, RecorderStatus)>,
+}
+
+impl FullRun {
+    /// Runs up (lockstep, recorded onto `disk`) to its end, which must be a success.
+    fn run(disk: &Tmpfs) -> Self {
+        let work = tempfile::tempdir().unwrap();
+        let rec = disk.path().join("run.mcap");
+        let up_json = work.path().join("up.json");
+        let robot = "diskfull";
+        let bus = common::TestSession::listen();
+        let statuses = bus.subscribe(&Keys::new(robot).unwrap().recorder_status());
+        let stop = Arc::new(AtomicBool::new(false));
+        let sizes = watch_size(rec.clone(), stop.clone());
+        let mut up = common::Up::connecting(robot, &bus.endpoint)
+            .lockstep()
+            .duration(DURATION_SECS)
+            .record(&rec)
+            .json(&up_json)
+            .spawn();
+        let stderr = lines_of(up.0.stderr.take().unwrap());
+        let stdout = lines_of(up.0.stdout.take().unwrap());
+        // The recorder's statuses, with when they arrived, until up ends.
+        let mut received: Vec<(Instant, RecorderStatus)> = Vec::new();
+        let deadline = Instant::now() + Duration::from_secs(240);
+        let status = loop {
+            if let Some(s) = statuses.recv_timeout(Duration::from_millis(50)).unwrap() {
+                received.push((Instant::now(), decode(&s.payload().to_bytes()).unwrap()));
+            }
+            if let Some(status) = up.0.try_wait().unwrap() {
+                break status;
+            }
+            if Instant::now() > deadline {
+                panic!("up did not end within 240 s");
+            }
+        };
+        let ended = Instant::now();
+        stop.store(true, Ordering::Release);
+        let run = Self {
+            work,
+            rec,
+            up_json,
+            ended,
+            sizes: sizes.join().unwrap(),
+            err_lines: stderr.join().unwrap(),
+            out_lines: stdout.join().unwrap(),
+            received,
+        };
+        // The run went to its end, and up exited normally: a full disk does not stop the arm.
+        assert!(status.success(), "up failed: {}", run.err_text());
+        bus.close();
+        run
+    }
+
+    /// up's standard error.
+    fn err_text(&self) -> String {
+        let lines: Vec<&str> = self.err_lines.iter().map(|(_, l)| l.as_str()).collect();
+        lines.join("\n")
+    }
+
+    /// When the file stopped growing, and its final size.
+    fn stopped(&self) -> (Instant, u64) {
+        *self.sizes.last().expect("the file was written")
+    }
+
+    /// The first status saying disk_full, with when it arrived.
+    fn first_failed(&self) -> &(Instant, RecorderStatus) {
+        self.received
+            .iter()
+            .find(|(_, s)| s.disk_full)
+            .unwrap_or_else(|| panic!("no recorder status with disk_full: {:?}", self.received))
+    }
+}
+
 #[test]
 fn a_full_disk_is_reported_at_once_and_the_run_goes_on() {
+    let _one = common::serial();
     let Some(disk) = Tmpfs::mount(DISK_BYTES) else {
         return;
     };
-    let work = tempfile::tempdir().unwrap();
-    let rec = disk.path().join("run.mcap");
-    let up_json = work.path().join("up.json");
-    let robot = "diskfull";
-    let bus = common::TestSession::listen();
-    let statuses = bus.subscribe(&Keys::new(robot).unwrap().recorder_status());
-    let stop = Arc::new(AtomicBool::new(false));
-    let sizes = watch_size(rec.clone(), stop.clone());
-    let mut up = Command::new(env!("CARGO_BIN_EXE_auvms"))
-        .args(["up", "--clock", "lockstep", "--quiet", "--robot", robot])
-        .args(["--duration", &DURATION_SECS.to_string()])
-        .args(["--connect", &bus.endpoint])
-        .arg("--record")
-        .arg(&rec)
-        .arg("--json")
-        .arg(&up_json)
-        .current_dir(common::workspace_root())
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let stderr = lines_of(up.stderr.take().unwrap());
-    let stdout = lines_of(up.stdout.take().unwrap());
-    // The recorder's statuses, with when they arrived, until up ends.
-    let mut received: Vec<(Instant, RecorderStatus)> = Vec::new();
-    let deadline = Instant::now() + Duration::from_secs(240);
-    let status = loop {
-        if let Some(s) = statuses.recv_timeout(Duration::from_millis(50)).unwrap() {
-            received.push((Instant::now(), decode(&s.payload().to_bytes()).unwrap()));
-        }
-        if let Some(status) = up.try_wait().unwrap() {
-            break status;
-        }
-        if Instant::now() > deadline {
-            let _ = up.kill();
-            let _ = up.wait();
-            panic!("up did not end within 240 s");
-        }
-    };
-    let ended = Instant::now();
-    stop.store(true, Ordering::Release);
-    let sizes = sizes.join().unwrap();
-    let err_lines = stderr.join().unwrap();
-    let out_lines = stdout.join().unwrap();
-    let err_text: Vec<&str> = err_lines.iter().map(|(_, l)| l.as_str()).collect();
-    let err_text = err_text.join("\n");
-    // The run went to its end, and up exited normally: a full disk does not stop the arm.
-    assert!(status.success(), "up failed: {err_text}");
-    bus.close();
+    let run = FullRun::run(&disk);
 
     // The file stopped growing, full, well before the end of the run.
-    let &(stopped, final_bytes) = sizes.last().expect("the file was written");
+    let (stopped, final_bytes) = run.stopped();
     assert!(
         final_bytes <= DISK_BYTES && final_bytes > DISK_BYTES / 2,
         "{final_bytes} bytes"
     );
-    let run_after_secs = ended.duration_since(stopped).as_secs_f64();
+    let run_after_secs = run.ended.duration_since(stopped).as_secs_f64();
     assert!(
         run_after_secs > 2.0,
         "the disk filled {run_after_secs:.2} s before the end"
     );
+    reported_within_1_s(&run);
+    statuses_before_and_after(&run);
+    the_json_has_the_errors(&run);
+    the_file_reads_to_its_last_chunk(&run);
+}
 
-    // Reported within 1 s of the file's last growth: up's warning line, and the recorder's
-    // status on its key (published at once, not at its next second).
-    let (warned, warning) = err_lines
+/// Reported within 1 s of the file's last growth: up's warning line, and the recorder's
+/// status on its key (published at once, not at its next second).
+fn reported_within_1_s(run: &FullRun) {
+    let (stopped, _) = run.stopped();
+    let (warned, warning) = run
+        .err_lines
         .iter()
         .find(|(_, l)| l.contains("auvms up: WARNING: the recording failed (the disk is full)"))
-        .unwrap_or_else(|| panic!("no warning from up: {err_text}"));
+        .unwrap_or_else(|| panic!("no warning from up: {}", run.err_text()));
     assert!(warning.contains("No space left on device"), "{warning}");
-    let (failed_at, first_failed) = received
-        .iter()
-        .find(|(_, s)| s.disk_full)
-        .unwrap_or_else(|| panic!("no recorder status with disk_full: {received:?}"));
+    let (failed_at, first_failed) = run.first_failed();
     for (what, at) in [
         ("up's warning", *warned),
         ("the recorder's status", *failed_at),
@@ -282,7 +303,7 @@ fn a_full_disk_is_reported_at_once_and_the_run_goes_on() {
     }
     // Published at once, not at the recorder's next second: its stamp against the file's
     // last modification (the failed write), both on the wall clock.
-    let modified_ns = std::fs::metadata(&rec)
+    let modified_ns = std::fs::metadata(&run.rec)
         .unwrap()
         .modified()
         .unwrap()
@@ -301,8 +322,13 @@ fn a_full_disk_is_reported_at_once_and_the_run_goes_on() {
         error.contains("No space left on device") && error.contains("run.mcap"),
         "{error}"
     );
-    // Statuses went out before the failure, and kept coming after it (once a second), with
-    // the recorder counting what it could no longer write.
+}
+
+/// Statuses went out before the failure, and kept coming after it (once a second), with the
+/// recorder counting what it could no longer write.
+fn statuses_before_and_after(run: &FullRun) {
+    let (failed_at, first_failed) = run.first_failed();
+    let received = &run.received;
     assert!(
         received
             .iter()
@@ -314,7 +340,7 @@ fn a_full_disk_is_reported_at_once_and_the_run_goes_on() {
         .filter(|(at, _)| at > failed_at)
         .map(|(_, s)| s)
         .collect();
-    let expected = ended.duration_since(*failed_at).as_secs_f64() - 1.5;
+    let expected = run.ended.duration_since(*failed_at).as_secs_f64() - 1.5;
     assert!(
         after.len() as f64 >= expected,
         "{} statuses after the failure",
@@ -322,13 +348,17 @@ fn a_full_disk_is_reported_at_once_and_the_run_goes_on() {
     );
     assert!(after.iter().all(|s| s.disk_full));
     assert!(after.last().unwrap().messages_unwritten > first_failed.messages_unwritten + 1000);
+}
 
-    // The recorder ran to the end and said how many messages it could not write.
-    let last_line = err_lines
+/// The recorder ran to the end and said how many messages it could not write; the control
+/// figures are the in-process sweep's, bit for bit; `--json` has the errors.
+fn the_json_has_the_errors(run: &FullRun) {
+    let last_line = run
+        .err_lines
         .iter()
         .map(|(_, l)| l)
         .find(|l| l.contains("then the recording failed (the disk is full):"))
-        .unwrap_or_else(|| panic!("no final line from the recorder: {err_text}"));
+        .unwrap_or_else(|| panic!("no final line from the recorder: {}", run.err_text()));
     let could_not: u64 = last_line
         .split(": ")
         .nth(1)
@@ -338,21 +368,9 @@ fn a_full_disk_is_reported_at_once_and_the_run_goes_on() {
     assert!(could_not > 0, "{last_line}");
 
     // The control figures are the in-process sweep's, bit for bit; --json has the errors.
-    let up: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&up_json).unwrap()).unwrap();
+    let up = common::read_json(&run.up_json);
     let sweep = common::bus::sweep_metrics("ar2", 3, DURATION_SECS);
-    for (field, value) in [
-        ("pos_mean_mm", sweep.pos_mean_mm),
-        ("pos_std_mm", sweep.pos_std_mm),
-        ("ang_mean_deg", sweep.ang_mean_deg),
-        ("ang_std_deg", sweep.ang_std_deg),
-    ] {
-        assert_eq!(
-            up[field].as_f64().unwrap().to_bits(),
-            value.to_bits(),
-            "{field}"
-        );
-    }
+    common::assert_same_figures(&up, &common::figures_of(&sweep), "up vs sweep");
     assert_eq!(up["steps"], sweep.steps);
     for field in [
         "missed_ticks",
@@ -375,11 +393,17 @@ fn a_full_disk_is_reported_at_once_and_the_run_goes_on() {
         .unwrap()
         .contains("No space left on device"));
     assert!(
-        out_lines.iter().any(|(_, l)| l.contains("| ar2 |")),
-        "{out_lines:?}"
+        run.out_lines.iter().any(|(_, l)| l.contains("| ar2 |")),
+        "{:?}",
+        run.out_lines
     );
+}
 
-    // The file, read to its last complete chunk: by auvms...
+/// The file, read to its last complete chunk: by auvms, by the Python stream reader to its
+/// cut-off tail, and after recover by the Python indexed reader: the same messages.
+fn the_file_reads_to_its_last_chunk(run: &FullRun) {
+    let rec = &run.rec;
+    let (_, first_failed) = run.first_failed();
     let bytes = std::fs::read(&rec).unwrap();
     let read = recorder::read_recording("run.mcap", &bytes).unwrap();
     assert!(!read.complete);
@@ -388,8 +412,7 @@ fn a_full_disk_is_reported_at_once_and_the_run_goes_on() {
         n >= first_failed.messages_written && n > 1000,
         "{n} messages"
     );
-    let report = common::auvms(&["report", rec.to_str().unwrap()]);
-    assert!(report.status.success(), "{}", common::stderr(&report));
+    let report = common::auvms_ok(&["report", rec.to_str().unwrap()]);
     let said = format!("({n} messages; cut off: read to its last complete chunk)");
     assert!(
         common::stdout(&report).contains(&said),
@@ -407,20 +430,19 @@ fn a_full_disk_is_reported_at_once_and_the_run_goes_on() {
         "{recorded_steps} steps recorded: the disk did not fill well before the end"
     );
     // ... by the Python stream reader, to its cut-off tail ...
-    let recovered = work.path().join("recovered.mcap");
-    let out = common::auvms(&[
+    let recovered = run.work.path().join("recovered.mcap");
+    let out = common::auvms_ok(&[
         "recover",
         rec.to_str().unwrap(),
         recovered.to_str().unwrap(),
     ]);
-    assert!(out.status.success(), "{}", common::stderr(&out));
     let said = common::stdout(&out);
     assert!(said.contains(&format!("recovered {n} messages")), "{said}");
     assert!(
         said.contains("cut-off tail") && !said.contains("the 0 bytes"),
         "{said}"
     );
-    if !python_has("mcap") {
+    if !common::python_has("mcap", "pip install mcap") {
         return;
     }
     let stream = py_read("stream", &rec);
@@ -441,10 +463,10 @@ fn a_full_disk_is_reported_at_once_and_the_run_goes_on() {
 
 #[test]
 fn recover_refuses_to_overwrite_and_explains_bad_input() {
+    let _any = common::parallel();
     let dir = tempfile::tempdir().unwrap();
     let whole = dir.path().join("whole.mcap");
-    common::up_recorded("recover-cli", &whole, "2", &[]);
-    let bytes = std::fs::read(&whole).unwrap();
+    let bytes = common::up_recorded("recover-cli", &whole, "2", &[]);
     let cut = dir.path().join("cut.mcap");
     std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3]).unwrap();
     let path = |p: &Path| p.to_str().unwrap().to_string();

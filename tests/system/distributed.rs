@@ -6,63 +6,28 @@
 
 use crate::common;
 
-use std::process::Command;
 use std::time::Duration;
 
 use common::bus::*;
 use protocol::{decode, SimTruth};
 #[test]
 fn lockstep_up_equals_sweep_bit_for_bit() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let _one = common::serial();
     let dir = tempfile::tempdir().unwrap();
     let port = common::free_port().to_string();
     let listen = format!("tcp/127.0.0.1:{port}");
     for (spec, horizon) in [("ar2", 3), ("last", 1), ("none", 5)] {
         let json = dir.path().join(format!("{spec}.json"));
-        let out = Command::new(env!("CARGO_BIN_EXE_auvms"))
-            .args([
-                "up",
-                "--clock",
-                "lockstep",
-                "--quiet",
-                "--duration",
-                "30",
-                "--horizon",
-                &horizon.to_string(),
-                "--predictor",
-                spec,
-                "--listen",
-                &listen,
-                "--robot",
-                &format!("eq{spec}"),
-                "--json",
-                json.to_str().unwrap(),
-                "--no-record",
-            ])
-            .current_dir(common::workspace_root())
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        let up: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        let up = common::Up::listening(&format!("eq{spec}"), &listen)
+            .lockstep()
+            .duration(30)
+            .args(&["--horizon", &horizon.to_string(), "--predictor", spec])
+            .json(&json)
+            .no_record()
+            .run();
         let sw = sweep_metrics(spec, horizon, 30.0);
-        for (field, value) in [
-            ("pos_mean_mm", sw.pos_mean_mm),
-            ("pos_std_mm", sw.pos_std_mm),
-            ("ang_mean_deg", sw.ang_mean_deg),
-            ("ang_std_deg", sw.ang_std_deg),
-        ] {
-            let got = up[field].as_f64().unwrap();
-            assert_eq!(
-                got.to_bits(),
-                value.to_bits(),
-                "{spec} N={horizon} {field}: up {got} vs sweep {value}"
-            );
-        }
+        let what = format!("{spec} N={horizon}: up vs sweep");
+        common::assert_same_figures(&up, &common::figures_of(&sw), &what);
         assert_eq!(up["steps"], sw.steps);
         for field in [
             "missed_ticks",
@@ -88,7 +53,7 @@ fn lockstep_up_equals_sweep_bit_for_bit() {
 
 #[test]
 fn a_swap_mid_run_takes_effect_on_the_next_tick_with_no_tick_missed() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let _one = common::serial();
     let bus = Bus::new("swap");
     let _p1 = bus.component(&["predictor", "--model", "ar2", "--clock", "lockstep"]);
     let _p2 = bus.component(&[
@@ -198,7 +163,7 @@ fn a_swap_mid_run_takes_effect_on_the_next_tick_with_no_tick_missed() {
 
 #[test]
 fn a_killed_predictor_falls_back_at_once_and_is_taken_back_when_it_returns() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let _one = common::serial();
     let bus = Bus::new("health");
     let mut predictor =
         Some(bus.component(&["predictor", "--model", "ar2", "--clock", "lockstep"]));
@@ -252,7 +217,7 @@ fn a_killed_predictor_falls_back_at_once_and_is_taken_back_when_it_returns() {
 
 #[test]
 fn a_killed_planner_stops_the_arm() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let _one = common::serial();
     let bus = Bus::new("stop");
     let _predictor = bus.component(&["predictor", "--model", "ar2", "--clock", "lockstep"]);
     let mut planner =
@@ -280,7 +245,7 @@ fn a_killed_planner_stops_the_arm() {
 
 #[test]
 fn garbage_on_the_command_key_is_counted_and_the_loop_goes_on() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let _one = common::serial();
     let bus = Bus::new("garbage");
     let _predictor = bus.component(&["predictor", "--model", "ar2", "--clock", "lockstep"]);
     let _planner = bus.component(&["planner", "--predictor", "ar2", "--clock", "lockstep"]);
@@ -345,7 +310,7 @@ fn garbage_on_the_command_key_is_counted_and_the_loop_goes_on() {
 
 #[test]
 fn a_forecast_shorter_than_the_horizon_is_dropped_and_counted() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let _one = common::serial();
     let bus = Bus::new("short");
     let keys = bus.keys();
     // A predictor of our own that answers every sample with a one-row forecast (N = 3).

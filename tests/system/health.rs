@@ -11,38 +11,28 @@ use crate::common;
 
 use std::io::BufRead;
 use std::path::Path;
-use std::process::{Child, Command, Stdio};
+use std::process::Stdio;
 use std::sync::mpsc;
-use std::sync::Mutex;
 use std::time::{Duration, Instant, SystemTime};
 
 use common::procs::{children_running, wait_child};
-
-static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
+use common::{n, read_json, Up};
 
 /// The control period of the reference scenario.
 const PERIOD: Duration = Duration::from_millis(50);
 
 /// A running `up`: its standard error read line by line (each with the instant it was read),
 /// killed when dropped.
-struct Up {
-    child: Child,
+struct Running {
+    child: common::Proc,
     lines: mpsc::Receiver<(Instant, String)>,
     seen: Vec<(Instant, String)>,
 }
 
-impl Drop for Up {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-}
-
-impl Up {
-    fn start(args: &[&str]) -> Self {
-        let mut child = Command::new(env!("CARGO_BIN_EXE_auvms"))
-            .args(args)
-            .current_dir(common::workspace_root())
+impl Running {
+    fn start(up: &Up) -> Self {
+        let mut child = up
+            .command()
             .stdin(Stdio::null())
             .stdout(Stdio::null())
             .stderr(Stdio::piped())
@@ -59,14 +49,14 @@ impl Up {
             }
         });
         Self {
-            child,
+            child: common::Proc(child),
             lines,
             seen: Vec::new(),
         }
     }
 
     fn pid(&self) -> u32 {
-        self.child.id()
+        self.child.0.id()
     }
 
     /// The first line (read so far or within `timeout`) that contains every one of `words`.
@@ -93,7 +83,7 @@ impl Up {
     fn finish(mut self, timeout: Duration) -> (Option<i32>, Instant, String) {
         let deadline = Instant::now() + timeout;
         let (code, at) = loop {
-            if let Some(status) = self.child.try_wait().unwrap() {
+            if let Some(status) = self.child.0.try_wait().unwrap() {
                 break (status.code(), Instant::now());
             }
             assert!(
@@ -129,16 +119,6 @@ fn signal(pid: u32, sig: libc::c_int) {
     assert_eq!(r, 0, "kill({pid}, {sig})");
 }
 
-fn json(path: &Path) -> serde_json::Value {
-    serde_json::from_str(&std::fs::read_to_string(path).expect("--json written")).unwrap()
-}
-
-fn n(v: &serde_json::Value, field: &str) -> u64 {
-    v[field]
-        .as_u64()
-        .unwrap_or_else(|| panic!("{field} in {v}"))
-}
-
 fn epoch_ns(t: SystemTime) -> u64 {
     t.duration_since(SystemTime::UNIX_EPOCH).unwrap().as_nanos() as u64
 }
@@ -164,27 +144,18 @@ fn truths(rec: &Path) -> Vec<(u64, f64)> {
 /// once the run is 3 s in, and checks what a user sees: the stall reported within 3 periods,
 /// `stalls` in `--json`, the error normal again within 1 s of SIGCONT, exit code 2.
 fn stop_for_a_second(subcommand: &str, component: &str) {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let _one = common::serial();
     let dir = tempfile::tempdir().unwrap();
-    let listen = format!("tcp/127.0.0.1:{}", common::free_port());
     let rec = dir.path().join("session.mcap");
     let out = dir.path().join("up.json");
     let robot = format!("health-{subcommand}");
-    let mut up = Up::start(&[
-        "up",
-        "--quiet",
-        "--duration",
-        "8",
-        "--robot",
-        &robot,
-        "--listen",
-        &listen,
-        "--record",
-        rec.to_str().unwrap(),
-        "--json",
-        out.to_str().unwrap(),
-        "--fail-on-faults",
-    ]);
+    let mut up = Running::start(
+        &Up::new(&robot)
+            .duration(8)
+            .record(&rec)
+            .json(&out)
+            .args(&["--fail-on-faults"]),
+    );
     let pid = up.pid();
     wait_child(pid, "vehicle-sim", Duration::from_secs(30));
     let victim = wait_child(pid, subcommand, Duration::from_secs(30));
@@ -230,7 +201,7 @@ fn stop_for_a_second(subcommand: &str, component: &str) {
         err.contains("the run had faults") && err.contains("stalls"),
         "{err}"
     );
-    let m = json(&out);
+    let m = read_json(&out);
     let stalls = m["stalls"].as_object().expect("stalls is an object");
     assert!(
         stalls.get(component).and_then(|v| v.as_u64()).unwrap_or(0) >= 1,
@@ -296,29 +267,20 @@ fn a_stopped_simulator_is_a_stall_reported_within_3_periods() {
 
 #[test]
 fn fail_on_faults_exits_0_on_a_clean_run() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let _one = common::serial();
     let dir = tempfile::tempdir().unwrap();
-    let listen = format!("tcp/127.0.0.1:{}", common::free_port());
     let out = dir.path().join("up.json");
-    let up = Up::start(&[
-        "up",
-        "--quiet",
-        "--duration",
-        "5",
-        "--robot",
-        "health-clean",
-        "--listen",
-        &listen,
-        "--record",
-        dir.path().join("session.mcap").to_str().unwrap(),
-        "--json",
-        out.to_str().unwrap(),
-        "--fail-on-faults",
-    ]);
+    let up = Running::start(
+        &Up::new("health-clean")
+            .duration(5)
+            .record(&dir.path().join("session.mcap"))
+            .json(&out)
+            .args(&["--fail-on-faults"]),
+    );
     let (code, _, err) = up.finish(Duration::from_secs(60));
     assert_eq!(code, Some(0), "a clean run: {err}");
     assert!(!err.contains("STALL"), "{err}");
-    let m = json(&out);
+    let m = read_json(&out);
     assert_eq!(m["stalls"], serde_json::json!({}), "{m}");
     assert_eq!(m["killed_children"], serde_json::json!({}), "{m}");
     for field in ["missed_ticks", "safe_stops", "arm_stopped_ticks"] {
@@ -328,25 +290,16 @@ fn fail_on_faults_exits_0_on_a_clean_run() {
 
 #[test]
 fn a_child_that_ignores_sigterm_is_killed_after_1_s_and_counted() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let _one = common::serial();
     let dir = tempfile::tempdir().unwrap();
-    let listen = format!("tcp/127.0.0.1:{}", common::free_port());
     let out = dir.path().join("up.json");
-    let mut up = Up::start(&[
-        "up",
-        "--quiet",
-        "--duration",
-        "600",
-        "--robot",
-        "health-kill",
-        "--listen",
-        &listen,
-        "--record",
-        dir.path().join("session.mcap").to_str().unwrap(),
-        "--json",
-        out.to_str().unwrap(),
-        "--fail-on-faults",
-    ]);
+    let mut up = Running::start(
+        &Up::new("health-kill")
+            .duration(600)
+            .record(&dir.path().join("session.mcap"))
+            .json(&out)
+            .args(&["--fail-on-faults"]),
+    );
     let pid = up.pid();
     wait_child(pid, "vehicle-sim", Duration::from_secs(30));
     let planner = wait_child(pid, "planner", Duration::from_secs(30));
@@ -378,7 +331,7 @@ fn a_child_that_ignores_sigterm_is_killed_after_1_s_and_counted() {
             && !Path::new(&format!("/proc/{planner}")).exists(),
         "the planner is gone"
     );
-    let m = json(&out);
+    let m = read_json(&out);
     assert_eq!(
         m["killed_children"],
         serde_json::json!({"planner": 1}),
@@ -390,26 +343,17 @@ fn a_child_that_ignores_sigterm_is_killed_after_1_s_and_counted() {
 
 #[test]
 fn in_lockstep_a_stopped_planner_is_a_stall_of_the_planner_alone() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let _one = common::serial();
     let dir = tempfile::tempdir().unwrap();
-    let listen = format!("tcp/127.0.0.1:{}", common::free_port());
     let out = dir.path().join("up.json");
-    let mut up = Up::start(&[
-        "up",
-        "--quiet",
-        "--clock",
-        "lockstep",
-        "--duration",
-        "300",
-        "--robot",
-        "health-lockstep",
-        "--listen",
-        &listen,
-        "--no-record",
-        "--json",
-        out.to_str().unwrap(),
-        "--fail-on-faults",
-    ]);
+    let mut up = Running::start(
+        &Up::new("health-lockstep")
+            .lockstep()
+            .duration(300)
+            .no_record()
+            .json(&out)
+            .args(&["--fail-on-faults"]),
+    );
     let pid = up.pid();
     let sim = wait_child(pid, "vehicle-sim", Duration::from_secs(30));
     let planner = wait_child(pid, "planner", Duration::from_secs(30));
@@ -431,7 +375,7 @@ fn in_lockstep_a_stopped_planner_is_a_stall_of_the_planner_alone() {
     assert!(to_report <= 3 * PERIOD, "{to_report:?}: {line}");
     let (code, _, err) = up.finish(Duration::from_secs(120));
     assert_eq!(code, Some(2), "a stall is a fault: {err}");
-    let m = json(&out);
+    let m = read_json(&out);
     assert_eq!(m["stalls"], serde_json::json!({"planner": 1}), "{m}");
     assert_eq!(
         n(&m, "fresh_ticks"),

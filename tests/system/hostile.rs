@@ -13,15 +13,13 @@ use crate::common;
 
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::{Arc, Mutex};
+use std::sync::Arc;
 use std::time::Duration;
 
 use common::n;
 use node_kit::Source;
 use protocol::{decode, encode, ArmCommand, Disturbance, Forecast, Keys, VehicleState};
 use zenoh::Wait;
-
-static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 
 /// A sequence number far ahead of any real one (and within 2^53, so that it decodes).
 const FAR_SEQ: u64 = 1 << 52;
@@ -110,37 +108,19 @@ fn run(attack: Attack, dir: &Path) -> (serde_json::Value, u64) {
     });
     let json = dir.join(format!("{robot}.json"));
     let rec = dir.join(format!("{robot}.mcap"));
-    let child = std::process::Command::new(env!("CARGO_BIN_EXE_auvms"))
-        .args([
-            "up",
-            "--quiet",
-            "--clock",
-            "lockstep",
-            "--duration",
-            "6",
-            "--robot",
-            &robot,
-            "--connect",
-            &bus.endpoint,
-            "--json",
-            json.to_str().unwrap(),
-            "--record",
-            rec.to_str().unwrap(),
-        ])
-        .current_dir(common::workspace_root())
-        .stdin(std::process::Stdio::null())
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
+    let out = common::Up::connecting(&robot, &bus.endpoint)
+        .lockstep()
+        .duration(6)
+        .json(&json)
+        .record(&rec)
         .spawn()
-        .unwrap();
-    let out = common::wait_output(child, Duration::from_secs(120));
+        .finish(Duration::from_secs(120));
     assert!(
         out.status.success(),
         "up under {attack:?}: {}",
         common::stderr(&out)
     );
-    let m: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let m = common::read_json(&json);
     bus.close();
     let sent = sent.load(Ordering::Relaxed);
     eprintln!(
@@ -156,7 +136,7 @@ fn assert_same(clean: &serde_json::Value, attacked: &serde_json::Value, attack: 
 
 #[test]
 fn hostile_peers_do_not_change_a_lockstep_run() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let _one = common::serial();
     let dir = tempfile::tempdir().unwrap();
     let (clean, _) = run(Attack::None, dir.path());
     assert_eq!(n(&clean, "steps"), 100, "{clean}");
@@ -197,36 +177,14 @@ const RSS_GROWTH_BOUND_MIB: f64 = 64.0;
 
 /// A realtime `up` of `secs` listening on a free port, not recorded, and the test's session
 /// connected to it (a peer of the run, not its hub).
-fn start_realtime(
-    robot: &str,
-    secs: &str,
-    json: &Path,
-) -> (std::process::Child, common::TestSession) {
-    let listen = format!("tcp/127.0.0.1:{}", common::free_port());
-    let up = std::process::Command::new(env!("CARGO_BIN_EXE_auvms"))
-        .args([
-            "up",
-            "--quiet",
-            "--no-record",
-            "--clock",
-            "realtime",
-            "--duration",
-            secs,
-            "--robot",
-            robot,
-            "--listen",
-            &listen,
-            "--json",
-            json.to_str().unwrap(),
-        ])
-        .arg(format!("--nice={}", up_nice()))
-        .current_dir(common::workspace_root())
-        .stdin(std::process::Stdio::null())
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    (up, common::TestSession::connect(&listen))
+fn start_realtime(robot: &str, secs: &str, json: &Path) -> (common::Proc, common::TestSession) {
+    let up = common::Up::new(robot)
+        .no_record()
+        .args(&["--clock", "realtime"])
+        .duration(secs)
+        .json(json)
+        .args(&[&format!("--nice={}", up_nice())]);
+    (up.spawn(), common::TestSession::connect(up.endpoint()))
 }
 
 /// The pid of `up`'s `subcommand` child once the run's states flow (at most 30 s).
@@ -309,7 +267,7 @@ fn control_processes_run_at_the_control_priority(up: u32, memory: &Memory) {
     // SAFETY: geteuid has no arguments and cannot fail.
     if unsafe { libc::geteuid() } != 0 {
         assert!(
-            std::env::var("CI").as_deref() != Ok("true"),
+            !common::in_ci(),
             "CI runs as root: up's priority must be checked"
         );
         eprintln!("skipping the priority check: not root, up cannot raise its priority");
@@ -322,23 +280,51 @@ fn control_processes_run_at_the_control_priority(up: u32, memory: &Memory) {
     }
 }
 
-/// Ends the run: its `--json`, after `up` exits 0.
-fn finish_realtime(child: std::process::Child, json: &Path) -> serde_json::Value {
-    let out = common::wait_output(child, Duration::from_secs(120));
-    assert!(out.status.success(), "up: {}", common::stderr(&out));
-    serde_json::from_str(&std::fs::read_to_string(json).unwrap()).unwrap()
+/// A realtime `up` to flood: its directory, its `--json`, the process, the test's session
+/// connected to it, its keys, and its components' memory before the flood.
+struct Target {
+    dir: tempfile::TempDir,
+    json: std::path::PathBuf,
+    up: common::Proc,
+    bus: common::TestSession,
+    keys: Keys,
+    memory: Memory,
+}
+
+impl Target {
+    /// A run of `secs` on `robot`.
+    fn start(robot: &str, secs: &str) -> Self {
+        let dir = tempfile::tempdir().unwrap();
+        let keys = Keys::new(robot).unwrap();
+        let json = dir.path().join("up.json");
+        let (up, bus) = start_realtime(robot, secs, &json);
+        let memory = Memory::before(&bus, &keys, up.0.id());
+        Self {
+            dir,
+            json,
+            up,
+            bus,
+            keys,
+            memory,
+        }
+    }
+
+    /// Ends the run: its `--json`, after `up` exits 0.
+    fn finish(self) -> serde_json::Value {
+        let out = self.up.finish(Duration::from_secs(120));
+        assert!(out.status.success(), "up: {}", common::stderr(&out));
+        let m = common::read_json(&self.json);
+        drop(self.dir);
+        m
+    }
 }
 
 #[test]
 fn a_flood_of_streams_and_switch_requests_leaves_the_loop_and_memory_alone() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    let dir = tempfile::tempdir().unwrap();
-    let robot = "hostile-flood";
-    let keys = Keys::new(robot).unwrap();
-    let json = dir.path().join("up.json");
-    let (up, bus) = start_realtime(robot, "16", &json);
-    let memory = Memory::before(&bus, &keys, up.id());
-    control_processes_run_at_the_control_priority(up.id(), &memory);
+    let _one = common::serial();
+    let target = Target::start("hostile-flood", "16");
+    let (bus, keys) = (&target.bus, &target.keys);
+    control_processes_run_at_the_control_priority(target.up.0.id(), &target.memory);
     let forecast = |src: &Source, k: u64| Forecast {
         header: src.header(k, 0),
         model: "flood".into(),
@@ -356,7 +342,7 @@ fn a_flood_of_streams_and_switch_requests_leaves_the_loop_and_memory_alone() {
             let t = bus
                 .session
                 .liveliness()
-                .declare_token(src.token_key(&keys, "predictor"));
+                .declare_token(src.token_key(keys, "predictor"));
             tokens.push(t.await.unwrap());
             for k in 0..3 {
                 let _ = bus
@@ -397,9 +383,9 @@ fn a_flood_of_streams_and_switch_requests_leaves_the_loop_and_memory_alone() {
         tokens
     });
     std::thread::sleep(Duration::from_secs(2));
-    memory.check("the flood");
+    target.memory.check("the flood");
     drop(tokens);
-    let m = finish_realtime(up, &json);
+    let m = target.finish();
     eprintln!("{m}");
     assert!(n(&m, "missed_ticks") <= 2, "{m}");
     assert_eq!(n(&m, "arm_stopped_ticks"), 0, "{m}");
@@ -413,13 +399,9 @@ fn a_flood_of_streams_and_switch_requests_leaves_the_loop_and_memory_alone() {
 
 #[test]
 fn oversized_forecasts_are_dropped_before_decoding() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    let dir = tempfile::tempdir().unwrap();
-    let robot = "hostile-big";
-    let keys = Keys::new(robot).unwrap();
-    let json = dir.path().join("up.json");
-    let (up, bus) = start_realtime(robot, "12", &json);
-    let memory = Memory::before(&bus, &keys, up.id());
+    let _one = common::serial();
+    let target = Target::start("hostile-big", "12");
+    let (bus, keys) = (&target.bus, &target.keys);
     // Valid forecasts of 115,000 rows (about 13 MB each) on the selected stream, 2 a second.
     let rogue = Source::new("ar2").unwrap();
     let big = |k: u64| Forecast {
@@ -442,8 +424,8 @@ fn oversized_forecasts_are_dropped_before_decoding() {
         std::thread::sleep(Duration::from_millis(500));
     }
     std::thread::sleep(Duration::from_secs(1));
-    memory.check("ten 13 MB forecasts");
-    let m = finish_realtime(up, &json);
+    target.memory.check("ten 13 MB forecasts");
+    let m = target.finish();
     eprintln!("{m}");
     assert!(n(&m, "missed_ticks") <= 2, "{m}");
     assert!(

@@ -45,23 +45,12 @@ fn alive(pid: u32) -> bool {
 
 #[test]
 fn up_leaves_no_orphans_when_stopped_or_killed() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let _one = common::serial();
     for signal in [libc::SIGINT, libc::SIGKILL] {
-        let listen = format!("tcp/127.0.0.1:{}", common::free_port());
         let dir = tempfile::tempdir().unwrap();
         let rec = dir.path().join("orphans.mcap");
-        let mut up = spawn(&[
-            "up",
-            "--quiet",
-            "--duration",
-            "600",
-            "--listen",
-            &listen,
-            "--robot",
-            "orphans",
-            "--record",
-            rec.to_str().unwrap(),
-        ]);
+        let up = common::Up::new("orphans").duration(600).record(&rec);
+        let mut up = spawn(&up.argv());
         let pid = up.0.id();
         let deadline = Instant::now() + Duration::from_secs(20);
         let mut kids = Vec::new();
@@ -97,17 +86,12 @@ fn up_leaves_no_orphans_when_stopped_or_killed() {
 
 #[test]
 fn a_port_in_use_is_a_clear_error_naming_both_flags() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let _one = common::serial();
     let taken = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
     let port = taken.local_addr().unwrap().port();
-    let out = common::auvms(&[
-        "up",
-        "--quiet",
-        "--duration",
-        "5",
-        "--listen",
-        &format!("tcp/127.0.0.1:{port}"),
-    ]);
+    let out = common::Up::listening("port-in-use", &format!("tcp/127.0.0.1:{port}"))
+        .duration(5)
+        .output();
     let err = common::stderr(&out);
     assert!(!out.status.success());
     assert!(
@@ -119,7 +103,7 @@ fn a_port_in_use_is_a_clear_error_naming_both_flags() {
 
 #[test]
 fn ps_lists_the_live_components() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let _one = common::serial();
     let bus = Bus::new("pslist");
     let _p = bus.component(&["predictor", "--model", "last", "--id", "topside-last"]);
     let _planner = bus.component(&["planner", "--predictor", "topside-last"]);
@@ -143,26 +127,10 @@ fn ps_lists_the_live_components() {
     }
 }
 
-/// Whether python3 with the eclipse-zenoh package is here; under CI=true its absence fails.
-fn python_zenoh() -> bool {
-    let ok = Command::new("python3")
-        .args(["-c", "import zenoh"])
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if !ok {
-        assert!(
-            !std::env::var("CI").is_ok_and(|v| v == "true"),
-            "CI=true and python3 cannot import zenoh (.ci/run installs eclipse-zenoh)"
-        );
-        println!("SKIP: python3 cannot import zenoh (pip install eclipse-zenoh==1.10.2)");
-    }
-    ok
-}
-
 #[test]
 fn the_planner_swaps_to_a_python_predictor() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    if !python_zenoh() {
+    let _one = common::serial();
+    if !common::python_has("zenoh", "pip install eclipse-zenoh==1.10.2") {
         return;
     }
     let bus = Bus::new("python");
@@ -249,7 +217,7 @@ fn the_planner_swaps_to_a_python_predictor() {
 
 #[test]
 fn a_recorder_killed_with_9_leaves_a_file_that_report_reads() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let _one = common::serial();
     let dir = tempfile::tempdir().unwrap();
     let file = dir.path().join("killed.mcap");
     let bus = Bus::new("killed");

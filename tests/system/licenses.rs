@@ -3,6 +3,8 @@
 
 #![allow(clippy::expect_used, clippy::unwrap_used)]
 
+use crate::common;
+
 use std::process::Command;
 
 /// Licences compatible with distributing auvms under MIT OR Apache-2.0: permissive ones, and
@@ -117,6 +119,7 @@ fn check(expr: &str) -> Result<bool, String> {
 
 #[test]
 fn the_expression_checker_can_fail() {
+    let _any = common::parallel();
     assert_eq!(check("MIT OR Apache-2.0"), Ok(true));
     assert_eq!(check("(MIT OR Apache-2.0) AND Unicode-3.0"), Ok(true));
     assert_eq!(check("Apache-2.0 WITH LLVM-exception OR MIT"), Ok(true));
@@ -129,6 +132,7 @@ fn the_expression_checker_can_fail() {
 
 #[test]
 fn every_dependency_licence_is_allowed() {
+    let _any = common::parallel();
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
     let out = Command::new(cargo)
         .args(["metadata", "--format-version", "1", "--locked"])

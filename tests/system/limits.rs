@@ -13,6 +13,7 @@ use predictor::PredictorSpec;
 
 #[test]
 fn every_sweep_run_respects_the_limits() {
+    let _any = common::parallel();
     let scn = Scenario::reference();
     let series = sea_source::load(&scn, None, 1).expect("sea");
     let window = series.window(0.0, 60.0).expect("60 s");
@@ -39,6 +40,7 @@ fn every_sweep_run_respects_the_limits() {
 
 #[test]
 fn a_tight_joint_limit_binds_and_is_held() {
+    let _any = common::parallel();
     // REFERENCE_SCENARIO.md: +-0.05 rad around q0 on one joint, so that the limit can bind.
     let base = Scenario::reference();
     let series = sea_source::load(&base, None, 1).expect("sea");
@@ -93,6 +95,7 @@ fn a_tight_joint_limit_binds_and_is_held() {
 
 #[test]
 fn the_backends_agree_on_recorded_instances() {
+    let _any = common::parallel();
     // Every QP the closed loop builds, solved again by Clarabel: objectives within 1e-6
     // relative and solutions within Clarabel's tolerance.
     let scn = Scenario::reference();

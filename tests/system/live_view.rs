@@ -14,7 +14,7 @@ use std::io::{BufRead, BufReader, Read};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use common::bus::{Proc, ONE_AT_A_TIME};
+use common::bus::Proc;
 use futures_util::{SinkExt, StreamExt};
 use protocol::foxglove::FrameTransform;
 use protocol::{decode, VehicleState};
@@ -319,19 +319,20 @@ async fn send_garbage(ws: &mut Ws, rounds: usize) {
 
 #[test]
 fn up_foxglove_serves_every_channel_and_garbage_does_not_disturb_the_loop() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let _one = common::serial();
     let robot = "live";
     let port = common::free_port();
-    let listen = format!("tcp/127.0.0.1:{}", common::free_port());
     let dir = tempfile::tempdir().unwrap();
     let json = dir.path().join("up.json");
     let addr = format!("127.0.0.1:{port}");
     let mut up = Proc(
-        Command::new(env!("CARGO_BIN_EXE_auvms"))
-            .args(["up", "--clock", "realtime", "--quiet", "--no-record"])
-            .args(["--duration", "15", "--robot", robot, "--listen", &listen])
-            .args(["--foxglove", &addr, "--json", json.to_str().unwrap()])
-            .current_dir(common::workspace_root())
+        common::Up::new(robot)
+            .args(&["--clock", "realtime"])
+            .no_record()
+            .duration(15)
+            .args(&["--foxglove", &addr])
+            .json(&json)
+            .command()
             .stdin(Stdio::null())
             .stdout(Stdio::null())
             .stderr(Stdio::piped())
@@ -409,8 +410,7 @@ fn up_foxglove_serves_every_channel_and_garbage_does_not_disturb_the_loop() {
         stderr.contains(&format!("live view: ws://{addr} (Foxglove")),
         "up prints where to connect: {stderr}"
     );
-    let m: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let m = common::read_json(&json);
     assert_eq!(m["missed_ticks"], 0, "{m}");
     assert_eq!(m["dropped_messages"], 0, "{m}");
     assert!(!stderr.contains("panicked"), "{stderr}");
@@ -418,22 +418,14 @@ fn up_foxglove_serves_every_channel_and_garbage_does_not_disturb_the_loop() {
 
 #[test]
 fn view_joins_a_running_system_and_delivers_its_state() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let _one = common::serial();
     let robot = "liveview";
-    let endpoint = format!("tcp/127.0.0.1:{}", common::free_port());
-    let _up = common::bus::spawn(&[
-        "up",
-        "--clock",
-        "realtime",
-        "--quiet",
-        "--no-record",
-        "--duration",
-        "60",
-        "--robot",
-        robot,
-        "--listen",
-        &endpoint,
-    ]);
+    let up = common::Up::new(robot)
+        .args(&["--clock", "realtime"])
+        .no_record()
+        .duration(60);
+    let endpoint = up.endpoint().to_string();
+    let _up = common::bus::spawn(&up.argv());
     // Port 0: the view takes a free port and prints it.
     let mut view = Proc(
         Command::new(env!("CARGO_BIN_EXE_auvms"))
@@ -498,6 +490,7 @@ fn view_joins_a_running_system_and_delivers_its_state() {
 
 #[test]
 fn help_says_there_is_no_authentication_and_up_refuses_port_0() {
+    let _any = common::parallel();
     // Help text as one line (clap wraps it to the terminal's width).
     let help_of = |cmd: &str| {
         let text = common::stdout(&common::auvms(&[cmd, "--help"]));

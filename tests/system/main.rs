@@ -11,6 +11,7 @@ mod certs;
 mod cli;
 mod disk_full;
 mod distributed;
+mod fixtures;
 mod health;
 mod hostile;
 mod launcher;

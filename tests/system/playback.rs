@@ -40,10 +40,10 @@ fn play_into(
 
 #[test]
 fn play_sends_the_recorded_messages_again_selected_windowed_and_remapped() {
+    let _any = common::parallel();
     let dir = tempfile::tempdir().unwrap();
     let a = dir.path().join("a.mcap");
-    common::up_recorded("play-src", &a, "2", &[]);
-    let bytes = std::fs::read(&a).unwrap();
+    let bytes = common::up_recorded("play-src", &a, "2", &[]);
     let recorded: Vec<(u64, Vec<u8>)> = mcap::MessageStream::new(&bytes)
         .unwrap()
         .map(Result::unwrap)
@@ -190,12 +190,12 @@ fn play_looped(file: &std::path::Path, key: &str, want: usize) -> Vec<Vec<u8>> {
 
 #[test]
 fn a_recorded_sea_played_into_a_new_predictor_gives_the_in_process_forecasts() {
+    let _any = common::parallel();
     use predictor::PredictorSpec;
     let dir = tempfile::tempdir().unwrap();
     let a = dir.path().join("a.mcap");
-    common::up_recorded("feed-src", &a, "2", &[]);
+    let bytes = common::up_recorded("feed-src", &a, "2", &[]);
     // The recorded samples, in step order.
-    let bytes = std::fs::read(&a).unwrap();
     let mut samples: Vec<protocol::Disturbance> = mcap::MessageStream::new(&bytes)
         .unwrap()
         .map(Result::unwrap)
@@ -232,7 +232,7 @@ fn a_recorded_sea_played_into_a_new_predictor_gives_the_in_process_forecasts() {
         std::time::Duration::from_secs(30),
     );
     assert!(up, "the predictor came up");
-    let out = common::auvms(&[
+    common::auvms_ok(&[
         "play",
         a.to_str().unwrap(),
         "--connect",
@@ -244,7 +244,6 @@ fn a_recorded_sea_played_into_a_new_predictor_gives_the_in_process_forecasts() {
         "--speed",
         "5",
     ]);
-    assert!(out.status.success(), "{}", common::stderr(&out));
     let mut got: std::collections::BTreeMap<u64, protocol::Forecast> = Default::default();
     collect(&sub, samples.len(), |s| {
         let f: protocol::Forecast = protocol::decode(&s.payload().to_bytes()).unwrap();

@@ -64,6 +64,7 @@ fn reference_forecast(y: &[f64], t: usize) -> [f64; HORIZON] {
 
 #[test]
 fn predict_rls16_agrees_with_a_direct_weighted_least_squares_fit() {
+    let _any = common::parallel();
     let dir = tempfile::tempdir().unwrap();
     let input = dir.path().join("multisine.csv");
     let output = dir.path().join("forecasts.csv");
@@ -73,7 +74,7 @@ fn predict_rls16_agrees_with_a_direct_weighted_least_squares_fit() {
         csv += &format!("{},{:e},{:e}\n", i as f64 * DT, r[0], r[1]);
     }
     std::fs::write(&input, csv).unwrap();
-    let o = common::auvms(&[
+    common::auvms_ok(&[
         "predict",
         "--model",
         "rls16",
@@ -84,7 +85,6 @@ fn predict_rls16_agrees_with_a_direct_weighted_least_squares_fit() {
         "--output",
         output.to_str().unwrap(),
     ]);
-    assert!(o.status.success(), "{}", common::stderr(&o));
     let text = std::fs::read_to_string(&output).unwrap();
     let mut lines = text.lines();
     assert_eq!(lines.next(), Some("t,step,a,b"));

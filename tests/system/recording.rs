@@ -7,8 +7,6 @@
 use crate::common;
 use crate::viewer;
 
-use std::process::Command;
-
 /// Every channel's schema follows the viewer rules, a Foxglove-style viewer makes a
 /// definition of it, and that definition describes every field of every message on it.
 /// Returns the number of channels checked.
@@ -61,21 +59,6 @@ fn time_spans(bytes: &[u8]) -> (f64, f64) {
     )
 }
 
-fn python_has(modules: &str) -> bool {
-    let ok = Command::new("python3")
-        .args(["-c", &format!("import {modules}")])
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if !ok {
-        assert!(
-            !std::env::var("CI").is_ok_and(|v| v == "true"),
-            "CI=true and python3 cannot import {modules} (.ci/run installs them)"
-        );
-        println!("SKIP: python3 cannot import {modules} (pip install mcap jsonschema)");
-    }
-    ok
-}
-
 const CHECK: &str = r#"
 import json, sys, collections
 import jsonschema
@@ -100,34 +83,49 @@ print(json.dumps(counts))
 
 #[test]
 fn an_up_session_is_recorded_and_read_by_independent_readers() {
+    let _one = common::serial();
     let dir = tempfile::tempdir().unwrap();
     let rec = dir.path().join("session.mcap");
     let up_json = dir.path().join("up.json");
-    let port = common::free_port();
-    let out = common::auvms(&[
-        "up",
-        "--clock",
-        "lockstep",
-        "--quiet",
-        "--duration",
-        "10",
-        "--robot",
-        "rec",
-        "--listen",
-        &format!("tcp/127.0.0.1:{port}"),
-        "--record",
-        rec.to_str().unwrap(),
-        "--json",
-        up_json.to_str().unwrap(),
-    ]);
+    let up = common::Up::new("rec")
+        .lockstep()
+        .duration(10)
+        .record(&rec)
+        .json(&up_json);
+    let out = up.output();
     assert!(out.status.success(), "{}", common::stderr(&out));
     // The Rust reader.
     let bytes = std::fs::read(&rec).expect("recording written");
     let summary = mcap::Summary::read(&bytes)
         .unwrap()
         .expect("summary and index written at the end");
+    messages_per_topic(&bytes);
+    frames_compose_to_the_simulators_truth(&bytes);
+    assert!(summary.channels.len() >= 10);
+    // Every channel opens in a viewer, and the recording plays at the speed of its sea: the
+    // log times span the stamps' span (lockstep: start + k dT), not the run's wall time.
+    assert!(every_channel_opens_in_a_viewer(&bytes) >= 10);
+    let (log_span, stamp_span) = time_spans(&bytes);
+    assert!(stamp_span > 9.9, "stamps span {stamp_span} s");
+    assert!(
+        (log_span - stamp_span).abs() <= 0.01 * stamp_span,
+        "log times span {log_span} s, stamps {stamp_span} s"
+    );
+    report_gives_the_runs_figures(dir.path(), &rec, &up_json);
+    // The Python reader, with schema validation of every message.
+    if !common::python_has("mcap, jsonschema", "pip install mcap jsonschema") {
+        return;
+    }
+    let counts = common::python_json(CHECK, &[rec.to_str().unwrap()]);
+    assert_eq!(counts["ArmCommand"], 200);
+    assert_eq!(counts["VehicleState"], 200);
+    assert_eq!(counts["SimSummary"], 1);
+}
+
+/// The messages of the 10 s session on each topic.
+fn messages_per_topic(bytes: &[u8]) {
     let mut per_topic = std::collections::BTreeMap::<String, u64>::new();
-    for m in mcap::MessageStream::new(&bytes).unwrap() {
+    for m in mcap::MessageStream::new(bytes).unwrap() {
         let m = m.unwrap();
         *per_topic.entry(m.channel.topic.clone()).or_default() += 1;
     }
@@ -147,10 +145,14 @@ fn an_up_session_is_recorded_and_read_by_independent_readers() {
         );
     }
     assert_eq!(per_topic.get("auvms/rec/sim/summary"), Some(&1));
-    // Frames for Foxglove's 3D panel, derived from each state: one chain from map to the end
-    // effector through the body, the arm base and the six links. The end effector composed
-    // through the chain agrees with the simulator's own truth (noise is off).
+    // Frames: ten per state (below).
     assert_eq!(per_topic.get("auvms/rec/frames"), Some(&2000));
+}
+
+/// Frames for Foxglove's 3D panel, derived from each state: one chain from map to the end
+/// effector through the body, the arm base and the six links. The end effector composed
+/// through the chain agrees with the simulator's own truth (noise is off).
+fn frames_compose_to_the_simulators_truth(bytes: &[u8]) {
     let parents = [
         ("world", "map"),
         ("body", "world"),
@@ -166,7 +168,7 @@ fn an_up_session_is_recorded_and_read_by_independent_readers() {
     let mut ee_truth = std::collections::BTreeMap::new();
     let mut chains =
         std::collections::BTreeMap::<u64, std::collections::BTreeMap<String, _>>::new();
-    for m in mcap::MessageStream::new(&bytes).unwrap() {
+    for m in mcap::MessageStream::new(bytes).unwrap() {
         let m = m.unwrap();
         let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
         if m.channel.topic == "auvms/rec/sim/truth" {
@@ -217,20 +219,18 @@ fn an_up_session_is_recorded_and_read_by_independent_readers() {
             assert!(d.abs() < 1e-9, "at {t}: axis {i} differs by {d} m");
         }
     }
-    assert!(summary.channels.len() >= 10);
-    // Every channel opens in a viewer, and the recording plays at the speed of its sea: the
-    // log times span the stamps' span (lockstep: start + k dT), not the run's wall time.
-    assert!(every_channel_opens_in_a_viewer(&bytes) >= 10);
-    let (log_span, stamp_span) = time_spans(&bytes);
-    assert!(stamp_span > 9.9, "stamps span {stamp_span} s");
-    assert!(
-        (log_span - stamp_span).abs() <= 0.01 * stamp_span,
-        "log times span {log_span} s, stamps {stamp_span} s"
-    );
-    // `report` from the recording alone gives the run's own figures, bit for bit.
-    let report_json = dir.path().join("report.json");
-    let plots = dir.path().join("plots");
-    let out = common::auvms(&[
+}
+
+/// `report` from the recording alone gives the run's own figures (`up_json`), bit for bit,
+/// also from the recording rewritten as schema version 1.
+fn report_gives_the_runs_figures(
+    dir: &std::path::Path,
+    rec: &std::path::Path,
+    up_json: &std::path::Path,
+) {
+    let report_json = dir.join("report.json");
+    let plots = dir.join("plots");
+    let out = common::auvms_ok(&[
         "report",
         rec.to_str().unwrap(),
         "--json",
@@ -238,7 +238,6 @@ fn an_up_session_is_recorded_and_read_by_independent_readers() {
         "--plots",
         plots.to_str().unwrap(),
     ]);
-    assert!(out.status.success(), "{}", common::stderr(&out));
     for png in ["errors", "motion", "forecasts", "timing"] {
         let bytes = std::fs::read(plots.join(format!("{png}.png"))).expect(png);
         assert!(
@@ -246,17 +245,9 @@ fn an_up_session_is_recorded_and_read_by_independent_readers() {
             "{png}"
         );
     }
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&report_json).unwrap()).unwrap();
-    let up: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&up_json).unwrap()).unwrap();
-    for field in ["pos_mean_mm", "pos_std_mm", "ang_mean_deg", "ang_std_deg"] {
-        assert_eq!(
-            report[field].as_f64().unwrap().to_bits(),
-            up[field].as_f64().unwrap().to_bits(),
-            "{field}"
-        );
-    }
+    let report = common::read_json(&report_json);
+    let up = common::read_json(up_json);
+    common::assert_same_figures(&report, &up, "report vs up");
     for field in [
         "horizon",
         "predictor",
@@ -269,18 +260,10 @@ fn an_up_session_is_recorded_and_read_by_independent_readers() {
     }
     assert_eq!(report["complete"], true);
     // A recording of schema version 1 is still read: `report` gives the same figures.
-    let v1 = dir.path().join("v1.mcap");
-    assert!(common::downgrade_to_v1(&rec, &v1) > 1000);
-    let v1_json = dir.path().join("report-v1.json");
-    let v1_out = common::auvms(&[
-        "report",
-        v1.to_str().unwrap(),
-        "--json",
-        v1_json.to_str().unwrap(),
-    ]);
-    assert!(v1_out.status.success(), "{}", common::stderr(&v1_out));
-    let v1_report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&v1_json).unwrap()).unwrap();
+    let v1 = dir.join("v1.mcap");
+    assert!(common::downgrade_to_v1(rec, &v1) > 1000);
+    let v1_json = dir.join("report-v1.json");
+    let v1_report = common::auvms_json(&["report", v1.to_str().unwrap()], &v1_json);
     for field in [
         "pos_mean_mm",
         "pos_std_mm",
@@ -295,23 +278,6 @@ fn an_up_session_is_recorded_and_read_by_independent_readers() {
         .expect("ar2 scored");
     assert_eq!(ar2.len(), 3, "one row per horizon step");
     assert!(common::stdout(&out).contains("| 3 | ar2 |"));
-    // The Python reader, with schema validation of every message.
-    if !python_has("mcap, jsonschema") {
-        return;
-    }
-    let py = Command::new("python3")
-        .args(["-c", CHECK, rec.to_str().unwrap()])
-        .output()
-        .unwrap();
-    assert!(
-        py.status.success(),
-        "{}",
-        String::from_utf8_lossy(&py.stderr)
-    );
-    let counts: serde_json::Value = serde_json::from_slice(&py.stdout).unwrap();
-    assert_eq!(counts["ArmCommand"], 200);
-    assert_eq!(counts["VehicleState"], 200);
-    assert_eq!(counts["SimSummary"], 1);
 }
 
 /// The recorded arm commands, by step: the joint rates' exact bytes as published.
@@ -340,6 +306,7 @@ fn commands(rec: &std::path::Path) -> Vec<(u64, Vec<u8>)> {
 
 #[test]
 fn a_lockstep_recording_replayed_as_the_sea_gives_the_same_commands() {
+    let _any = common::parallel();
     let dir = tempfile::tempdir().unwrap();
     let a = dir.path().join("a.mcap");
     let b = dir.path().join("b.mcap");
@@ -398,35 +365,27 @@ fn a_lockstep_recording_replayed_as_the_sea_gives_the_same_commands() {
     assert_eq!(cc.len(), 200);
     assert!(cc.iter().zip(&ca).filter(|(x, y)| x.1 != y.1).count() > 150);
     let sweep_json = dir.path().join("sweep.json");
-    let out = common::auvms(&[
-        "sweep",
-        "--motion",
-        a.to_str().unwrap(),
-        "--duration",
-        "10",
-        "--horizons",
-        "3",
-        "--predictors",
-        "last",
-        "--json",
-        sweep_json.to_str().unwrap(),
-    ]);
-    assert!(out.status.success(), "{}", common::stderr(&out));
-    let sweep: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&sweep_json).unwrap()).unwrap();
-    let up: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&up_json).unwrap()).unwrap();
-    for field in ["pos_mean_mm", "pos_std_mm", "ang_mean_deg", "ang_std_deg"] {
-        assert_eq!(
-            sweep[0][field].as_f64().unwrap().to_bits(),
-            up[field].as_f64().unwrap().to_bits(),
-            "{field}"
-        );
-    }
+    let sweep = common::auvms_json(
+        &[
+            "sweep",
+            "--motion",
+            a.to_str().unwrap(),
+            "--duration",
+            "10",
+            "--horizons",
+            "3",
+            "--predictors",
+            "last",
+        ],
+        &sweep_json,
+    );
+    let up = common::read_json(&up_json);
+    common::assert_same_figures(&sweep[0], &up, "sweep vs up");
 }
 
 #[test]
 fn a_recorded_sea_with_station_keeping_or_another_period_is_refused() {
+    let _any = common::parallel();
     let dir = tempfile::tempdir().unwrap();
     let a = dir.path().join("a.mcap");
     common::up_recorded("replay-d", &a, "2", &[]);
@@ -456,12 +415,13 @@ fn a_recorded_sea_with_station_keeping_or_another_period_is_refused() {
 
 #[test]
 fn evaluate_ranks_predictors_on_a_recorded_sea() {
+    let _any = common::parallel();
     let dir = tempfile::tempdir().unwrap();
     let a = dir.path().join("a.mcap");
     let a_json = dir.path().join("a.json");
     common::up_recorded("evaluate", &a, "10", &["--json", a_json.to_str().unwrap()]);
     let json = dir.path().join("board.json");
-    let out = common::auvms(&[
+    let out = common::auvms_ok(&[
         "evaluate",
         a.to_str().unwrap(),
         "--predictors",
@@ -471,7 +431,6 @@ fn evaluate_ranks_predictors_on_a_recorded_sea() {
         "--json",
         json.to_str().unwrap(),
     ]);
-    assert!(out.status.success(), "{}", common::stderr(&out));
     assert!(
         common::stdout(&out).contains("| 3 | 1 | ar2 |"),
         "{}",
@@ -494,19 +453,12 @@ fn evaluate_ranks_predictors_on_a_recorded_sea() {
         assert_eq!(at[2]["predictor"], "none", "no prediction is last at N={n}");
     }
     // The recorded run itself (ar2, N = 3) is reproduced offline, bit for bit.
-    let up: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&a_json).unwrap()).unwrap();
+    let up = common::read_json(&a_json);
     let ar2 = rows
         .iter()
         .find(|r| r["horizon"] == 3 && r["predictor"] == "ar2")
         .unwrap();
-    for field in ["pos_mean_mm", "pos_std_mm", "ang_mean_deg", "ang_std_deg"] {
-        assert_eq!(
-            ar2[field].as_f64().unwrap().to_bits(),
-            up[field].as_f64().unwrap().to_bits(),
-            "{field}"
-        );
-    }
+    common::assert_same_figures(ar2, &up, "evaluate vs up");
     // A file that is not a recording: a clear error, no panic.
     let bad = dir.path().join("bad.mcap");
     std::fs::write(&bad, "t,u,v,w,p,q,r\n").unwrap();
@@ -521,23 +473,14 @@ fn evaluate_ranks_predictors_on_a_recorded_sea() {
 
 #[test]
 fn a_realtime_recording_is_logged_at_receive_time_and_opens_in_a_viewer() {
+    let _one = common::serial();
     let dir = tempfile::tempdir().unwrap();
     let rec = dir.path().join("realtime.mcap");
-    let port = common::free_port();
-    let out = common::auvms(&[
-        "up",
-        "--clock",
-        "realtime",
-        "--quiet",
-        "--duration",
-        "3",
-        "--robot",
-        "rt-rec",
-        "--listen",
-        &format!("tcp/127.0.0.1:{port}"),
-        "--record",
-        rec.to_str().unwrap(),
-    ]);
+    let out = common::Up::new("rt-rec")
+        .args(&["--clock", "realtime"])
+        .duration(3)
+        .record(&rec)
+        .output();
     assert!(out.status.success(), "{}", common::stderr(&out));
     let bytes = std::fs::read(&rec).expect("recording written");
     assert!(every_channel_opens_in_a_viewer(&bytes) >= 10);

@@ -148,6 +148,7 @@ fn check_every_step(scn: &Scenario, r: &RunResult, sources: &[PlanSource], what:
 
 #[test]
 fn twenty_random_starts_in_calm_water_reach_the_target_within_10_s() {
+    let _any = common::parallel();
     let mut scn = Scenario::reference();
     scn.timing.duration_secs = 15.0;
     let calm = vec![[0.0; 6]; scn.steps()];
@@ -203,6 +204,7 @@ fn twenty_random_starts_in_calm_water_reach_the_target_within_10_s() {
 
 #[test]
 fn a_far_start_under_the_built_in_sea_ends_as_a_normal_run() {
+    let _any = common::parallel();
     let mut scn = Scenario::reference();
     scn.timing.duration_secs = 30.0;
     let series = sea_source::load(&scn, None, scn.disturbance.seed).expect("sea");
@@ -235,6 +237,7 @@ fn a_far_start_under_the_built_in_sea_ends_as_a_normal_run() {
 
 #[test]
 fn a_normal_run_never_recovers_and_its_figures_are_unchanged() {
+    let _any = common::parallel();
     // The reference scenario's 60 s on the built-in sea (seed 1), N = 1, 3, 5: no step
     // recovers, and the figures are those of the planner before recovery existed, bit for bit.
     let scn = Scenario::reference();
@@ -329,6 +332,7 @@ fn a_normal_run_never_recovers_and_its_figures_are_unchanged() {
 
 #[test]
 fn the_readme_figures_on_morro_bay_are_unchanged() {
+    let _any = common::parallel();
     // README's table, N = 3 on morro-bay-small-vehicle.csv: bit for bit as before recovery.
     let Some(path) = common::shared_data("morro-bay-small-vehicle.csv") else {
         return;
@@ -363,6 +367,7 @@ fn the_readme_figures_on_morro_bay_are_unchanged() {
 
 #[test]
 fn the_plan_source_says_recovering_while_the_recovery_law_plans() {
+    let _any = common::parallel();
     let scn = Scenario::reference();
     let target = closed_loop::initial_target(&scn).expect("target");
     let mut c = scn.controller(3, target).expect("controller");
@@ -389,9 +394,7 @@ fn lockstep_up_from_the_limits_equals_the_in_process_loop_bit_for_bit() {
     // The planner process and the simulator process take `[initial]` from the scenario file
     // `up` hands them: the run starts at the +pi limits, the target is the nominal pose, and the
     // planner process recovers exactly as the in-process loop does.
-    let _one = common::bus::ONE_AT_A_TIME
-        .lock()
-        .unwrap_or_else(|e| e.into_inner());
+    let _one = common::serial();
     let dir = tempfile::tempdir().unwrap();
     let config = dir.path().join("initial.toml");
     let start = "[initial]\nq_rad = [3.141592653589793, 3.141592653589793, 3.141592653589793, \
@@ -399,39 +402,14 @@ fn lockstep_up_from_the_limits_equals_the_in_process_loop_bit_for_bit() {
                  eta = [0.05, -0.05, 0.05, 0.05, -0.05, 0.05]\n";
     std::fs::write(&config, start).unwrap();
     let json = dir.path().join("up.json");
-    let port = common::free_port().to_string();
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_auvms"))
-        .args([
-            "up",
-            "--config",
-            config.to_str().unwrap(),
-            "--clock",
-            "lockstep",
-            "--quiet",
-            "--duration",
-            "15",
-            "--horizon",
-            "3",
-            "--predictor",
-            "ar2",
-            "--listen",
-            &format!("tcp/127.0.0.1:{port}"),
-            "--robot",
-            "recovery",
-            "--json",
-            json.to_str().unwrap(),
-            "--no-record",
-        ])
-        .current_dir(common::workspace_root())
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let up: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let up = common::Up::new("recovery")
+        .args(&["--config", config.to_str().unwrap()])
+        .lockstep()
+        .duration(15)
+        .args(&["--horizon", "3", "--predictor", "ar2"])
+        .json(&json)
+        .no_record()
+        .run();
     let mut scn = Scenario::from_toml_str(start, "initial.toml").unwrap();
     scn.timing.duration_secs = 15.0;
     let series = sea_source::load(&scn, None, scn.disturbance.seed).unwrap();
@@ -450,19 +428,7 @@ fn lockstep_up_from_the_limits_equals_the_in_process_loop_bit_for_bit() {
         "lockstep up from the limits: {} mm mean error, in-process {} mm ({} recovering steps)",
         up["pos_mean_mm"], m.pos_mean_mm, r.counters.recovering
     );
-    for (field, value) in [
-        ("pos_mean_mm", m.pos_mean_mm),
-        ("pos_std_mm", m.pos_std_mm),
-        ("ang_mean_deg", m.ang_mean_deg),
-        ("ang_std_deg", m.ang_std_deg),
-    ] {
-        let got = up[field].as_f64().unwrap();
-        assert_eq!(
-            got.to_bits(),
-            value.to_bits(),
-            "{field}: up {got} vs in-process {value}"
-        );
-    }
+    common::assert_same_figures(&up, &common::figures_of(m), "up vs in-process");
     assert_eq!(up["limit_violations"], 0);
     assert_eq!(up["safe_stops"], 0);
 }

@@ -56,11 +56,13 @@ fn check(file: &str, reference_mm: [f64; 5]) {
 
 #[test]
 fn synthetic_sea_matches_the_reference_figures() {
+    let _any = common::parallel();
     check("synthetic-sea-seed1.csv", [14.18, 3.84, 3.12, 2.64, 2.73]);
 }
 
 #[test]
 fn morro_bay_matches_the_reference_figures() {
+    let _any = common::parallel();
     check(
         "morro-bay-small-vehicle.csv",
         [10.34, 1.215, 0.281, 0.271, 0.264],
@@ -69,6 +71,7 @@ fn morro_bay_matches_the_reference_figures() {
 
 #[test]
 fn the_built_in_sea_orders_the_predictors_and_is_deterministic() {
+    let _any = common::parallel();
     let scn = Scenario::reference();
     let series = sea_source::load(&scn, None, scn.disturbance.seed).expect("sea");
     let again = sea_source::load(&scn, None, scn.disturbance.seed).expect("sea");

@@ -9,42 +9,14 @@
 #![allow(clippy::expect_used, clippy::unwrap_used)]
 
 use crate::common;
+use common::{Proc, Up};
 
 use std::path::Path;
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-/// zenohd on PATH, or None with the reason printed (a failure under CI).
-fn zenohd() -> Option<&'static str> {
-    let ok = Command::new("zenohd")
-        .arg("--help")
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .status()
-        .is_ok_and(|s| s.success());
-    if ok {
-        return Some("zenohd");
-    }
-    assert!(
-        std::env::var("CI").as_deref() != Ok("true"),
-        "zenohd is not on PATH (.ci/run installs it: cargo install zenohd --version =1.10.2 --locked)"
-    );
-    eprintln!("skipped: zenohd is not on PATH (cargo install zenohd --version =1.10.2 --locked)");
-    None
-}
-
-/// A child that is killed when dropped.
-struct Killed(Child);
-
-impl Drop for Killed {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
 /// Starts zenohd with `config` and waits until it accepts connections on `port`.
-fn start_router(config: &Path, port: u16) -> Killed {
+fn start_router(config: &Path, port: u16) -> Proc {
     let child = Command::new("zenohd")
         .arg("-c")
         .arg(config)
@@ -59,34 +31,29 @@ fn start_router(config: &Path, port: u16) -> Killed {
         assert!(Instant::now() < until, "zenohd does not listen on {port}");
         std::thread::sleep(Duration::from_millis(50));
     }
-    Killed(child)
+    Proc(child)
 }
 
-/// A lockstep `up` of 6 s on `robot` with `extra` flags; its `--json`.
-fn up(robot: &str, dir: &Path, extra: &[&str]) -> serde_json::Value {
-    let json = dir.join(format!("{robot}.json"));
-    let child = Command::new(env!("CARGO_BIN_EXE_auvms"))
-        .args(["up", "--quiet", "--no-record", "--clock", "lockstep"])
-        .args(["--duration", "6", "--robot", robot])
-        .args(["--json", json.to_str().unwrap()])
-        .args(extra)
-        .current_dir(common::workspace_root())
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let out = common::wait_output(child, Duration::from_secs(120));
+/// `up` in lockstep for 6 s, not recorded, with `extra` flags; its `--json`.
+fn up(up: Up, dir: &Path, extra: &[&str]) -> serde_json::Value {
+    let json = dir.join(format!("{}.json", up.robot()));
+    let up = up
+        .no_record()
+        .lockstep()
+        .duration(6)
+        .json(&json)
+        .args(extra);
+    let out = up.spawn().finish(Duration::from_secs(120));
     assert!(
         out.status.success(),
         "up {extra:?}: {}",
         common::stderr(&out)
     );
-    serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap()
+    common::read_json(&json)
 }
 
 /// The topside predictor: ar2 with id `topside`, a client of the router only.
-fn topside_predictor(robot: &str, endpoint: &str, secure: Option<&Path>) -> Killed {
+fn topside_predictor(robot: &str, endpoint: &str, secure: Option<&Path>) -> Proc {
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_auvms"));
     cmd.args([
         "predictor",
@@ -105,7 +72,7 @@ fn topside_predictor(robot: &str, endpoint: &str, secure: Option<&Path>) -> Kill
     if let Some(dir) = secure {
         cmd.arg("--secure").arg(dir);
     }
-    Killed(cmd.spawn().unwrap())
+    Proc(cmd.spawn().unwrap())
 }
 
 const SAME: &[&str] = &[
@@ -127,53 +94,10 @@ fn assert_same(onboard: &serde_json::Value, routed: &serde_json::Value, what: &s
     }
 }
 
-#[test]
-fn onboard_and_topside_through_zenohd_in_tcp_and_in_tls() {
-    let Some(_) = zenohd() else { return };
-    let tmp = tempfile::tempdir().unwrap();
-    // The reference: the same predictor onboard, in one `up`.
-    let onboard = up("routed", tmp.path(), &["--predictor", "ar2:topside"]);
-    assert_eq!(onboard["steps"], 100, "{onboard}");
-
-    // Plain TCP.
-    let port = common::free_port();
-    let endpoint = format!("tcp/127.0.0.1:{port}");
-    let config = tmp.path().join("router-tcp.json5");
-    std::fs::write(
-        &config,
-        serde_json::json!({
-            "mode": "router",
-            "listen": { "endpoints": [endpoint] },
-            "scouting": { "multicast": { "enabled": false } },
-        })
-        .to_string(),
-    )
-    .unwrap();
-    let router = start_router(&config, port);
-    let _topside = topside_predictor("routed", &endpoint, None);
-    let tcp = up(
-        "routed",
-        tmp.path(),
-        &["--remote-predictor", "topside", "--connect", &endpoint],
-    );
-    assert_same(&onboard, &tcp, "in TCP");
-    drop(_topside);
-    drop(router);
-
-    // TLS, the router's configuration from `auvms acl --router`.
-    let certs = tmp.path().join("certs");
-    let d = certs.to_str().unwrap();
-    let out = common::auvms(&["certs", "--out", d, "--add", "predictor:topside"]);
-    assert!(out.status.success(), "{}", common::stderr(&out));
-    let port = common::free_port();
-    let endpoint = format!("tls/127.0.0.1:{port}");
-    let out = common::auvms(&[
-        "acl", "--robot", "routed", "--router", "--certs", d, "--listen", &endpoint,
-    ]);
-    assert!(out.status.success(), "{}", common::stderr(&out));
-    let config = tmp.path().join("router-tls.json5");
-    std::fs::write(&config, common::stdout(&out)).unwrap();
-    let _router = start_router(&config, port);
+/// Through the TLS router at `endpoint` (certificates in `certs`): a client without a
+/// certificate is refused by the router itself, and zenohd enforces the key table on what it
+/// forwards.
+fn zenohd_refuses_and_forwards_by_the_key_table(endpoint: &str, certs: &Path) {
     // A client without a certificate is refused by the router itself.
     let mut plain = zenoh::Config::default();
     plain.insert_json5("mode", "\"client\"").unwrap();
@@ -186,7 +110,7 @@ fn onboard_and_topside_through_zenohd_in_tcp_and_in_tls() {
         .insert_json5("transport/link/tls/root_ca_certificate", &ca)
         .unwrap();
     assert!(
-        common::TestSession::with_config(plain, &endpoint).is_err(),
+        common::TestSession::with_config(plain, endpoint).is_err(),
         "zenohd took a client without a certificate"
     );
     // zenohd enforces the key table on what it forwards: the simulator's certificate receives
@@ -196,8 +120,8 @@ fn onboard_and_topside_through_zenohd_in_tcp_and_in_tls() {
             certs.join(format!("{name}.pem")),
             certs.join(format!("{name}.key")),
         );
-        let cfg = common::tls_client(&endpoint, &certs.join("ca.pem"), Some((&cert, &key)));
-        common::TestSession::with_config(cfg, &endpoint)
+        let cfg = common::tls_client(endpoint, &certs.join("ca.pem"), Some((&cert, &key)));
+        common::TestSession::with_config(cfg, endpoint)
             .unwrap_or_else(|e| panic!("{name} through zenohd: {e}"))
     };
     let key = protocol::Keys::new("routed").unwrap().arm_command();
@@ -255,18 +179,66 @@ fn onboard_and_topside_through_zenohd_in_tcp_and_in_tls() {
     for s in [sim, planner, viewer] {
         s.close();
     }
+}
+
+#[test]
+fn onboard_and_topside_through_zenohd_in_tcp_and_in_tls() {
+    let _one = common::serial();
+    if !common::has_zenohd("the test") {
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    // The reference: the same predictor onboard, in one `up`.
+    let onboard = up(
+        Up::new("routed"),
+        tmp.path(),
+        &["--predictor", "ar2:topside"],
+    );
+    assert_eq!(onboard["steps"], 100, "{onboard}");
+
+    // Plain TCP.
+    let port = common::free_port();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let config = tmp.path().join("router-tcp.json5");
+    std::fs::write(
+        &config,
+        serde_json::json!({
+            "mode": "router",
+            "listen": { "endpoints": [endpoint] },
+            "scouting": { "multicast": { "enabled": false } },
+        })
+        .to_string(),
+    )
+    .unwrap();
+    let router = start_router(&config, port);
+    let _topside = topside_predictor("routed", &endpoint, None);
+    let tcp = up(
+        Up::connecting("routed", &endpoint),
+        tmp.path(),
+        &["--remote-predictor", "topside"],
+    );
+    assert_same(&onboard, &tcp, "in TCP");
+    drop(_topside);
+    drop(router);
+
+    // TLS, the router's configuration from `auvms acl --router`.
+    let certs = tmp.path().join("certs");
+    let d = certs.to_str().unwrap();
+    common::auvms_ok(&["certs", "--out", d, "--add", "predictor:topside"]);
+    let port = common::free_port();
+    let endpoint = format!("tls/127.0.0.1:{port}");
+    let out = common::auvms_ok(&[
+        "acl", "--robot", "routed", "--router", "--certs", d, "--listen", &endpoint,
+    ]);
+    let config = tmp.path().join("router-tls.json5");
+    std::fs::write(&config, common::stdout(&out)).unwrap();
+    let _router = start_router(&config, port);
+    zenohd_refuses_and_forwards_by_the_key_table(&endpoint, &certs);
     let _topside = topside_predictor("routed", &endpoint, Some(&certs));
     let tls = up(
-        "routed",
+        Up::connecting("routed", &endpoint),
         tmp.path(),
-        &[
-            "--remote-predictor",
-            "topside",
-            "--connect",
-            &endpoint,
-            "--secure",
-            d,
-        ],
+        &["--remote-predictor", "topside", "--secure", d],
     );
     assert_same(&onboard, &tls, "in TLS");
     eprintln!(

@@ -8,22 +8,6 @@
 use crate::common;
 
 use std::collections::{BTreeMap, BTreeSet};
-use std::process::Command;
-
-fn python_has(modules: &str) -> bool {
-    let ok = Command::new("python3")
-        .args(["-c", &format!("import {modules}")])
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if !ok {
-        assert!(
-            !std::env::var("CI").is_ok_and(|v| v == "true"),
-            "CI=true and python3 cannot import {modules} (.ci/run installs them)"
-        );
-        println!("SKIP: python3 cannot import {modules} (pip install mcap jsonschema)");
-    }
-    ok
-}
 
 /// Counts per topic and per schema, every message validated against its channel's schema.
 const CHECK: &str = r#"
@@ -76,6 +60,7 @@ fn layout_topics(layout: &serde_json::Value) -> BTreeSet<String> {
 
 #[test]
 fn an_up_recording_has_the_scene_and_the_layout_names_only_its_channels() {
+    let _any = common::parallel();
     let layout_text = std::fs::read_to_string(
         common::workspace_root().join("configs/foxglove/auvms-layout.json"),
     )
@@ -103,19 +88,10 @@ fn an_up_recording_has_the_scene_and_the_layout_names_only_its_channels() {
     let dir = tempfile::tempdir().unwrap();
     let rec = dir.path().join("scene.mcap");
     common::up_recorded("spir", &rec, "10", &[]);
-    if !python_has("mcap, jsonschema") {
+    if !common::python_has("mcap, jsonschema", "pip install mcap jsonschema") {
         return;
     }
-    let py = Command::new("python3")
-        .args(["-c", CHECK, rec.to_str().unwrap()])
-        .output()
-        .unwrap();
-    assert!(
-        py.status.success(),
-        "{}",
-        String::from_utf8_lossy(&py.stderr)
-    );
-    let counts: serde_json::Value = serde_json::from_slice(&py.stdout).unwrap();
+    let counts = common::python_json(CHECK, &[rec.to_str().unwrap()]);
     let topics: BTreeMap<String, u64> = serde_json::from_value(counts["topics"].clone()).unwrap();
     let schemas: BTreeMap<String, u64> = serde_json::from_value(counts["schemas"].clone()).unwrap();
     let n = |t: &str| topics.get(&format!("auvms/spir/{t}")).copied().unwrap_or(0);

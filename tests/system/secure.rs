@@ -16,7 +16,7 @@
 
 use crate::common;
 
-use common::{n, tls_client};
+use common::{n, tcp_client, tls_client};
 use std::os::unix::fs::PermissionsExt;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -25,11 +25,9 @@ use std::time::{Duration, Instant};
 
 use zenoh::Wait;
 
-static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
-
 /// `auvms certs --out DIR` with the predictors of the tests.
 fn make_certs(dir: &Path) {
-    let out = common::auvms(&[
+    common::auvms_ok(&[
         "certs",
         "--out",
         dir.to_str().unwrap(),
@@ -40,23 +38,6 @@ fn make_certs(dir: &Path) {
         "--add",
         "predictor:rogue",
     ]);
-    assert!(out.status.success(), "certs: {}", common::stderr(&out));
-}
-
-/// A plain TCP client of `endpoint` (for the insecure runs).
-fn tcp_client(endpoint: &str) -> zenoh::Config {
-    let mut cfg = zenoh::Config::default();
-    let set = |cfg: &mut zenoh::Config, k: &str, v: String| cfg.insert_json5(k, &v).unwrap();
-    set(&mut cfg, "mode", "\"client\"".into());
-    set(&mut cfg, "scouting/multicast/enabled", "false".into());
-    set(&mut cfg, "connect/endpoints", format!("[\"{endpoint}\"]"));
-    set(&mut cfg, "connect/timeout_ms", "3000".into());
-    set(
-        &mut cfg,
-        "connect/retry",
-        "{ period_init_ms: 50, period_max_ms: 200 }".into(),
-    );
-    cfg
 }
 
 /// The certificate and key of `name` in `dir`.
@@ -103,13 +84,12 @@ fn expired_certificate(dir: &Path, name: &str, out: &Path) {
 
 #[test]
 fn clients_without_a_valid_certificate_cannot_open_a_session() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let _one = common::serial();
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("certs");
     make_certs(&dir);
     let other = tmp.path().join("other");
-    let out = common::auvms(&["certs", "--out", other.to_str().unwrap()]);
-    assert!(out.status.success(), "{}", common::stderr(&out));
+    common::auvms_ok(&["certs", "--out", other.to_str().unwrap()]);
     let expired = tmp.path().join("expired");
     expired_certificate(&dir, "viewer", &expired);
 
@@ -118,26 +98,21 @@ fn clients_without_a_valid_certificate_cannot_open_a_session() {
     common::up_recorded("play-src", &played, "2", &[]);
 
     let endpoint = format!("tls/127.0.0.1:{}", common::free_port());
-    let up = std::process::Command::new(env!("CARGO_BIN_EXE_auvms"))
-        .args(["up", "--quiet", "--no-record", "--duration", "120"])
-        .args(["--robot", "refused", "--secure", dir.to_str().unwrap()])
-        .args(["--listen", &endpoint])
-        .current_dir(common::workspace_root())
-        .stdin(std::process::Stdio::null())
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
+    let up = common::Up::listening("refused", &endpoint)
+        .no_record()
+        .duration(120)
+        .args(&["--secure", dir.to_str().unwrap()])
+        .spawn();
     wait_listening(&endpoint, Duration::from_secs(30));
     // Every port that up or any of its children listens on speaks TLS only: a plain TCP
     // client is refused on each (before, each child also listened on a plain TCP port of its
     // own, which bypassed the access control).
     for sub in ["vehicle-sim", "planner", "predictor"] {
-        common::procs::wait_child(up.id(), sub, Duration::from_secs(30));
+        common::procs::wait_child(up.0.id(), sub, Duration::from_secs(30));
     }
-    let mut pids = vec![up.id()];
+    let mut pids = vec![up.0.id()];
     for sub in ["vehicle-sim", "planner", "predictor"] {
-        pids.extend(common::procs::children_running(up.id(), sub));
+        pids.extend(common::procs::children_running(up.0.id(), sub));
     }
     let mut ports = Vec::new();
     let until = Instant::now() + Duration::from_secs(20);
@@ -214,7 +189,7 @@ fn clients_without_a_valid_certificate_cannot_open_a_session() {
     let live = watcher.subscribe(&keys.arm_command());
     let play = |to: &str| {
         let remap = format!("auvms/play-src={to}");
-        let out = common::auvms(&[
+        common::auvms_ok(&[
             "play",
             played.to_str().unwrap(),
             "--speed",
@@ -228,11 +203,6 @@ fn clients_without_a_valid_certificate_cannot_open_a_session() {
             "--connect",
             &endpoint,
         ]);
-        assert!(
-            out.status.success(),
-            "play to {to}: {}",
-            common::stderr(&out)
-        );
     };
     let header_of = |s: &zenoh::sample::Sample| {
         let v: serde_json::Value = serde_json::from_slice(&s.payload().to_bytes()).unwrap();
@@ -293,9 +263,9 @@ fn clients_without_a_valid_certificate_cannot_open_a_session() {
 
     // SAFETY: kill(2) on the child we started.
     unsafe {
-        libc::kill(up.id() as i32, libc::SIGINT);
+        libc::kill(up.0.id() as i32, libc::SIGINT);
     }
-    let out = common::wait_output(up, Duration::from_secs(30));
+    let out = up.finish(Duration::from_secs(30));
     let err = common::stderr(&out);
     let refused = err.matches("refused a TLS peer").count();
     eprintln!("up's standard error:\n{err}");
@@ -372,21 +342,17 @@ fn run(attacker: Attacker, certs: &Path, dir: &Path) -> (serde_json::Value, Arc<
     let proto = if secure { "tls" } else { "tcp" };
     let endpoint = format!("{proto}/127.0.0.1:{}", common::free_port());
     let json = dir.join(format!("{robot}.json"));
-    let mut cmd = std::process::Command::new(env!("CARGO_BIN_EXE_auvms"));
     let rec = dir.join(format!("{robot}.mcap"));
-    cmd.args(["up", "--quiet", "--clock", "lockstep"])
-        .args(["--record", rec.to_str().unwrap()])
-        .args(["--duration", "6", "--robot", &robot, "--listen", &endpoint])
-        .args(["--predictor", "ar2", "--predictor", "last"])
-        .args(["--json", json.to_str().unwrap()])
-        .current_dir(common::workspace_root())
-        .stdin(std::process::Stdio::null())
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped());
+    let mut up = common::Up::listening(&robot, &endpoint)
+        .lockstep()
+        .record(&rec)
+        .duration(6)
+        .args(&["--predictor", "ar2", "--predictor", "last"])
+        .json(&json);
     if secure {
-        cmd.arg("--secure").arg(certs);
+        up = up.args(&["--secure", certs.to_str().unwrap()]);
     }
-    let up = cmd.spawn().unwrap();
+    let up = up.spawn();
     let attack = Arc::new(Attack::default());
     let ca = certs.join("ca.pem");
     let client = |name: &str, at: &str| {
@@ -406,8 +372,8 @@ fn run(attacker: Attacker, certs: &Path, dir: &Path) -> (serde_json::Value, Arc<
         };
         let (at_sim, at_planner) = match attacker {
             Attacker::ViewerAtComponents | Attacker::InsecureAtComponents => (
-                component_endpoint(up.id(), "vehicle-sim", proto),
-                component_endpoint(up.id(), "planner", proto),
+                component_endpoint(up.0.id(), "vehicle-sim", proto),
+                component_endpoint(up.0.id(), "planner", proto),
             ),
             _ => (endpoint.clone(), endpoint.clone()),
         };
@@ -519,7 +485,7 @@ fn run(attacker: Attacker, certs: &Path, dir: &Path) -> (serde_json::Value, Arc<
                 .unwrap();
             (cmds, fcs, dist)
         });
-    let out = common::wait_output(up, Duration::from_secs(120));
+    let out = up.finish(Duration::from_secs(120));
     assert!(
         out.status.success(),
         "up under {attacker:?}: {}",
@@ -533,8 +499,7 @@ fn run(attacker: Attacker, certs: &Path, dir: &Path) -> (serde_json::Value, Arc<
         h.close();
         hp.close();
     }
-    let m: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let m = common::read_json(&json);
     eprintln!(
         "{attacker:?}: sent {} commands, {} forecasts, 1 switch ({} answers, {} ok); \
          pos_mean_mm {}, foreign_commands {}, conflicting_sources {}, dropped_messages {}",
@@ -552,7 +517,7 @@ fn run(attacker: Attacker, certs: &Path, dir: &Path) -> (serde_json::Value, Arc<
 
 #[test]
 fn certificate_holders_cannot_steer_a_secure_run_and_the_same_attack_steers_an_insecure_one() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let _one = common::serial();
     let tmp = tempfile::tempdir().unwrap();
     let certs = tmp.path().join("certs");
     make_certs(&certs);
@@ -562,22 +527,8 @@ fn certificate_holders_cannot_steer_a_secure_run_and_the_same_attack_steers_an_i
     // file alone gives the run's figures bit for bit.
     let rec = tmp.path().join("secure-nobody.mcap");
     let report_json = tmp.path().join("report.json");
-    let out = common::auvms(&[
-        "report",
-        rec.to_str().unwrap(),
-        "--json",
-        report_json.to_str().unwrap(),
-    ]);
-    assert!(out.status.success(), "report: {}", common::stderr(&out));
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&report_json).unwrap()).unwrap();
-    for f in ["pos_mean_mm", "pos_std_mm", "ang_mean_deg", "ang_std_deg"] {
-        assert_eq!(
-            report[f].as_f64().unwrap().to_bits(),
-            clean[f].as_f64().unwrap().to_bits(),
-            "{f}: the report of the secure recording"
-        );
-    }
+    let report = common::auvms_json(&["report", rec.to_str().unwrap()], &report_json);
+    common::assert_same_figures(&report, &clean, "the report of the secure recording");
     for attacker in [
         Attacker::Viewer,
         Attacker::OtherPredictor,
@@ -626,6 +577,7 @@ fn certificate_holders_cannot_steer_a_secure_run_and_the_same_attack_steers_an_i
 
 #[test]
 fn bad_secure_input_is_refused_with_a_clear_error() {
+    let _any = common::parallel();
     let tmp = tempfile::tempdir().unwrap();
     let certs = tmp.path().join("certs");
     make_certs(&certs);
@@ -732,21 +684,14 @@ fn bad_secure_input_is_refused_with_a_clear_error() {
 
 #[test]
 fn an_insecure_up_listening_beyond_loopback_says_so_once() {
+    let _any = common::parallel();
     for (listen, warnings) in [("0.0.0.0", 1), ("127.0.0.1", 0)] {
         let endpoint = format!("tcp/{listen}:{}", common::free_port());
-        let out = common::auvms(&[
-            "up",
-            "--quiet",
-            "--no-record",
-            "--clock",
-            "lockstep",
-            "--duration",
-            "2",
-            "--robot",
-            "warned",
-            "--listen",
-            &endpoint,
-        ]);
+        let out = common::Up::listening("warned", &endpoint)
+            .no_record()
+            .lockstep()
+            .duration(2)
+            .output();
         let err = common::stderr(&out);
         assert!(out.status.success(), "{err}");
         assert_eq!(

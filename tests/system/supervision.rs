@@ -10,63 +10,14 @@ use crate::common;
 use common::procs::{children_running, wait_child};
 
 use std::path::Path;
-use std::process::{Child, Command, Stdio};
-use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
-static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
-
-/// `up` (or any auvms command), its output kept for the failure message, killed when dropped.
-struct Up(Child);
-
-impl Drop for Up {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-fn start(args: &[&str]) -> Up {
-    Up(Command::new(env!("CARGO_BIN_EXE_auvms"))
-        .args(args)
-        .current_dir(common::workspace_root())
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("spawn auvms"))
-}
+use common::{n, read_json, Proc, Up};
 
 /// Waits for `up` to exit (at most `timeout`); returns its exit code and its standard error.
-fn finish(mut up: Up, timeout: Duration) -> (Option<i32>, String) {
-    let deadline = Instant::now() + timeout;
-    while up.0.try_wait().unwrap().is_none() {
-        assert!(
-            Instant::now() < deadline,
-            "up did not finish within {timeout:?}"
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    let out = std::mem::replace(
-        &mut up.0,
-        Command::new("true").spawn().expect("a placeholder child"),
-    )
-    .wait_with_output()
-    .unwrap();
-    (
-        out.status.code(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
-
-fn json(path: &Path) -> serde_json::Value {
-    serde_json::from_str(&std::fs::read_to_string(path).expect("--json written")).unwrap()
-}
-
-fn n(v: &serde_json::Value, field: &str) -> u64 {
-    v[field]
-        .as_u64()
-        .unwrap_or_else(|| panic!("{field} in {v}"))
+fn finish(up: Proc, timeout: Duration) -> (Option<i32>, String) {
+    let out = up.finish(timeout);
+    (out.status.code(), common::stderr(&out))
 }
 
 fn restarts(v: &serde_json::Value) -> (u64, serde_json::Value) {
@@ -89,26 +40,15 @@ fn kill_one(
     after: Duration,
     dir: &Path,
 ) -> (serde_json::Value, std::path::PathBuf, String) {
-    let listen = format!("tcp/127.0.0.1:{}", common::free_port());
     let rec = dir.join("session.mcap");
     let out = dir.join("up.json");
     let robot = format!("sv-{subcommand}-{clock}");
-    let up = start(&[
-        "up",
-        "--quiet",
-        "--clock",
-        clock,
-        "--duration",
-        seconds,
-        "--robot",
-        &robot,
-        "--listen",
-        &listen,
-        "--record",
-        rec.to_str().unwrap(),
-        "--json",
-        out.to_str().unwrap(),
-    ]);
+    let up = Up::new(&robot)
+        .args(&["--clock", clock])
+        .duration(seconds)
+        .record(&rec)
+        .json(&out)
+        .spawn();
     let pid = up.0.id();
     let first_sim = wait_child(pid, "vehicle-sim", Duration::from_secs(30));
     let victim = wait_child(pid, subcommand, Duration::from_secs(30));
@@ -138,7 +78,7 @@ fn kill_one(
     assert_ne!(restarted, victim);
     let (code, err) = finish(up, Duration::from_secs(120));
     assert_eq!(code, Some(0), "the run reached its end: {err}");
-    let m = json(&out);
+    let m = read_json(&out);
     assert_eq!(
         m["stalls"],
         serde_json::json!({}),
@@ -158,24 +98,25 @@ fn kill_one(
     (m, rec, err)
 }
 
+/// [`kill_one`] in an 8 s realtime run, 3 s in.
+fn kill_one_in_realtime(
+    subcommand: &str,
+    dir: &Path,
+) -> (serde_json::Value, std::path::PathBuf, String) {
+    kill_one(subcommand, "realtime", "8", Duration::from_secs(3), dir)
+}
+
 /// Every part of a recording is read by `report`.
 fn report_reads(rec: &Path) -> String {
-    let out = common::auvms(&["report", rec.to_str().unwrap()]);
-    assert!(out.status.success(), "report: {}", common::stderr(&out));
+    let out = common::auvms_ok(&["report", rec.to_str().unwrap()]);
     common::stdout(&out)
 }
 
 #[test]
 fn a_killed_predictor_is_restarted_and_the_planner_falls_back_meanwhile() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let _one = common::serial();
     let dir = tempfile::tempdir().unwrap();
-    let (m, rec, _) = kill_one(
-        "predictor",
-        "realtime",
-        "8",
-        Duration::from_secs(3),
-        dir.path(),
-    );
+    let (m, rec, _) = kill_one_in_realtime("predictor", dir.path());
     let (sum, r) = restarts(&m);
     assert_eq!((sum, r["predictor"].as_u64()), (1, Some(1)), "{m}");
     assert_eq!(
@@ -196,15 +137,9 @@ fn a_killed_predictor_is_restarted_and_the_planner_falls_back_meanwhile() {
 
 #[test]
 fn a_killed_planner_stops_the_arm_and_the_restarted_one_takes_over() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let _one = common::serial();
     let dir = tempfile::tempdir().unwrap();
-    let (m, rec, _) = kill_one(
-        "planner",
-        "realtime",
-        "8",
-        Duration::from_secs(3),
-        dir.path(),
-    );
+    let (m, rec, _) = kill_one_in_realtime("planner", dir.path());
     let (sum, r) = restarts(&m);
     assert_eq!((sum, r["planner"].as_u64()), (1, Some(1)), "{m}");
     let stopped = n(&m, "arm_stopped_ticks");
@@ -249,15 +184,9 @@ fn a_killed_planner_stops_the_arm_and_the_restarted_one_takes_over() {
 
 #[test]
 fn a_killed_recorder_goes_on_into_the_next_part_and_report_reads_them_all() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let _one = common::serial();
     let dir = tempfile::tempdir().unwrap();
-    let (m, rec, err) = kill_one(
-        "record",
-        "realtime",
-        "8",
-        Duration::from_secs(3),
-        dir.path(),
-    );
+    let (m, rec, err) = kill_one_in_realtime("record", dir.path());
     let (sum, r) = restarts(&m);
     assert_eq!((sum, r["recorder"].as_u64()), (1, Some(1)), "{m}");
     assert_eq!(n(&m, "missed_ticks"), 0, "{m}");
@@ -304,7 +233,7 @@ fn a_killed_recorder_goes_on_into_the_next_part_and_report_reads_them_all() {
 
 #[test]
 fn in_lockstep_a_killed_planner_holds_the_step_and_the_arm_never_stops() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let _one = common::serial();
     let dir = tempfile::tempdir().unwrap();
     let (m, rec, _) = kill_one(
         "planner",
@@ -339,23 +268,14 @@ fn in_lockstep_a_killed_planner_holds_the_step_and_the_arm_never_stops() {
 
 #[test]
 fn ctrl_c_writes_the_json_and_exits_130() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let _one = common::serial();
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("up.json");
-    let listen = format!("tcp/127.0.0.1:{}", common::free_port());
-    let up = start(&[
-        "up",
-        "--quiet",
-        "--no-record",
-        "--duration",
-        "600",
-        "--robot",
-        "sv-ctrl-c",
-        "--listen",
-        &listen,
-        "--json",
-        out.to_str().unwrap(),
-    ]);
+    let up = Up::new("sv-ctrl-c")
+        .no_record()
+        .duration(600)
+        .json(&out)
+        .spawn();
     let pid = up.0.id();
     wait_child(pid, "vehicle-sim", Duration::from_secs(30));
     std::thread::sleep(Duration::from_secs(3));
@@ -365,7 +285,7 @@ fn ctrl_c_writes_the_json_and_exits_130() {
     }
     let (code, err) = finish(up, Duration::from_secs(30));
     assert_eq!(code, Some(130), "{err}");
-    let m = json(&out);
+    let m = read_json(&out);
     assert_eq!(m["interrupted"], true, "{m}");
     let steps = n(&m, "steps");
     assert!(
@@ -374,50 +294,40 @@ fn ctrl_c_writes_the_json_and_exits_130() {
     );
 }
 
-#[test]
-fn a_remote_predictor_joins_a_running_up() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    let dir = tempfile::tempdir().unwrap();
-    // Lockstep: step 0 waits for it, then every step is planned on it.
-    let port = common::free_port();
-    let listen = format!("tcp/127.0.0.1:{port}");
-    let out = dir.path().join("lockstep.json");
-    let up = start(&[
-        "up",
-        "--quiet",
-        "--no-record",
-        "--clock",
-        "lockstep",
-        "--duration",
-        "10",
-        "--robot",
-        "sv-remote",
-        "--listen",
-        &listen,
-        "--remote-predictor",
-        "topside",
-        "--json",
-        out.to_str().unwrap(),
-    ]);
-    std::thread::sleep(Duration::from_secs(2));
-    let _topside = start(&[
-        "predictor",
-        "--model",
-        "ar2",
-        "--id",
-        "topside",
-        "--clock",
-        "lockstep",
+/// An `ar2` predictor of id `topside` joining `up` as a client, with `extra` flags.
+fn topside_predictor(up: &Up, extra: &[&str]) -> Proc {
+    let robot = up.robot();
+    let mut args = vec!["predictor", "--model", "ar2", "--id", "topside"];
+    args.extend_from_slice(extra);
+    args.extend_from_slice(&[
         "--mode",
         "client",
         "--connect",
-        &listen,
+        up.endpoint(),
         "--robot",
-        "sv-remote",
+        robot,
     ]);
-    let (code, err) = finish(up, Duration::from_secs(90));
+    common::bus::spawn(&args)
+}
+
+#[test]
+fn a_remote_predictor_joins_a_running_up() {
+    let _one = common::serial();
+    let dir = tempfile::tempdir().unwrap();
+    // Lockstep: step 0 waits for it, then every step is planned on it.
+    let out = dir.path().join("lockstep.json");
+    let up = Up::new("sv-remote")
+        .no_record()
+        .lockstep()
+        .duration(10)
+        .args(&["--remote-predictor", "topside"])
+        .json(&out);
+    let running = up.spawn();
+    std::thread::sleep(Duration::from_secs(2));
+    let _topside = topside_predictor(&up, &["--clock", "lockstep"]);
+    let (code, err) = finish(running, Duration::from_secs(90));
     assert_eq!(code, Some(0), "{err}");
-    let m = json(&out);
+    let m = read_json(&out);
     assert_eq!(m["predictor"], "topside", "{m}");
     assert_eq!(
         n(&m, "fresh_ticks"),
@@ -427,43 +337,19 @@ fn a_remote_predictor_joins_a_running_up() {
     assert_eq!(n(&m, "fallback_ticks"), 0, "{m}");
     // Realtime: the planner starts on its fallback and takes the stream when it arrives;
     // the local predictor given after it is not the one selected.
-    let listen = format!("tcp/127.0.0.1:{}", common::free_port());
     let out = dir.path().join("realtime.json");
-    let up = start(&[
-        "up",
-        "--quiet",
-        "--no-record",
-        "--duration",
-        "8",
-        "--robot",
-        "sv-remote-rt",
-        "--listen",
-        &listen,
-        "--remote-predictor",
-        "topside",
-        "--predictor",
-        "last",
-        "--json",
-        out.to_str().unwrap(),
-    ]);
-    wait_child(up.0.id(), "vehicle-sim", Duration::from_secs(30));
+    let up = Up::new("sv-remote-rt")
+        .no_record()
+        .duration(8)
+        .args(&["--remote-predictor", "topside", "--predictor", "last"])
+        .json(&out);
+    let running = up.spawn();
+    wait_child(running.0.id(), "vehicle-sim", Duration::from_secs(30));
     std::thread::sleep(Duration::from_secs(2));
-    let _topside = start(&[
-        "predictor",
-        "--model",
-        "ar2",
-        "--id",
-        "topside",
-        "--mode",
-        "client",
-        "--connect",
-        &listen,
-        "--robot",
-        "sv-remote-rt",
-    ]);
-    let (code, err) = finish(up, Duration::from_secs(60));
+    let _topside = topside_predictor(&up, &[]);
+    let (code, err) = finish(running, Duration::from_secs(60));
     assert_eq!(code, Some(0), "{err}");
-    let m = json(&out);
+    let m = read_json(&out);
     assert_eq!(m["predictor"], "topside", "{m}");
     assert!(
         n(&m, "fallback_ticks") > 0,
@@ -475,25 +361,13 @@ fn a_remote_predictor_joins_a_running_up() {
 
 #[test]
 fn a_remote_predictor_that_never_joins_a_lockstep_run_is_a_clear_error() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    let listen = format!("tcp/127.0.0.1:{}", common::free_port());
-    let up = start(&[
-        "up",
-        "--quiet",
-        "--no-record",
-        "--clock",
-        "lockstep",
-        "--duration",
-        "5",
-        "--robot",
-        "sv-never",
-        "--listen",
-        &listen,
-        "--remote-predictor",
-        "topside",
-        "--wait",
-        "2",
-    ]);
+    let _one = common::serial();
+    let up = Up::new("sv-never")
+        .no_record()
+        .lockstep()
+        .duration(5)
+        .args(&["--remote-predictor", "topside", "--wait", "2"])
+        .spawn();
     let (code, err) = finish(up, Duration::from_secs(60));
     assert_eq!(code, Some(1), "{err}");
     assert!(

@@ -13,10 +13,11 @@
 #![allow(clippy::expect_used, clippy::unwrap_used)]
 
 use crate::common;
+use common::Proc;
 
 use std::io::{Read, Write};
 use std::net::{SocketAddr, TcpListener, TcpStream};
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{mpsc, Arc};
 use std::time::{Duration, Instant};
@@ -174,15 +175,6 @@ fn relay(ns: String, target: SocketAddr, delay: Duration, stop: Arc<AtomicBool>)
         .expect("relay up")
 }
 
-struct Proc(Child);
-
-impl Drop for Proc {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
 fn in_ns(ns: &str, args: &[&str]) -> Proc {
     Proc(
         Command::new("ip")
@@ -266,7 +258,7 @@ fn topside_run(
     // for the topside client: a session that forwards for others must hold the router's
     // certificate, for the access control to take what it forwards.
     let _router = secure.map(|d| {
-        let out = common::auvms(&[
+        let out = common::auvms_ok(&[
             "acl",
             "--robot",
             &robot,
@@ -276,7 +268,6 @@ fn topside_run(
             "--listen",
             &onboard_ep,
         ]);
-        assert!(out.status.success(), "{}", common::stderr(&out));
         let cfg = dir.path().join("router.json5");
         std::fs::write(&cfg, common::stdout(&out)).unwrap();
         let router = Proc(
@@ -527,7 +518,8 @@ fn one_sea(hosts: &Hosts, sea: &str, motion: Option<&std::path::Path>, seconds: 
 /// predictor re-anchored at 100 ms against itself onboard.
 #[test]
 fn a_topside_predictor_sends_its_model_and_pays_at_every_delay() {
-    let ci = std::env::var("CI").is_ok_and(|v| v == "true");
+    let _one = common::serial();
+    let ci = common::in_ci();
     remove_leftovers();
     let hosts = match Hosts::new() {
         Ok(h) => h,
@@ -572,23 +564,12 @@ fn a_topside_predictor_sends_its_model_and_pays_at_every_delay() {
     // The same tether over TLS with mutual authentication and the access control of the key
     // table (`--secure` on every process; the planner's certificate names the onboard
     // address): AR(2) topside behind 50 ms one way, re-anchored, pays what it pays in TCP.
-    let zenohd = Command::new("zenohd")
-        .arg("--help")
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .status()
-        .is_ok_and(|s| s.success());
-    assert!(
-        zenohd || !ci,
-        "CI=true and zenohd is not on PATH (.ci/run installs it)"
-    );
-    if !zenohd {
-        println!("SKIP (TLS part): zenohd is not on PATH (cargo install zenohd --version =1.10.2 --locked)");
+    if !common::has_zenohd("the TLS part") {
         return;
     }
     let certs = tempfile::tempdir().unwrap();
     let d = certs.path().join("certs");
-    let out = common::auvms(&[
+    common::auvms_ok(&[
         "certs",
         "--out",
         d.to_str().unwrap(),
@@ -597,7 +578,6 @@ fn a_topside_predictor_sends_its_model_and_pays_at_every_delay() {
         "--add",
         "predictor:the-predictor",
     ]);
-    assert!(out.status.success(), "{}", common::stderr(&out));
     let seconds = 20;
     let (tls, tls_r) = topside_run(
         &hosts,

@@ -6,6 +6,7 @@ use crate::common;
 
 #[test]
 fn the_shipped_zenoh_configurations_parse() {
+    let _any = common::parallel();
     for name in ["onboard.json5", "topside.json5"] {
         let path = common::workspace_root().join("configs/zenoh").join(name);
         let cfg = zenoh::Config::from_file(&path).unwrap_or_else(|e| panic!("{name}: {e}"));
@@ -27,10 +28,11 @@ fn content(text: &str) -> String {
 
 #[test]
 fn the_secure_router_configuration_is_the_generators() {
+    let _any = common::parallel();
     let tmp = tempfile::tempdir().unwrap();
     let certs = tmp.path().join("certs");
     let d = certs.to_str().unwrap();
-    let out = common::auvms(&[
+    common::auvms_ok(&[
         "certs",
         "--out",
         d,
@@ -41,9 +43,7 @@ fn the_secure_router_configuration_is_the_generators() {
         "--add",
         "predictor:topside",
     ]);
-    assert!(out.status.success(), "{}", common::stderr(&out));
-    let out = common::auvms(&["acl", "--router", "--certs", d]);
-    assert!(out.status.success(), "{}", common::stderr(&out));
+    let out = common::auvms_ok(&["acl", "--router", "--certs", d]);
     let generated = common::stdout(&out).replace(d, "/etc/auvms/certs");
     let path = common::workspace_root().join("configs/zenoh/secure/router.json5");
     let shipped = std::fs::read_to_string(&path).unwrap();
@@ -75,10 +75,10 @@ fn secure_args(file: &str, dir: &std::path::Path, cert: &str) -> node_kit::Commo
 
 #[test]
 fn the_secure_host_configurations_take_certificates_and_the_insecure_ones_are_refused() {
+    let _any = common::parallel();
     let tmp = tempfile::tempdir().unwrap();
     let certs = tmp.path().join("certs");
-    let out = common::auvms(&["certs", "--out", certs.to_str().unwrap()]);
-    assert!(out.status.success(), "{}", common::stderr(&out));
+    common::auvms_ok(&["certs", "--out", certs.to_str().unwrap()]);
     for (file, cert) in [
         ("secure/onboard.json5", "planner"),
         ("secure/topside.json5", "operator"),

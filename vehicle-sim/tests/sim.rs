@@ -4,42 +4,14 @@
 // q0 = 1.5708 rad is the scenario's literal value, not an approximation of pi/2.
 #![allow(clippy::approx_constant)]
 
-use kinematics::so3::rot_y;
-use kinematics::{eta_from_transform, Arm, Auvms, DhRow, Mount, Transform};
+use kinematics::eta_from_transform;
 use nalgebra::{Vector3, Vector6};
 use vehicle_sim::{read_motion_csv, MotionPipeline, SeaState, SimConfig, VehicleSim};
-
-fn system() -> Auvms {
-    let pi2 = std::f64::consts::FRAC_PI_2;
-    let rows = [
-        (0.0, pi2, 0.089159),
-        (-0.425, 0.0, 0.0),
-        (-0.39225, 0.0, 0.0),
-        (0.0, pi2, 0.10915),
-        (0.0, -pi2, 0.09465),
-        (0.0, 0.0, 0.0823),
-    ]
-    .map(|(a, alpha, d)| DhRow {
-        a_m: a,
-        alpha_rad: alpha,
-        d_m: d,
-        theta_offset_rad: 0.0,
-    });
-    Auvms {
-        arm: Arm::new(rows).unwrap(),
-        mount: Mount {
-            body_to_base: Transform {
-                rotation: rot_y(pi2),
-                translation: Vector3::new(0.4, 0.0, 0.2),
-            },
-        },
-    }
-}
 
 fn config() -> SimConfig {
     SimConfig {
         dt_secs: 0.05,
-        system: system(),
+        system: kinematics::fixtures::reference_system(),
         q0_rad: [0.0, -1.2, 1.6, -0.4, 1.5708, 0.0],
         eta0: Vector6::zeros(),
         q_initial_rad: [0.0, -1.2, 1.6, -0.4, 1.5708, 0.0],

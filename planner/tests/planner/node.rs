@@ -6,7 +6,7 @@
 
 use std::time::Duration;
 
-use kinematics::{Arm, Auvms, DhRow, Mount, Transform};
+use kinematics::Transform;
 use node_kit::{ClockKind, CommonArgs, Mode, Source};
 use planner::node::{run, PlannerNodeOptions};
 use planner::{ActiveSetSettings, Backend, ClarabelSettings, MpcConfig};
@@ -20,38 +20,9 @@ use zenoh::sample::Sample;
 
 const WAIT: Duration = Duration::from_secs(10);
 
-fn system() -> Auvms {
-    let h = std::f64::consts::FRAC_PI_2;
-    let dh = [
-        [0.0, h, 0.089159, 0.0],
-        [-0.425, 0.0, 0.0, 0.0],
-        [-0.39225, 0.0, 0.0, 0.0],
-        [0.0, h, 0.10915, 0.0],
-        [0.0, -h, 0.09465, 0.0],
-        [0.0, 0.0, 0.0823, 0.0],
-    ];
-    let rows = dh.map(|r| DhRow {
-        a_m: r[0],
-        alpha_rad: r[1],
-        d_m: r[2],
-        theta_offset_rad: r[3],
-    });
-    Auvms {
-        arm: Arm::new(rows).unwrap(),
-        mount: Mount {
-            body_to_base: Transform {
-                rotation: kinematics::so3::rotation_from_euler(&nalgebra::Vector3::new(
-                    0.0, h, 0.0,
-                )),
-                translation: nalgebra::Vector3::new(0.4, 0.0, 0.2),
-            },
-        },
-    }
-}
-
 fn options(clock: ClockKind) -> PlannerNodeOptions {
     PlannerNodeOptions {
-        system: system(),
+        system: kinematics::fixtures::reference_system(),
         mpc: MpcConfig {
             horizon: 3,
             dt_secs: 0.05,
@@ -127,7 +98,7 @@ impl Script {
     }
 
     async fn target(&self) {
-        let ee = system().ee_transform(&Transform::identity(), &Q0);
+        let ee = kinematics::fixtures::reference_system().ee_transform(&Transform::identity(), &Q0);
         let (mut position_m, rotation) = ee.to_arrays();
         position_m[2] += 0.01; // 10 mm off: the plan must move the arm
         self.put(
@@ -387,13 +358,19 @@ async fn a_forecast_far_beyond_the_recent_samples_is_planned_as_last_value_and_c
         (st.header.k, st.guard_trips, st.used_source.as_str()),
         (4, 1, "ar2")
     );
-    let c = s.command().await;
-    assert!(c
-        .qdot_rad_s
-        .iter()
-        .all(|q| q.is_finite() && q.abs() <= 1.2 + 1e-9));
+    assert_within_speed_limits(&s.command().await);
     stop.send(()).unwrap();
     tokio::time::timeout(WAIT, node).await.unwrap().unwrap();
+}
+
+/// Every joint rate of `c` is finite and within the 1.2 rad/s limit.
+fn assert_within_speed_limits(c: &ArmCommand) {
+    assert!(
+        c.qdot_rad_s
+            .iter()
+            .all(|q| q.is_finite() && q.abs() <= 1.2 + 1e-9),
+        "{c:?}"
+    );
 }
 
 /// An AR(1) recursion with coefficient `a` on every axis, fitted up to `fit_step`.
@@ -466,11 +443,7 @@ async fn realtime_re_anchors_a_late_model_and_refuses_a_bad_or_unstable_one() {
     let st = s.status().await;
     assert_eq!((st.header.k, st.forecast_use.as_str()), (8, "re-anchored"));
     assert_eq!(st.guard_trips, 1, "{st:?}");
-    let c = s.command().await;
-    assert!(c
-        .qdot_rad_s
-        .iter()
-        .all(|q| q.is_finite() && q.abs() <= 1.2 + 1e-9));
+    assert_within_speed_limits(&s.command().await);
     stop.send(()).unwrap();
     let report = tokio::time::timeout(WAIT, node).await.unwrap().unwrap();
     assert_eq!((report.reanchored_ticks, report.shifted_ticks), (3, 0));

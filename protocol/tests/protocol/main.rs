@@ -3,6 +3,8 @@
 
 #[path = "support/examples.rs"]
 mod examples;
+#[path = "support/rng.rs"]
+mod rng;
 #[path = "support/viewer.rs"]
 mod viewer;
 

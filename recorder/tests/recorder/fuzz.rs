@@ -8,23 +8,10 @@
 
 use std::io::Cursor;
 
-use protocol::{encode, ArmCommand, Header, Keys, VehicleState, SCHEMA_VERSION};
+use protocol::{encode, ArmCommand, Header, Keys, SCHEMA_VERSION};
 use recorder::{read_recording, Recorder, RecorderOptions};
 
-/// xorshift64*: small, fast, and the same everywhere.
-struct Rng(u64);
-
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        self.0.wrapping_mul(0x2545_f491_4f6c_dd1d)
-    }
-    fn below(&mut self, n: usize) -> usize {
-        (self.next() % n.max(1) as u64) as usize
-    }
-}
+use crate::rng::Rng;
 
 fn header(k: u64) -> Header {
     Header {
@@ -58,15 +45,7 @@ fn seed(n: u64, chunk_interval_ns: u64) -> Vec<u8> {
             qdot_rad_s: [k as f64 * 0.01; 6],
         };
         rec.record(&keys.arm_command(), &encode(&cmd), t).unwrap();
-        let state = VehicleState {
-            header: header(k),
-            t_secs: k as f64 * 0.05,
-            q_rad: [0.1; 6],
-            vehicle_position_m: [0.0, 0.0, k as f64 * 1e-3],
-            vehicle_rotation: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
-            vehicle_eta: [0.0; 6],
-            arm_stopped: false,
-        };
+        let state = crate::common::state(header(k), k);
         rec.record(&keys.vehicle_state(), &encode(&state), t + 1)
             .unwrap();
         if k % 7 == 3 {

@@ -11,37 +11,6 @@ use protocol::{encode, ArmCommand, Header, Keys, VehicleState, SCHEMA_VERSION};
 use recorder::live::{ChannelSpec, LiveDrop, LiveLimits, LiveView};
 use recorder::{Recorder, RecorderOptions};
 
-/// The reference scenario's arm (the UR5 table) and mount (configs/reference.toml).
-fn system() -> kinematics::Auvms {
-    use kinematics::{Arm, DhRow, Mount, Transform};
-    let h = std::f64::consts::FRAC_PI_2;
-    let dh = [
-        [0.0, h, 0.089159, 0.0],
-        [-0.425, 0.0, 0.0, 0.0],
-        [-0.39225, 0.0, 0.0, 0.0],
-        [0.0, h, 0.10915, 0.0],
-        [0.0, -h, 0.09465, 0.0],
-        [0.0, 0.0, 0.0823, 0.0],
-    ];
-    let rows = dh.map(|r| DhRow {
-        a_m: r[0],
-        alpha_rad: r[1],
-        d_m: r[2],
-        theta_offset_rad: r[3],
-    });
-    kinematics::Auvms {
-        arm: Arm::new(rows).unwrap(),
-        mount: Mount {
-            body_to_base: Transform {
-                rotation: kinematics::so3::rotation_from_euler(&nalgebra::Vector3::new(
-                    0.0, h, 0.0,
-                )),
-                translation: nalgebra::Vector3::new(0.4, 0.0, 0.2),
-            },
-        },
-    }
-}
-
 fn header(k: u64) -> Header {
     Header {
         schema: SCHEMA_VERSION,
@@ -100,10 +69,13 @@ impl Viewer {
 #[test]
 fn the_live_view_has_the_channels_payloads_and_frames_of_a_recording() {
     let keys = Keys::new("spir").unwrap();
-    let mut view = LiveView::new(Some(system()), LiveLimits::default());
+    let mut view = LiveView::new(
+        Some(kinematics::fixtures::reference_system()),
+        LiveLimits::default(),
+    );
     let mut viewer = Viewer::default();
     let mut rec = Recorder::new(Cursor::new(Vec::new()), RecorderOptions::default()).unwrap();
-    let mut deriver = recorder::Deriver::new(system());
+    let mut deriver = recorder::Deriver::new(kinematics::fixtures::reference_system());
     let mut derived = Vec::new();
     for k in 0..5 {
         let s = encode(&state(k));
@@ -166,7 +138,7 @@ fn junk_is_counted_and_dropped_and_makes_no_channel() {
         max_channels: 4,
         max_payload_bytes: 4096,
     };
-    let mut view = LiveView::new(Some(system()), limits);
+    let mut view = LiveView::new(Some(kinematics::fixtures::reference_system()), limits);
     let mut viewer = Viewer::default();
     let state_key = keys.vehicle_state();
     // Not JSON, JSON of another type, a non-finite number, another schema version.

@@ -2,6 +2,9 @@
 //! `common`.
 
 mod common;
+/// The fuzz tests' generator, shared with the protocol's.
+#[path = "../../../protocol/tests/protocol/support/rng.rs"]
+mod rng;
 
 mod budget;
 mod chunks;

@@ -1,26 +1,14 @@
 //! The multi-process test kit: a test's own bus, children killed when dropped, a run's
 //! messages collected, the in-process figures to compare with.
 
-use std::process::{Child, Command, Stdio};
-use std::sync::Mutex;
+use std::process::{Command, Stdio};
 use std::time::Duration;
 
 use auvms::lab::closed_loop::{self, RunSpec};
 use auvms::scenario::Scenario;
 use protocol::{decode, Keys, PlannerStatus, SimSummary, SimTruth};
 
-/// Serialises the multi-process tests of this file.
-pub static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
-
-/// A child process killed when dropped.
-pub struct Proc(pub Child);
-
-impl Drop for Proc {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
+pub use super::Proc;
 
 pub fn spawn(args: &[&str]) -> Proc {
     Proc(

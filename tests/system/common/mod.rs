@@ -4,13 +4,115 @@
 
 pub mod bus;
 pub mod procs;
+pub mod up;
+
+pub use up::{read_json, Up};
 
 use std::path::PathBuf;
-use std::process::{Command, Output};
+use std::process::{Child, Command, Output};
+use std::sync::{PoisonError, RwLock, RwLockReadGuard, RwLockWriteGuard};
+
+/// The one lock of the system tests. They run as threads of one process (one binary), and
+/// those that run in real time or measure time would be disturbed by any other test on a
+/// 2-core machine: such a test holds it alone (`let _one = common::serial();`), every other
+/// test holds it shared (`let _any = common::parallel();`), so that a realtime test runs by
+/// itself while the others run side by side. Hold the guard for the whole test.
+static SERIAL: RwLock<()> = RwLock::new(());
+
+/// The lock held alone: for a test that runs in real time or measures time.
+pub fn serial() -> RwLockWriteGuard<'static, ()> {
+    // A failed test poisons it; the next one runs all the same.
+    SERIAL.write().unwrap_or_else(PoisonError::into_inner)
+}
+
+/// The lock held shared: for every other test.
+pub fn parallel() -> RwLockReadGuard<'static, ()> {
+    SERIAL.read().unwrap_or_else(PoisonError::into_inner)
+}
+
+/// A child process killed (and reaped) when dropped, so that a failing test leaves none.
+pub struct Proc(pub Child);
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+impl Proc {
+    /// Waits for it to exit (at most `timeout`: then kills it and fails with its standard
+    /// error), and returns its output (of the streams that were piped).
+    pub fn finish(mut self, timeout: std::time::Duration) -> Output {
+        let deadline = std::time::Instant::now() + timeout;
+        let exited = loop {
+            match self.0.try_wait() {
+                Ok(Some(_)) => break true,
+                Ok(None) if std::time::Instant::now() < deadline => {
+                    std::thread::sleep(std::time::Duration::from_millis(20));
+                }
+                _ => {
+                    let _ = self.0.kill();
+                    break false;
+                }
+            }
+        };
+        // The child out of the guard, a placeholder in its place.
+        let child = std::mem::replace(
+            &mut self.0,
+            Command::new("true").spawn().expect("a placeholder child"),
+        );
+        let out = child.wait_with_output().expect("output");
+        assert!(exited, "timed out after {timeout:?}: {}", stderr(&out));
+        out
+    }
+}
 
 /// The workspace root (this package's manifest directory).
 pub fn workspace_root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// Whether this is a CI run (CI=true), where a missing prerequisite fails instead of skipping.
+pub fn in_ci() -> bool {
+    std::env::var("CI").is_ok_and(|v| v == "true")
+}
+
+/// Whether python3 can import `modules` (comma-separated); when it cannot, the test skips
+/// with the reason and how to `install` them, except under CI=true, where it fails.
+pub fn python_has(modules: &str, install: &str) -> bool {
+    let ok = Command::new("python3")
+        .args(["-c", &format!("import {modules}")])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !ok {
+        assert!(
+            !in_ci(),
+            "CI=true and python3 cannot import {modules} (.ci/run installs them)"
+        );
+        println!("SKIP: python3 cannot import {modules} ({install})");
+    }
+    ok
+}
+
+/// Whether zenohd (the Zenoh router) is on PATH; when it is not, `what` skips with the reason
+/// printed, except under CI=true, where it fails.
+pub fn has_zenohd(what: &str) -> bool {
+    let ok = Command::new("zenohd")
+        .arg("--help")
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success());
+    let install = "cargo install zenohd --version =1.10.2 --locked";
+    if !ok {
+        assert!(
+            !in_ci(),
+            "CI=true and zenohd is not on PATH (.ci/run installs it: {install})"
+        );
+        println!("SKIP ({what}): zenohd is not on PATH ({install})");
+    }
+    ok
 }
 
 /// A file of `../shared/data/` beside the workspace, or `None` (with the reason printed) when
@@ -23,7 +125,7 @@ pub fn shared_data(name: &str) -> Option<PathBuf> {
         Some(p) if p.is_file() => Some(p),
         other => {
             let shown = other.map_or_else(|| "../shared/data".into(), |p| p.display().to_string());
-            if std::env::var("CI").is_ok_and(|v| v == "true") {
+            if in_ci() {
                 panic!("CI=true and the shared data file {shown} is missing");
             }
             println!("SKIP: {shown} is absent (the shared data sits beside the workspace)");
@@ -41,6 +143,34 @@ pub fn auvms(args: &[&str]) -> Output {
         .expect("the auvms binary runs")
 }
 
+/// Runs the auvms binary with `args` and requires success (else fails with its standard error).
+pub fn auvms_ok(args: &[&str]) -> Output {
+    let out = auvms(args);
+    assert!(out.status.success(), "auvms {args:?}: {}", stderr(&out));
+    out
+}
+
+/// Runs `auvms <args> --json <json>`, requires success, and returns the `--json` it wrote.
+pub fn auvms_json(args: &[&str], json: &std::path::Path) -> serde_json::Value {
+    let mut all = args.to_vec();
+    all.extend(["--json", json.to_str().expect("a UTF-8 path")]);
+    auvms_ok(&all);
+    read_json(json)
+}
+
+/// Runs `python3 -c <script> <args>`, requires success, and returns its standard output as
+/// JSON.
+pub fn python_json(script: &str, args: &[&str]) -> serde_json::Value {
+    let out = Command::new("python3")
+        .arg("-c")
+        .arg(script)
+        .args(args)
+        .output()
+        .expect("python3 runs");
+    assert!(out.status.success(), "python3: {}", stderr(&out));
+    serde_json::from_slice(&out.stdout).expect("python3 prints JSON")
+}
+
 /// Standard error as text.
 pub fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
@@ -52,22 +182,8 @@ pub fn stdout(o: &Output) -> String {
 }
 
 /// Waits for `child` for at most `timeout` (then kills it and fails), returning its output.
-pub fn wait_output(mut child: std::process::Child, timeout: std::time::Duration) -> Output {
-    let until = std::time::Instant::now() + timeout;
-    loop {
-        match child.try_wait() {
-            Ok(Some(_)) => break,
-            Ok(None) if std::time::Instant::now() < until => {
-                std::thread::sleep(std::time::Duration::from_millis(20));
-            }
-            _ => {
-                let _ = child.kill();
-                let out = child.wait_with_output().expect("output");
-                panic!("timed out after {timeout:?}: {}", stderr(&out));
-            }
-        }
-    }
-    child.wait_with_output().expect("output")
+pub fn wait_output(child: Child, timeout: std::time::Duration) -> Output {
+    Proc(child).finish(timeout)
 }
 
 /// A free TCP port on loopback.
@@ -195,25 +311,16 @@ impl TestSession {
 }
 
 /// A lockstep `up` of `secs` on robot `robot`, recorded into `rec`; extra flags appended.
-pub fn up_recorded(robot: &str, rec: &std::path::Path, secs: &str, extra: &[&str]) {
-    let listen = format!("tcp/127.0.0.1:{}", free_port());
-    let mut args = vec![
-        "up",
-        "--clock",
-        "lockstep",
-        "--quiet",
-        "--duration",
-        secs,
-        "--robot",
-        robot,
-        "--listen",
-        &listen,
-        "--record",
-        rec.to_str().unwrap(),
-    ];
-    args.extend_from_slice(extra);
-    let out = auvms(&args);
+/// Returns the recording.
+pub fn up_recorded(robot: &str, rec: &std::path::Path, secs: &str, extra: &[&str]) -> Vec<u8> {
+    let up = Up::new(robot)
+        .lockstep()
+        .duration(secs)
+        .record(rec)
+        .args(extra);
+    let out = up.output();
     assert!(out.status.success(), "{}", stderr(&out));
+    std::fs::read(rec).expect("the recording written")
 }
 
 /// Rewrites the recording `src` as a recording of schema version 1 would hold it (the shape
@@ -331,6 +438,31 @@ pub const SAME_UNDER_ATTACK: &[&str] = &[
     "arm_stopped_ticks",
 ];
 
+/// The control figures of a run, in its `--json` (`up`, `sweep`, `report`, `evaluate`).
+pub const FIGURES: [&str; 4] = ["pos_mean_mm", "pos_std_mm", "ang_mean_deg", "ang_std_deg"];
+
+/// The control figures of `a` and `b` are the same, bit for bit.
+pub fn assert_same_figures(a: &serde_json::Value, b: &serde_json::Value, what: &str) {
+    for f in FIGURES {
+        let (x, y) = (a[f].as_f64(), b[f].as_f64());
+        let bits = |v: Option<f64>| {
+            v.unwrap_or_else(|| panic!("{f} {what}: {a}\n{b}"))
+                .to_bits()
+        };
+        assert_eq!(bits(x), bits(y), "{f} {what}: {x:?} vs {y:?}");
+    }
+}
+
+/// The control figures of an in-process run, as its `--json` would hold them.
+pub fn figures_of(m: &auvms::lab::closed_loop::RunMetrics) -> serde_json::Value {
+    serde_json::json!({
+        "pos_mean_mm": m.pos_mean_mm,
+        "pos_std_mm": m.pos_std_mm,
+        "ang_mean_deg": m.ang_mean_deg,
+        "ang_std_deg": m.ang_std_deg,
+    })
+}
+
 /// A counter of a run's `--json`.
 pub fn n(m: &serde_json::Value, field: &str) -> u64 {
     m[field]
@@ -348,13 +480,8 @@ pub fn assert_same_run(clean: &serde_json::Value, attacked: &serde_json::Value, 
     }
 }
 
-/// A Zenoh client configuration for `endpoint` over TLS with the CA `ca` and, if given, the
-/// certificate and key it presents (mutual authentication); it gives up connecting after 3 s.
-pub fn tls_client(
-    endpoint: &str,
-    ca: &std::path::Path,
-    identity: Option<(&std::path::Path, &std::path::Path)>,
-) -> zenoh::Config {
+/// A Zenoh client configuration for `endpoint` in plain TCP; it gives up connecting after 3 s.
+pub fn tcp_client(endpoint: &str) -> zenoh::Config {
     let mut cfg = zenoh::Config::default();
     let set = |cfg: &mut zenoh::Config, k: &str, v: String| cfg.insert_json5(k, &v).unwrap();
     set(&mut cfg, "mode", "\"client\"".into());
@@ -366,6 +493,18 @@ pub fn tls_client(
         "connect/retry",
         "{ period_init_ms: 50, period_max_ms: 200 }".into(),
     );
+    cfg
+}
+
+/// A Zenoh client configuration for `endpoint` over TLS with the CA `ca` and, if given, the
+/// certificate and key it presents (mutual authentication); it gives up connecting after 3 s.
+pub fn tls_client(
+    endpoint: &str,
+    ca: &std::path::Path,
+    identity: Option<(&std::path::Path, &std::path::Path)>,
+) -> zenoh::Config {
+    let mut cfg = tcp_client(endpoint);
+    let set = |cfg: &mut zenoh::Config, k: &str, v: String| cfg.insert_json5(k, &v).unwrap();
     let q = |p: &std::path::Path| serde_json::to_string(p.to_str().unwrap()).unwrap();
     set(&mut cfg, "transport/link/tls/root_ca_certificate", q(ca));
     if let Some((cert, key)) = identity {

@@ -19,6 +19,19 @@ fn header(k: u64) -> Header {
     }
 }
 
+/// The state of step `k` (the vehicle 1 mm deeper each step, the arm still) under `header`.
+pub fn state(header: Header, k: u64) -> VehicleState {
+    VehicleState {
+        header,
+        t_secs: k as f64 * 0.05,
+        q_rad: [0.1; 6],
+        vehicle_position_m: [0.0, 0.0, k as f64 * 1e-3],
+        vehicle_rotation: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+        vehicle_eta: [0.0; 6],
+        arm_stopped: false,
+    }
+}
+
 /// The options of [`session`]: chunks closed every 200 ms of log time.
 pub fn session_options() -> RecorderOptions {
     let mut metadata = std::collections::BTreeMap::new();
@@ -41,15 +54,7 @@ pub fn session<W: Write + Seek>(rec: &mut Recorder<W>, steps: u64) -> Result<(),
             qdot_rad_s: [k as f64 * 0.01, 0.0, -0.2, 0.0, 0.0, 1.0 / 3.0],
         };
         rec.record(&keys.arm_command(), &encode(&cmd), t + 5)?;
-        let state = VehicleState {
-            header: header(k),
-            t_secs: k as f64 * 0.05,
-            q_rad: [0.1; 6],
-            vehicle_position_m: [0.0, 0.0, k as f64 * 1e-3],
-            vehicle_rotation: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
-            vehicle_eta: [0.0; 6],
-            arm_stopped: false,
-        };
+        let state = state(header(k), k);
         rec.record(&keys.vehicle_state(), &encode(&state), t + 6)?;
         let frames = [FrameTransform {
             timestamp: protocol::foxglove::Time::from_ns(t),
