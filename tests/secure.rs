@@ -347,6 +347,30 @@ fn component_endpoint(up: u32, subcommand: &str, proto: &str) -> String {
     }
 }
 
+/// Holds (SIGSTOP) `up`'s selected predictor, `ar2`, as soon as it starts, and returns its
+/// pid. The planner announces itself only once its selected predictor is alive, and the
+/// simulator steps only once the planner is: held before its token, the predictor holds the
+/// run's start (for less than the planner's 10 s start-up wait) while the components'
+/// listeners are open, so that an attacker there is in place from the first step on a loaded
+/// machine too.
+fn hold_selected_predictor(up: u32) -> u32 {
+    let until = Instant::now() + Duration::from_secs(30);
+    loop {
+        for pid in common::procs::children_running(up, "predictor") {
+            let cmdline = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default();
+            if cmdline.split(|b| *b == 0).any(|a| a == b"ar2") {
+                // SAFETY: kill(2) on a child of the up we started.
+                unsafe {
+                    libc::kill(pid as i32, libc::SIGSTOP);
+                }
+                return pid;
+            }
+        }
+        assert!(Instant::now() < until, "no predictor ar2 child of up");
+        std::thread::sleep(Duration::from_millis(1));
+    }
+}
+
 /// What the attacker did and what it got back.
 #[derive(Debug, Default)]
 struct Attack {
@@ -397,6 +421,13 @@ fn run(attacker: Attacker, certs: &Path, dir: &Path) -> (serde_json::Value, Arc<
         };
         common::TestSession::with_config(cfg, at).unwrap_or_else(|e| panic!("{name} at {at}: {e}"))
     };
+    // At the components' own listeners, which open only as the run starts: the run is held
+    // until the attackers are in place there (see `hold_selected_predictor`).
+    let held = matches!(
+        attacker,
+        Attacker::ViewerAtComponents | Attacker::InsecureAtComponents
+    )
+    .then(|| hold_selected_predictor(up.id()));
     let sessions = (attacker != Attacker::Nobody).then(|| {
         wait_listening(&endpoint, Duration::from_secs(30));
         let observer = client("viewer", &endpoint);
@@ -404,12 +435,12 @@ fn run(attacker: Attacker, certs: &Path, dir: &Path) -> (serde_json::Value, Arc<
             Attacker::OtherPredictor => "predictor-rogue",
             _ => "viewer",
         };
-        let (at_sim, at_planner) = match attacker {
-            Attacker::ViewerAtComponents | Attacker::InsecureAtComponents => (
+        let (at_sim, at_planner) = match held {
+            Some(_) => (
                 component_endpoint(up.id(), "vehicle-sim", proto),
                 component_endpoint(up.id(), "planner", proto),
             ),
-            _ => (endpoint.clone(), endpoint.clone()),
+            None => (endpoint.clone(), endpoint.clone()),
         };
         let hostile = client(attacker_cert, &at_sim);
         let hostile_planner = client(attacker_cert, &at_planner);
@@ -459,7 +490,10 @@ fn run(attacker: Attacker, certs: &Path, dir: &Path) -> (serde_json::Value, Arc<
                         let seq = v["header"]["seq"].as_u64().unwrap_or(0);
                         v["header"]["seq"] = (seq + 1).into();
                         v["header"]["k"] = k.into();
-                        v["header"]["stamp_ns"] = d.header.stamp_ns.into();
+                        // The stamp as the wire spells it (`stamp: {sec, nsec}`): a forgery
+                        // that does not decode would be dropped as malformed by any receiver.
+                        let header = serde_json::to_value(&d.header).unwrap();
+                        v["header"]["stamp"] = header["stamp"].clone();
                     };
                     if let Some(mut v) = last_cmd.lock().unwrap().clone() {
                         next(&mut v);
@@ -519,6 +553,12 @@ fn run(attacker: Attacker, certs: &Path, dir: &Path) -> (serde_json::Value, Arc<
                 .unwrap();
             (cmds, fcs, dist)
         });
+    if let Some(pid) = held {
+        // SAFETY: kill(2) on a child of the up we started.
+        unsafe {
+            libc::kill(pid as i32, libc::SIGCONT);
+        }
+    }
     let out = common::wait_output(up, Duration::from_secs(120));
     assert!(
         out.status.success(),
