@@ -143,6 +143,7 @@ fn relay(ns: String, target: SocketAddr, delay: Duration, stop: Arc<AtomicBool>)
     let (ready_tx, ready_rx) = mpsc::channel();
     std::thread::spawn(move || {
         enter(&ns);
+        thread_at_control_priority();
         let listener = TcpListener::bind(("127.0.0.1", 0)).expect("relay bind");
         listener.set_nonblocking(true).unwrap();
         ready_tx
@@ -183,9 +184,34 @@ impl Drop for Proc {
     }
 }
 
+/// Runs what `cmd` starts at the control priority (`node_kit::priority::CONTROL_NICE`),
+/// as `up` runs its children: the components here are started without `up`, and at the
+/// default priority anything else on the machine (another build) delayed them enough to miss
+/// ticks (44 of 400 under a load average of 10), which says nothing about the placement.
+fn at_control_priority(cmd: &mut Command) -> &mut Command {
+    use std::os::unix::process::CommandExt;
+    // SAFETY: setpriority(2) on the child itself between fork and exec: async-signal-safe,
+    // touches no memory. Without the privilege it fails and the child runs as it would.
+    unsafe {
+        cmd.pre_exec(|| {
+            libc::setpriority(libc::PRIO_PROCESS, 0, node_kit::priority::CONTROL_NICE);
+            Ok(())
+        })
+    }
+}
+
+/// The calling thread (and the threads it starts) at the control priority, for the relay
+/// that stands in for the tether's network.
+fn thread_at_control_priority() {
+    // SAFETY: as above, on the calling thread only.
+    unsafe {
+        libc::setpriority(libc::PRIO_PROCESS, 0, node_kit::priority::CONTROL_NICE);
+    }
+}
+
 fn in_ns(ns: &str, args: &[&str]) -> Proc {
     Proc(
-        Command::new("ip")
+        at_control_priority(&mut Command::new("ip"))
             .args(["netns", "exec", ns, env!("CARGO_BIN_EXE_auvms")])
             .args(args)
             .current_dir(common::workspace_root())
@@ -280,7 +306,7 @@ fn topside_run(
         let cfg = dir.path().join("router.json5");
         std::fs::write(&cfg, common::stdout(&out)).unwrap();
         let router = Proc(
-            Command::new("ip")
+            at_control_priority(&mut Command::new("ip"))
                 .args(["netns", "exec", &hosts.onboard, "zenohd", "-c"])
                 .arg(&cfg)
                 .env("RUST_LOG", "warn")
