@@ -371,6 +371,9 @@ fn hold_selected_predictor(up: u32) -> u32 {
     }
 }
 
+/// Puts an attacker at a component's own listener sends on each link as soon as it is open.
+const LINK_START_BURST: u64 = 50;
+
 /// What the attacker did and what it got back.
 #[derive(Debug, Default)]
 struct Attack {
@@ -444,6 +447,17 @@ fn run(attacker: Attacker, certs: &Path, dir: &Path) -> (serde_json::Value, Arc<
         };
         let hostile = client(attacker_cert, &at_sim);
         let hostile_planner = client(attacker_cert, &at_planner);
+        if held.is_some() {
+            // The first moment of each link: a burst of puts as soon as the session is open.
+            // Were a new link's access control not yet in force, they would reach the
+            // component, which counts each (a payload without a header) as dropped.
+            for _ in 0..LINK_START_BURST {
+                let _ = hostile.session.put(keys.arm_command(), "{}").wait();
+                let _ = (hostile_planner.session)
+                    .put(keys.forecast("ar2"), "{}")
+                    .wait();
+            }
+        }
         (observer, hostile, hostile_planner)
     });
     let _subscribers = sessions
