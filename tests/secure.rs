@@ -589,6 +589,13 @@ fn run(attacker: Attacker, certs: &Path, dir: &Path) -> (serde_json::Value, Arc<
     }
     let m: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    // The drops the components logged (at most one a second per kind, with the key and the
+    // reason), shown with a failure: a count below then names what was dropped and why.
+    for line in common::stderr(&out).lines() {
+        if line.contains("dropped a message") {
+            eprintln!("{attacker:?}: {line}");
+        }
+    }
     eprintln!(
         "{attacker:?}: sent {} commands, {} forecasts, 1 switch ({} answers, {} ok); \
          pos_mean_mm {}, foreign_commands {}, conflicting_sources {}, dropped_messages {}",
