@@ -317,6 +317,33 @@ fn component_endpoint(up: u32, subcommand: &str, proto: &str) -> String {
     }
 }
 
+/// Holds (SIGSTOP) `up`'s selected predictor, `ar2`, as soon as it starts, and returns its
+/// pid. The planner announces itself only once its selected predictor is alive, and the
+/// simulator steps only once the planner is: held before its token, the predictor holds the
+/// run's start (for less than the planner's 10 s start-up wait) while the components'
+/// listeners are open, so that an attacker there is in place from the first step on a loaded
+/// machine too.
+fn hold_selected_predictor(up: u32) -> u32 {
+    let until = Instant::now() + Duration::from_secs(30);
+    loop {
+        for pid in common::procs::children_running(up, "predictor") {
+            let cmdline = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default();
+            if cmdline.split(|b| *b == 0).any(|a| a == b"ar2") {
+                // SAFETY: kill(2) on a child of the up we started.
+                unsafe {
+                    libc::kill(pid as i32, libc::SIGSTOP);
+                }
+                return pid;
+            }
+        }
+        assert!(Instant::now() < until, "no predictor ar2 child of up");
+        std::thread::sleep(Duration::from_millis(1));
+    }
+}
+
+/// Puts an attacker at a component's own listener sends on each link as soon as it is open.
+const LINK_START_BURST: u64 = 50;
+
 /// What the attacker did and what it got back.
 #[derive(Debug, Default)]
 struct Attack {
@@ -363,6 +390,13 @@ fn run(attacker: Attacker, certs: &Path, dir: &Path) -> (serde_json::Value, Arc<
         };
         common::TestSession::with_config(cfg, at).unwrap_or_else(|e| panic!("{name} at {at}: {e}"))
     };
+    // At the components' own listeners, which open only as the run starts: the run is held
+    // until the attackers are in place there (see `hold_selected_predictor`).
+    let held = matches!(
+        attacker,
+        Attacker::ViewerAtComponents | Attacker::InsecureAtComponents
+    )
+    .then(|| hold_selected_predictor(up.0.id()));
     let sessions = (attacker != Attacker::Nobody).then(|| {
         wait_listening(&endpoint, Duration::from_secs(30));
         let observer = client("viewer", &endpoint);
@@ -370,15 +404,26 @@ fn run(attacker: Attacker, certs: &Path, dir: &Path) -> (serde_json::Value, Arc<
             Attacker::OtherPredictor => "predictor-rogue",
             _ => "viewer",
         };
-        let (at_sim, at_planner) = match attacker {
-            Attacker::ViewerAtComponents | Attacker::InsecureAtComponents => (
+        let (at_sim, at_planner) = match held {
+            Some(_) => (
                 component_endpoint(up.0.id(), "vehicle-sim", proto),
                 component_endpoint(up.0.id(), "planner", proto),
             ),
-            _ => (endpoint.clone(), endpoint.clone()),
+            None => (endpoint.clone(), endpoint.clone()),
         };
         let hostile = client(attacker_cert, &at_sim);
         let hostile_planner = client(attacker_cert, &at_planner);
+        if held.is_some() {
+            // The first moment of each link: a burst of puts as soon as the session is open.
+            // Were a new link's access control not yet in force, they would reach the
+            // component, which counts each (a payload without a header) as dropped.
+            for _ in 0..LINK_START_BURST {
+                let _ = hostile.session.put(keys.arm_command(), "{}").wait();
+                let _ = (hostile_planner.session)
+                    .put(keys.forecast("ar2"), "{}")
+                    .wait();
+            }
+        }
         (observer, hostile, hostile_planner)
     });
     let _subscribers = sessions
@@ -425,7 +470,10 @@ fn run(attacker: Attacker, certs: &Path, dir: &Path) -> (serde_json::Value, Arc<
                         let seq = v["header"]["seq"].as_u64().unwrap_or(0);
                         v["header"]["seq"] = (seq + 1).into();
                         v["header"]["k"] = k.into();
-                        v["header"]["stamp_ns"] = d.header.stamp_ns.into();
+                        // The stamp as the wire spells it (`stamp: {sec, nsec}`): a forgery
+                        // that does not decode would be dropped as malformed by any receiver.
+                        let header = serde_json::to_value(&d.header).unwrap();
+                        v["header"]["stamp"] = header["stamp"].clone();
                     };
                     if let Some(mut v) = last_cmd.lock().unwrap().clone() {
                         next(&mut v);
@@ -485,6 +533,12 @@ fn run(attacker: Attacker, certs: &Path, dir: &Path) -> (serde_json::Value, Arc<
                 .unwrap();
             (cmds, fcs, dist)
         });
+    if let Some(pid) = held {
+        // SAFETY: kill(2) on a child of the up we started.
+        unsafe {
+            libc::kill(pid as i32, libc::SIGCONT);
+        }
+    }
     let out = up.finish(Duration::from_secs(120));
     assert!(
         out.status.success(),
@@ -500,6 +554,13 @@ fn run(attacker: Attacker, certs: &Path, dir: &Path) -> (serde_json::Value, Arc<
         hp.close();
     }
     let m = common::read_json(&json);
+    // The drops the components logged (at most one a second per kind, with the key and the
+    // reason), shown with a failure: a count below then names what was dropped and why.
+    for line in common::stderr(&out).lines() {
+        if line.contains("dropped a message") {
+            eprintln!("{attacker:?}: {line}");
+        }
+    }
     eprintln!(
         "{attacker:?}: sent {} commands, {} forecasts, 1 switch ({} answers, {} ok); \
          pos_mean_mm {}, foreign_commands {}, conflicting_sources {}, dropped_messages {}",
