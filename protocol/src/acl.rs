@@ -2,10 +2,13 @@
 //! the key table.
 //!
 //! Every topic of [`Topic`] names its producer and its consumers ([`speakers`], one exhaustive
-//! match: a new topic does not compile until it says who speaks on it). From that table,
-//! [`access`] derives what one certificate may do and [`access_control`] writes the rules
-//! Zenoh enforces, by the common name of each peer's certificate on a TLS link with mutual
-//! authentication. Default deny: a peer whose certificate names no role here may do nothing.
+//! match: a new topic does not compile until it says who speaks on it), and every kind of
+//! process of [`Component`] the certificate it holds ([`Role::of_component`]) and who speaks
+//! as it ([`component_speakers`]). The rows the rules come from are the key table's own
+//! templates ([`crate::keys::templates`], one per [`crate::keys::TopicKind`]), never a list
+//! kept here. From that table, [`access`] derives what one certificate may do and
+//! [`access_control`] writes the rules Zenoh enforces, by the common name of each peer's
+//! certificate on a TLS link with mutual authentication. Default deny: a peer whose certificate names no role here may do nothing.
 //!
 //! - A key is put only by its producer, and subscribed only by its consumers and by the roles
 //!   that see everything: `operator`, `viewer`, `recorder` (and `router`, see below).
@@ -21,17 +24,8 @@
 
 use serde_json::{json, Value};
 
-use crate::keys::{validate_chunk, Keys, Topic};
-
-/// The certificates every secure tether has, besides one `predictor-<id>` per predictor.
-pub const BASE_ROLES: [&str; 6] = [
-    "vehicle-sim",
-    "planner",
-    "recorder",
-    "router",
-    "operator",
-    "viewer",
-];
+use crate::keys::{templates, validate_chunk, Keys, Topic};
+use crate::Component;
 
 /// The prefix of a predictor's certificate name: `predictor-<id>`.
 pub const PREDICTOR_PREFIX: &str = "predictor-";
@@ -60,8 +54,8 @@ pub enum Role {
 pub enum AclError {
     /// Not one of the roles.
     #[error(
-        "'{0}' is not a role of the key table: the roles are vehicle-sim, planner, recorder, \
-         router, operator, viewer and predictor-<id>"
+        "'{0}' is not a role of the key table: the roles are {names} and predictor-<id>",
+        names = base_names_in_words()
     )]
     UnknownRole(String),
     /// `predictor-<id>` with an id that cannot be a key chunk.
@@ -74,35 +68,60 @@ pub enum AclError {
     },
 }
 
+/// The base roles' names, comma-separated.
+fn base_names_in_words() -> String {
+    let names: Vec<String> = Role::BASE.iter().map(Role::cert_name).collect();
+    names.join(", ")
+}
+
 impl Role {
-    /// The role of a certificate name.
-    pub fn parse(name: &str) -> Result<Self, AclError> {
-        Ok(match name {
-            "vehicle-sim" => Self::VehicleSim,
-            "planner" => Self::Planner,
-            "recorder" => Self::Recorder,
-            "router" => Self::Router,
-            "operator" => Self::Operator,
-            "viewer" => Self::Viewer,
-            n => {
-                let Some(id) = n.strip_prefix(PREDICTOR_PREFIX) else {
-                    return Err(AclError::UnknownRole(n.into()));
-                };
-                validate_chunk("predictor id", id).map_err(|reason| AclError::BadPredictorId {
-                    name: n.into(),
-                    reason,
-                })?;
-                Self::Predictor(id.into())
-            }
-        })
+    /// The roles every secure tether has, one certificate each, besides one
+    /// `predictor-<id>` per predictor; in the order of the rules (and of `auvms certs`).
+    pub const BASE: [Role; 6] = [
+        Role::VehicleSim,
+        Role::Planner,
+        Role::Recorder,
+        Role::Router,
+        Role::Operator,
+        Role::Viewer,
+    ];
+
+    /// The certificate a process of kind `component` holds (`id`: its id, which a
+    /// predictor's certificate names). One exhaustive match: a new kind of process does not
+    /// compile until it says which certificate it holds.
+    pub fn of_component(component: Component, id: &str) -> Self {
+        match component {
+            Component::VehicleSim => Self::VehicleSim,
+            Component::Planner => Self::Planner,
+            Component::Predictor => Self::Predictor(id.to_string()),
+            Component::Recorder => Self::Recorder,
+            // The live view only subscribes: it holds the viewer's certificate.
+            Component::View => Self::Viewer,
+        }
     }
 
-    /// The certificate's name (its common name).
+    /// The role of a certificate name.
+    pub fn parse(name: &str) -> Result<Self, AclError> {
+        if let Some(role) = Self::BASE.iter().find(|r| r.cert_name() == name) {
+            return Ok(role.clone());
+        }
+        let Some(id) = name.strip_prefix(PREDICTOR_PREFIX) else {
+            return Err(AclError::UnknownRole(name.into()));
+        };
+        validate_chunk("predictor id", id).map_err(|reason| AclError::BadPredictorId {
+            name: name.into(),
+            reason,
+        })?;
+        Ok(Self::Predictor(id.into()))
+    }
+
+    /// The certificate's name (its common name): a component's role is named as its
+    /// [`Component`] is on the wire.
     pub fn cert_name(&self) -> String {
         match self {
-            Self::VehicleSim => "vehicle-sim".into(),
-            Self::Planner => "planner".into(),
-            Self::Recorder => "recorder".into(),
+            Self::VehicleSim => Component::VehicleSim.as_str().into(),
+            Self::Planner => Component::Planner.as_str().into(),
+            Self::Recorder => Component::Recorder.as_str().into(),
             Self::Router => "router".into(),
             Self::Operator => "operator".into(),
             Self::Viewer => "viewer".into(),
@@ -112,10 +131,7 @@ impl Role {
 
     /// The base roles and one predictor role per id.
     pub fn all(predictor_ids: &[String]) -> Vec<Self> {
-        let mut roles: Vec<Self> = BASE_ROLES
-            .iter()
-            .filter_map(|n| Self::parse(n).ok())
-            .collect();
+        let mut roles = Self::BASE.to_vec();
         roles.extend(predictor_ids.iter().map(|id| Self::Predictor(id.clone())));
         roles
     }
@@ -166,6 +182,7 @@ pub enum Kind {
 pub fn speakers(topic: &Topic<'_>) -> (Who, &'static [Who], Kind) {
     use Kind::*;
     use Who::*;
+    let component = |c: &str| Component::parse(c).map(component_speakers);
     match topic {
         Topic::VehicleState => (VehicleSim, &[Planner], Data),
         Topic::Disturbance => (VehicleSim, &[Planner, AnyPredictor], Data),
@@ -179,88 +196,52 @@ pub fn speakers(topic: &Topic<'_>) -> (Who, &'static [Who], Kind) {
         Topic::SimTruth => (VehicleSim, &[], Data),
         Topic::SimSummary => (VehicleSim, &[], Data),
         Topic::RecorderStatus => (Recorder, &[], Data),
-        Topic::Log { component, .. } => (component_role(component), &[], Data),
-        Topic::Alive { component, .. } => {
-            let consumers: &'static [Who] = match *component {
-                "planner" => &[VehicleSim],
-                "predictor" => &[Planner],
-                _ => &[],
-            };
-            (component_role(component), consumers, Token)
-        }
+        Topic::Log { component: c, .. } => (component(c).map_or(Nobody, |s| s.speaker), &[], Data),
+        Topic::Alive { component: c, .. } => match component(c) {
+            Some(s) => (s.speaker, s.watchers, Token),
+            None => (Nobody, &[], Token),
+        },
         Topic::Frames | Topic::Scene | Topic::TargetPose | Topic::ForecastPath(_) | Topic::Logs => {
             (Nobody, &[], FilesOnly)
         }
     }
 }
 
-/// The role that speaks as a component in `log/<component>/..` and `alive/<component>/..`.
-fn component_role(component: &str) -> Who {
-    match component {
-        "vehicle-sim" => Who::VehicleSim,
-        "planner" => Who::Planner,
-        "predictor" => Who::NamedPredictor,
-        "recorder" => Who::Recorder,
-        _ => Who::Nobody,
-    }
+/// Who speaks as a kind of process (`log/<component>/..`, `alive/<component>/..`) and who
+/// watches its token.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ComponentSpeakers {
+    /// Who may put its log lines and declare its token.
+    pub speaker: Who,
+    /// Who watches its token, besides the roles that see everything.
+    pub watchers: &'static [Who],
 }
 
-/// The components that declare tokens and publish logs.
-const COMPONENTS: [&str; 4] = ["vehicle-sim", "planner", "predictor", "recorder"];
-
-/// Every topic of the bus with `*` for its ids: the rows of the table the rules come from.
-fn templates() -> Vec<Topic<'static>> {
-    let mut t = vec![
-        Topic::VehicleState,
-        Topic::Disturbance,
-        Topic::Forecast("*"),
-        Topic::ArmCommand,
-        Topic::Target,
-        Topic::PlannerStatus,
-        Topic::PlannerForecastSource,
-        Topic::PlannerSwitch,
-        Topic::ForecastScore("*"),
-        Topic::SimTruth,
-        Topic::SimSummary,
-        Topic::RecorderStatus,
-        Topic::Frames,
-        Topic::Scene,
-        Topic::TargetPose,
-        Topic::ForecastPath("*"),
-        Topic::Logs,
-    ];
-    for component in COMPONENTS {
-        t.push(Topic::Log { component, id: "*" });
-        t.push(Topic::Alive {
-            component,
-            id: "*",
-            incarnation: 0,
-        });
-    }
-    t
-}
-
-/// The key expression of a template for `role`: the predictor's own id in place of `*` when
-/// the row belongs to the named predictor, and `*` for a token's incarnation.
-fn pattern(keys: &Keys, topic: &Topic<'_>, own_id: Option<&str>) -> String {
-    let id_of = |id: &str| own_id.map_or(id.to_string(), str::to_string);
-    let path = match topic {
-        Topic::Forecast(id) => format!("forecast/{}", id_of(id)),
-        Topic::Log {
-            component: "predictor",
-            id,
-        } => format!("log/predictor/{}", id_of(id)),
-        Topic::Alive { component, id, .. } => {
-            let id = if *component == "predictor" {
-                id_of(id)
-            } else {
-                id.to_string()
-            };
-            format!("alive/{component}/{id}/*")
-        }
-        t => t.path(),
+/// Who speaks as each kind of process: one exhaustive match over [`Component`], so a new kind
+/// does not compile until it says who may declare its token and put its log lines, and who
+/// watches the token.
+pub fn component_speakers(component: Component) -> ComponentSpeakers {
+    let (speaker, watchers): (Who, &'static [Who]) = match component {
+        Component::VehicleSim => (Who::VehicleSim, &[]),
+        // The simulator waits for a planner's token, and takes commands from it only.
+        Component::Planner => (Who::Planner, &[Who::VehicleSim]),
+        // The planner binds each forecast stream to its predictor's token.
+        Component::Predictor => (Who::NamedPredictor, &[Who::Planner]),
+        Component::Recorder => (Who::Recorder, &[]),
+        // The live view holds the viewer's certificate, which may put nothing: on a secure
+        // tether no certificate may declare its token.
+        Component::View => (Who::Nobody, &[]),
     };
-    format!("{}/{path}", keys.prefix())
+    ComponentSpeakers { speaker, watchers }
+}
+
+/// The key expression of a template for a role: the predictor's own id in place of `*` when
+/// the row belongs to the named predictor, and any incarnation for a token.
+fn pattern(keys: &Keys, topic: &Topic<'_>, own_id: Option<&str>) -> String {
+    match own_id {
+        Some(id) => keys.pattern(&topic.with_id(id)),
+        None => keys.pattern(topic),
+    }
 }
 
 /// What one role may do, as key expressions.
@@ -298,7 +279,7 @@ pub const SANDBOX_SUFFIX: &str = "-replay";
 
 /// The replay sandbox of a robot: `auvms/<robot>-replay/**`.
 pub fn sandbox(keys: &Keys) -> String {
-    format!("{}{SANDBOX_SUFFIX}/**", keys.prefix())
+    keys.all_with_suffix(SANDBOX_SUFFIX)
 }
 
 /// What `role` may do on `keys`, derived from [`speakers`].
@@ -487,139 +468,4 @@ pub fn access_control(keys: &Keys, roles: &[Role]) -> Value {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn keys() -> Keys {
-        Keys::new("spir").unwrap()
-    }
-
-    fn includes(patterns: &[String], key: &str) -> bool {
-        // The patterns here use `*` for one chunk and a trailing `**` only.
-        patterns.iter().any(|p| {
-            let (p, tail) = match p.strip_suffix("/**") {
-                Some(head) => (head, true),
-                None => (p.as_str(), false),
-            };
-            let pc: Vec<&str> = p.split('/').collect();
-            let kc: Vec<&str> = key.split('/').collect();
-            if tail {
-                kc.len() > pc.len() && pc.iter().zip(&kc).all(|(p, k)| *p == "*" || p == k)
-            } else {
-                kc.len() == pc.len() && pc.iter().zip(&kc).all(|(p, k)| *p == "*" || p == k)
-            }
-        })
-    }
-
-    #[test]
-    fn only_the_planner_commands_the_arm_and_only_the_named_predictor_forecasts() {
-        let k = keys();
-        let cmd = k.arm_command();
-        for role in Role::all(&["ar2".into(), "rogue".into()]) {
-            let a = access(&k, &role);
-            assert_eq!(
-                includes(&a.publish, &cmd),
-                matches!(role, Role::Planner | Role::Router),
-                "{role:?}"
-            );
-            assert_eq!(
-                includes(&a.publish, &k.forecast("ar2")),
-                matches!(&role, Role::Router) || role == Role::Predictor("ar2".into()),
-                "{role:?}"
-            );
-            assert_eq!(
-                includes(&a.tokens, &k.alive("predictor", "ar2", 7)),
-                matches!(&role, Role::Router) || role == Role::Predictor("ar2".into()),
-                "{role:?}"
-            );
-            assert_eq!(
-                includes(&a.query, &k.planner_switch()),
-                matches!(role, Role::Operator | Role::Router),
-                "{role:?}"
-            );
-            assert_eq!(
-                includes(&a.serve, &k.planner_switch()),
-                matches!(role, Role::Planner | Role::Router),
-                "{role:?}"
-            );
-            assert_eq!(
-                includes(&a.tokens, &k.alive("planner", "planner", 1)),
-                matches!(role, Role::Planner | Role::Router),
-                "{role:?}"
-            );
-        }
-    }
-
-    #[test]
-    fn consumers_subscribe_and_the_viewer_only_subscribes() {
-        let k = keys();
-        let planner = access(&k, &Role::Planner);
-        assert!(includes(&planner.subscribe, &k.vehicle_state()));
-        assert!(includes(&planner.subscribe, &k.forecast("any")));
-        assert!(includes(&planner.watch, &k.alive("predictor", "x", 3)));
-        assert!(!includes(&planner.subscribe, &k.arm_command()));
-        let sim = access(&k, &Role::VehicleSim);
-        assert!(includes(&sim.subscribe, &k.arm_command()));
-        assert!(includes(&sim.watch, &k.alive("planner", "planner", 3)));
-        assert!(!includes(&sim.subscribe, &k.forecast("ar2")));
-        let p = access(&k, &Role::Predictor("ar2".into()));
-        assert!(includes(&p.subscribe, &k.disturbance()));
-        assert!(!includes(&p.subscribe, &k.vehicle_state()));
-        assert!(includes(&p.publish, &k.log("predictor", "ar2")));
-        assert!(!includes(&p.publish, &k.log("predictor", "ar3")));
-        let viewer = access(&k, &Role::Viewer);
-        assert!(includes(&viewer.subscribe, &k.arm_command()));
-        let live = |v: &[String]| v.iter().filter(|p| !p.contains("-replay/")).count();
-        assert_eq!(live(&viewer.publish), 0);
-        assert_eq!(live(&viewer.tokens), 0);
-        assert_eq!(live(&viewer.serve) + live(&viewer.query), 0);
-    }
-
-    #[test]
-    fn every_topic_on_the_bus_has_a_producer() {
-        for t in templates() {
-            let (producer, _, kind) = speakers(&t);
-            assert_eq!(producer == Who::Nobody, kind == Kind::FilesOnly, "{t:?}");
-        }
-    }
-
-    #[test]
-    fn roles_parse_and_refuse_what_is_not_in_the_table() {
-        for n in BASE_ROLES {
-            assert_eq!(Role::parse(n).unwrap().cert_name(), n);
-        }
-        assert_eq!(
-            Role::parse("predictor-ar2").unwrap(),
-            Role::Predictor("ar2".into())
-        );
-        assert!(matches!(
-            Role::parse("admin"),
-            Err(AclError::UnknownRole(_))
-        ));
-        assert!(matches!(
-            Role::parse("predictor-a/b"),
-            Err(AclError::BadPredictorId { .. })
-        ));
-        assert!(Role::parse("predictor-").is_err());
-    }
-
-    #[test]
-    fn the_configuration_has_one_subject_and_policy_per_role_and_unique_rule_ids() {
-        let roles = Role::all(&["ar2".into()]);
-        let v = access_control(&keys(), &roles);
-        assert_eq!(v["default_permission"], "deny");
-        assert_eq!(v["subjects"].as_array().unwrap().len(), roles.len());
-        assert_eq!(v["policies"].as_array().unwrap().len(), roles.len());
-        let ids: Vec<&str> = (v["rules"].as_array().unwrap())
-            .iter()
-            .map(|r| r["id"].as_str().unwrap())
-            .collect();
-        let mut unique = ids.clone();
-        unique.sort();
-        unique.dedup();
-        assert_eq!(unique.len(), ids.len());
-        for r in v["rules"].as_array().unwrap() {
-            assert!(!r["key_exprs"].as_array().unwrap().is_empty());
-        }
-    }
-}
+mod tests;

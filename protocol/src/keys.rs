@@ -1,5 +1,13 @@
 //! Every key expression of auvms, under `auvms/<robot>/`.
 
+use crate::Component;
+
+/// The first chunk of every key: `auvms/<robot>/...`.
+pub const ROOT: &str = "auvms";
+
+/// What a key template spells for any id (and any incarnation): one chunk.
+pub const ANY: &str = "*";
+
 /// Checks that `id` can stand as one chunk of a key expression: non-empty, printable ASCII
 /// without `/ * $ ? #` or white space.
 pub fn validate_chunk(what: &str, id: &str) -> Result<(), String> {
@@ -81,7 +89,155 @@ pub enum Topic<'a> {
     },
 }
 
+/// Declares [`TopicKind`] and its list [`TopicKind::ALL`] from one list of names, so that a
+/// kind cannot be left out of the list.
+macro_rules! topic_kinds {
+    ($($kind:ident),* $(,)?) => {
+        /// A row of the key table without its ids: one kind per variant of [`Topic`]
+        /// ([`Topic::kind`], an exhaustive match). What is derived from the whole table (the
+        /// access control's rules) goes over [`TopicKind::ALL`], so a new topic does not
+        /// compile until it has its kind, and its kind not until it says who speaks on it.
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+        pub enum TopicKind {
+            $(
+                #[doc = concat!("[`Topic::", stringify!($kind), "`].")]
+                $kind,
+            )*
+        }
+
+        impl TopicKind {
+            /// Every kind, in the order of the key table.
+            pub const ALL: &'static [TopicKind] = &[$(TopicKind::$kind),*];
+        }
+    };
+}
+
+topic_kinds!(
+    VehicleState,
+    Disturbance,
+    Forecast,
+    ArmCommand,
+    Target,
+    PlannerStatus,
+    PlannerForecastSource,
+    PlannerSwitch,
+    ForecastScore,
+    SimTruth,
+    SimSummary,
+    RecorderStatus,
+    Frames,
+    Log,
+    Scene,
+    TargetPose,
+    ForecastPath,
+    Logs,
+    Alive,
+);
+
+impl TopicKind {
+    /// The topics of this row with [`ANY`] for every id: one, or one per [`Component`] for
+    /// `log/<component>/<id>` and `alive/<component>/<id>/<incarnation>` (incarnation 0 here;
+    /// [`Topic::pattern_path`] spells any).
+    pub fn templates(self) -> Vec<Topic<'static>> {
+        let one = |t: Topic<'static>| vec![t];
+        let per_component = |t: fn(&'static str) -> Topic<'static>| -> Vec<Topic<'static>> {
+            Component::ALL.iter().map(|c| t(c.as_str())).collect()
+        };
+        match self {
+            Self::VehicleState => one(Topic::VehicleState),
+            Self::Disturbance => one(Topic::Disturbance),
+            Self::Forecast => one(Topic::Forecast(ANY)),
+            Self::ArmCommand => one(Topic::ArmCommand),
+            Self::Target => one(Topic::Target),
+            Self::PlannerStatus => one(Topic::PlannerStatus),
+            Self::PlannerForecastSource => one(Topic::PlannerForecastSource),
+            Self::PlannerSwitch => one(Topic::PlannerSwitch),
+            Self::ForecastScore => one(Topic::ForecastScore(ANY)),
+            Self::SimTruth => one(Topic::SimTruth),
+            Self::SimSummary => one(Topic::SimSummary),
+            Self::RecorderStatus => one(Topic::RecorderStatus),
+            Self::Frames => one(Topic::Frames),
+            Self::Log => per_component(|component| Topic::Log { component, id: ANY }),
+            Self::Scene => one(Topic::Scene),
+            Self::TargetPose => one(Topic::TargetPose),
+            Self::ForecastPath => one(Topic::ForecastPath(ANY)),
+            Self::Logs => one(Topic::Logs),
+            Self::Alive => per_component(|component| Topic::Alive {
+                component,
+                id: ANY,
+                incarnation: 0,
+            }),
+        }
+    }
+}
+
+/// Every topic of the key table with [`ANY`] for its ids ([`TopicKind::templates`] of every
+/// kind, in the table's order).
+pub fn templates() -> Vec<Topic<'static>> {
+    TopicKind::ALL.iter().flat_map(|k| k.templates()).collect()
+}
+
 impl<'a> Topic<'a> {
+    /// Its row of the key table.
+    pub fn kind(&self) -> TopicKind {
+        match self {
+            Self::VehicleState => TopicKind::VehicleState,
+            Self::Disturbance => TopicKind::Disturbance,
+            Self::Forecast(_) => TopicKind::Forecast,
+            Self::ArmCommand => TopicKind::ArmCommand,
+            Self::Target => TopicKind::Target,
+            Self::PlannerStatus => TopicKind::PlannerStatus,
+            Self::PlannerForecastSource => TopicKind::PlannerForecastSource,
+            Self::PlannerSwitch => TopicKind::PlannerSwitch,
+            Self::ForecastScore(_) => TopicKind::ForecastScore,
+            Self::SimTruth => TopicKind::SimTruth,
+            Self::SimSummary => TopicKind::SimSummary,
+            Self::RecorderStatus => TopicKind::RecorderStatus,
+            Self::Frames => TopicKind::Frames,
+            Self::Log { .. } => TopicKind::Log,
+            Self::Scene => TopicKind::Scene,
+            Self::TargetPose => TopicKind::TargetPose,
+            Self::ForecastPath(_) => TopicKind::ForecastPath,
+            Self::Logs => TopicKind::Logs,
+            Self::Alive { .. } => TopicKind::Alive,
+        }
+    }
+
+    /// The same topic with `id` in place of its id (a topic without one is itself).
+    pub fn with_id(self, id: &'a str) -> Self {
+        match self {
+            Self::Forecast(_) => Self::Forecast(id),
+            Self::ForecastScore(_) => Self::ForecastScore(id),
+            Self::ForecastPath(_) => Self::ForecastPath(id),
+            Self::Log { component, .. } => Self::Log { component, id },
+            Self::Alive {
+                component,
+                incarnation,
+                ..
+            } => Self::Alive {
+                component,
+                id,
+                incarnation,
+            },
+            t => t,
+        }
+    }
+
+    /// The key after `auvms/<robot>/` as a pattern of its process: [`Self::path`], but any
+    /// incarnation ([`ANY`]) for a liveliness token.
+    pub fn pattern_path(&self) -> String {
+        match self {
+            Self::Alive { component, id, .. } => format!("alive/{component}/{id}/{ANY}"),
+            t => t.path(),
+        }
+    }
+
+    /// The whole key `auvms/<robot>/...` of this topic on robot `robot` (not checked: a
+    /// robot of a key already parsed; [`Keys`] checks the robot of a new one).
+    pub fn key_of(&self, robot: &str) -> String {
+        format!("{ROOT}/{robot}/{}", self.path())
+    }
+
     /// The key after `auvms/<robot>/`.
     pub fn path(&self) -> String {
         match self {
@@ -163,7 +319,7 @@ impl<'a> Topic<'a> {
 
     /// `(robot, topic)` of a whole key `auvms/<robot>/...`, if it is one of the table.
     pub fn parse(key: &'a str) -> Option<(&'a str, Self)> {
-        let rest = key.strip_prefix("auvms/")?;
+        let rest = key.strip_prefix(ROOT)?.strip_prefix('/')?;
         let (robot, rest) = rest.split_once('/')?;
         Some((robot, Self::parse_path(rest)?))
     }
@@ -207,7 +363,7 @@ impl Keys {
     pub fn new(robot: &str) -> Result<Self, String> {
         validate_chunk("robot id", robot)?;
         Ok(Self {
-            prefix: format!("auvms/{robot}"),
+            prefix: format!("{ROOT}/{robot}"),
         })
     }
 
@@ -330,12 +486,28 @@ impl Keys {
 
     /// The tokens of every process of one component id (`id` may be `*`: of every id).
     pub fn alive_of(&self, component: &str, id: &str) -> String {
-        format!("{}/alive/{component}/{id}/*", self.prefix)
+        self.pattern(&Topic::Alive {
+            component,
+            id,
+            incarnation: 0,
+        })
+    }
+
+    /// Everything of the robot whose id is this robot's followed by `suffix`:
+    /// `auvms/<robot><suffix>/**`.
+    pub fn all_with_suffix(&self, suffix: &str) -> String {
+        format!("{}{suffix}/**", self.prefix)
     }
 
     /// Every liveliness token of this robot.
     pub fn alive_all(&self) -> String {
         format!("{}/alive/**", self.prefix)
+    }
+
+    /// The key expression of `topic` as a pattern of its process: [`Topic::pattern_path`]
+    /// (any incarnation for a token) under `auvms/<robot>/`.
+    pub fn pattern(&self, topic: &Topic<'_>) -> String {
+        format!("{}/{}", self.prefix, topic.pattern_path())
     }
 
     /// `(component, id)` of a liveliness key.
@@ -376,95 +548,4 @@ impl Token<'_> {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn keys_and_chunks() {
-        let k = Keys::new("spir").expect("valid");
-        assert_eq!(k.forecast("ar2"), "auvms/spir/forecast/ar2");
-        assert_eq!(
-            k.forecast_id("auvms/spir/forecast/onboard-ar2"),
-            Some("onboard-ar2")
-        );
-        assert_eq!(k.forecast_id("auvms/spir/forecast-score/x"), None);
-        assert_eq!(
-            k.parse_alive("auvms/spir/alive/predictor/ar2/17"),
-            Some(("predictor", "ar2"))
-        );
-        assert_eq!(
-            k.parse_token(&k.alive("planner", "p", 42)),
-            Some((
-                "planner",
-                Token {
-                    id: "p",
-                    incarnation: 42
-                }
-            ))
-        );
-        for bad in [
-            "ar2",
-            "ar2/x",
-            "ar2/-1",
-            "ar2/+1",
-            "ar2/9007199254740992",
-            "ar2/1/2",
-        ] {
-            assert_eq!(
-                k.parse_alive(&format!("auvms/spir/alive/predictor/{bad}")),
-                None,
-                "{bad}"
-            );
-        }
-        let key = k.forecast_score("ar2");
-        assert_eq!(
-            Topic::parse(&key),
-            Some(("spir", Topic::ForecastScore("ar2")))
-        );
-        for t in [
-            Topic::VehicleState,
-            Topic::Disturbance,
-            Topic::Forecast("x"),
-            Topic::ArmCommand,
-            Topic::Target,
-            Topic::PlannerStatus,
-            Topic::PlannerForecastSource,
-            Topic::PlannerSwitch,
-            Topic::ForecastScore("x"),
-            Topic::SimTruth,
-            Topic::SimSummary,
-            Topic::RecorderStatus,
-            Topic::Frames,
-            Topic::Log {
-                component: "planner",
-                id: "p",
-            },
-            Topic::Scene,
-            Topic::TargetPose,
-            Topic::ForecastPath("x"),
-            Topic::Logs,
-            Topic::Alive {
-                component: "planner",
-                id: "p",
-                incarnation: 3,
-            },
-        ] {
-            assert_eq!(k.topic(&k.key(t)), Some(t), "{t:?}");
-        }
-        assert_eq!(Topic::parse_path("forecast/"), None);
-        assert_eq!(Topic::parse_path("alive/planner"), None);
-        assert_eq!(Topic::parse_path("log/planner"), None);
-        assert_eq!(Topic::parse_path("forecast-path/a/b"), None);
-        assert_eq!(
-            Topic::Log {
-                component: "a",
-                id: "b"
-            }
-            .type_name(),
-            Some("LogLine")
-        );
-        for bad in ["", "a/b", "a*", "x y", "$z", "q?"] {
-            assert!(Keys::new(bad).is_err(), "{bad}");
-        }
-    }
-}
+mod tests;

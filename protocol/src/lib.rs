@@ -10,6 +10,7 @@
 pub mod acl;
 mod component;
 pub mod foxglove;
+mod forecast_use;
 pub mod keys;
 mod log;
 mod messages;
@@ -20,6 +21,7 @@ mod validate;
 pub mod wire;
 
 pub use component::Component;
+pub use forecast_use::{ForecastUse, FORECAST_USES};
 pub use keys::{validate_chunk, Keys, Token, Topic};
 pub use log::{LogLine, LOG_LEVELS, MAX_LOG_MESSAGE_BYTES, MAX_LOG_NAME_BYTES};
 pub use messages::*;

@@ -4,7 +4,7 @@
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
-use crate::{DecodeError, Validate};
+use crate::{DecodeError, ForecastUse, Validate};
 
 /// The header of every message.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
@@ -330,9 +330,6 @@ impl DropCounts {
     }
 }
 
-/// The values of [`PlannerStatus::forecast_use`].
-pub const FORECAST_USES: [&str; 4] = ["fresh", "re-anchored", "shifted", "fallback"];
-
 /// The planner's status for one step (`planner/status`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
@@ -350,8 +347,8 @@ pub struct PlannerStatus {
     /// How far the used forecast was late for this step (0 = on time), whether it was shifted
     /// or re-anchored.
     pub forecast_shift_steps: u64,
-    /// How the step's forecast was made ([`FORECAST_USES`]): `fresh` (the selected stream's
-    /// forecast for this step), `re-anchored` (a late forecast's model run on the planner's own
+    /// How the step's forecast was made ([`crate::FORECAST_USES`]): `fresh` (the selected
+    /// stream's forecast for this step), `re-anchored` (a late forecast's model run on the planner's own
     /// newest samples), `shifted` (a late forecast without a usable model, its past rows
     /// dropped) or `fallback` (the planner's own last value).
     pub forecast_use: String,
@@ -393,11 +390,11 @@ pub struct PlannerStatus {
 impl Validate for PlannerStatus {
     fn validate(&self) -> Result<(), DecodeError> {
         finite("solve_time_us", [self.solve_time_us, self.step_time_us])?;
-        if !FORECAST_USES.contains(&self.forecast_use.as_str()) {
+        if ForecastUse::parse(&self.forecast_use).is_none() {
             return Err(DecodeError::Invalid(format!(
                 "forecast_use '{}' (one of {})",
                 self.forecast_use,
-                FORECAST_USES.join(", ")
+                crate::FORECAST_USES.join(", ")
             )));
         }
         Ok(())
