@@ -9,9 +9,40 @@ use rcgen::{
     KeyPair, KeyUsagePurpose, SanType,
 };
 
+use protocol::acl::Role;
+
 /// The certificates every secure system has, besides one per predictor id: the roles of the
-/// key table (`protocol::acl`).
-pub use protocol::acl::BASE_ROLES as BASE_NAMES;
+/// key table ([`Role::BASE`]: one per kind of process, `router` and `operator`), in order.
+pub fn base_names() -> Vec<String> {
+    Role::BASE.iter().map(Role::cert_name).collect()
+}
+
+/// The certificates of the predictors `ids`, each once, in order.
+pub fn predictor_names<'a>(
+    ids: impl IntoIterator<Item = &'a str>,
+) -> Result<Vec<String>, CertError> {
+    let mut names: Vec<String> = Vec::new();
+    for id in ids {
+        let name = predictor_name(id)?;
+        if !names.contains(&name) {
+            names.push(name);
+        }
+    }
+    Ok(names)
+}
+
+/// The certificates a new CA comes with: [`base_names`], then the predictor `auvms up` starts
+/// by default (`default_predictor_id`), then those of `predictor_ids`, each once: a directory
+/// made with the defaults runs the default system.
+pub fn default_names(
+    default_predictor_id: &str,
+    predictor_ids: &[String],
+) -> Result<Vec<String>, CertError> {
+    let mut names = base_names();
+    let ids = std::iter::once(default_predictor_id).chain(predictor_ids.iter().map(String::as_str));
+    names.extend(predictor_names(ids)?);
+    Ok(names)
+}
 
 /// The common name of the CA.
 pub const CA_NAME: &str = "auvms project CA";
@@ -45,7 +76,7 @@ fn rcgen_err(what: impl Into<String>) -> impl FnOnce(rcgen::Error) -> CertError 
 
 /// The certificate name of predictor `id`: `predictor-<id>`.
 pub fn predictor_name(id: &str) -> Result<String, CertError> {
-    let role = protocol::acl::Role::Predictor(id.to_string());
+    let role = Role::Predictor(id.to_string());
     protocol::validate_chunk("predictor id", id)
         .map_err(|e| CertError::Name(role.cert_name(), e))?;
     Ok(role.cert_name())
@@ -211,5 +242,25 @@ mod tests {
         assert!(is_dns_name("topside.local") && !is_dns_name("-a.b") && !is_dns_name("a..b"));
         assert_eq!(predictor_name("ar2").unwrap(), "predictor-ar2");
         assert!(predictor_name("a b").is_err());
+    }
+
+    #[test]
+    fn the_defaults_are_every_role_and_the_default_predictor_once() {
+        assert_eq!(
+            base_names(),
+            ["vehicle-sim", "planner", "recorder", "router", "operator", "viewer"]
+        );
+        let names = default_names("ar2", &["topside".into(), "ar2".into()]).unwrap();
+        assert_eq!(
+            names[6..],
+            ["predictor-ar2".to_string(), "predictor-topside".into()]
+        );
+        assert_eq!(names.len(), 8);
+        // Every kind of process has its certificate among them.
+        for c in protocol::Component::ALL {
+            let name = Role::of_component(c, "ar2").cert_name();
+            assert!(names.contains(&name), "{c}: {name}");
+        }
+        assert!(matches!(default_names("a b", &[]), Err(CertError::Name(..))));
     }
 }

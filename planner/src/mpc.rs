@@ -175,7 +175,16 @@ pub enum PlanSource {
 }
 
 impl PlanSource {
-    /// As spelt in the planner's status (kebab-case).
+    /// Every source.
+    pub const ALL: [PlanSource; 5] = [
+        PlanSource::ActiveSet,
+        PlanSource::Clarabel,
+        PlanSource::ClarabelFallback,
+        PlanSource::SafeStop,
+        PlanSource::Recovering,
+    ];
+
+    /// Its one spelling on the wire (`PlannerStatus.plan_source`, kebab-case).
     pub fn as_str(self) -> &'static str {
         match self {
             Self::ActiveSet => "active-set",
@@ -473,5 +482,25 @@ impl Mpc {
     /// The full solution of the last step (all N commands).
     pub fn last_solution(&self) -> &[f64] {
         &self.z
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `PlannerStatus.plan_source` on the wire.
+    #[test]
+    fn plan_sources_are_spelt_as_on_the_wire() {
+        let spelt = |s: PlanSource| match s {
+            PlanSource::ActiveSet => "active-set",
+            PlanSource::Clarabel => "clarabel",
+            PlanSource::ClarabelFallback => "clarabel-fallback",
+            PlanSource::SafeStop => "safe-stop",
+            PlanSource::Recovering => "recovering",
+        };
+        for s in PlanSource::ALL {
+            assert_eq!(s.as_str(), spelt(s));
+        }
     }
 }

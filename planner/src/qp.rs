@@ -144,6 +144,34 @@ pub enum QpStatus {
 }
 
 impl QpStatus {
+    /// Every status.
+    pub const ALL: [QpStatus; 9] = [
+        QpStatus::Solved,
+        QpStatus::AlmostSolved,
+        QpStatus::Infeasible,
+        QpStatus::MaxIterations,
+        QpStatus::MaxTime,
+        QpStatus::NotConvex,
+        QpStatus::InvalidInput,
+        QpStatus::NumericalError,
+        QpStatus::NotRun,
+    ];
+
+    /// Its one spelling on the wire (`PlannerStatus.primary_status`): the variant's name.
+    pub const fn as_str(self) -> &'static str {
+        match self {
+            Self::Solved => "Solved",
+            Self::AlmostSolved => "AlmostSolved",
+            Self::Infeasible => "Infeasible",
+            Self::MaxIterations => "MaxIterations",
+            Self::MaxTime => "MaxTime",
+            Self::NotConvex => "NotConvex",
+            Self::InvalidInput => "InvalidInput",
+            Self::NumericalError => "NumericalError",
+            Self::NotRun => "NotRun",
+        }
+    }
+
     /// Whether the solution can be used.
     pub fn is_solved(self) -> bool {
         matches!(self, Self::Solved | Self::AlmostSolved)
@@ -244,5 +272,36 @@ impl KktCertificate {
             && self.primal_infeasibility <= tol
             && self.dual_infeasibility <= tol
             && self.complementarity <= tol
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `PlannerStatus.primary_status` on the wire: each status by its name, as recordings and
+    /// `up --json` readers have always seen it (it was the `Debug` output before it had a
+    /// spelling of its own).
+    #[test]
+    fn solver_statuses_are_spelt_as_on_the_wire() {
+        let spelt = |s: QpStatus| match s {
+            QpStatus::Solved => "Solved",
+            QpStatus::AlmostSolved => "AlmostSolved",
+            QpStatus::Infeasible => "Infeasible",
+            QpStatus::MaxIterations => "MaxIterations",
+            QpStatus::MaxTime => "MaxTime",
+            QpStatus::NotConvex => "NotConvex",
+            QpStatus::InvalidInput => "InvalidInput",
+            QpStatus::NumericalError => "NumericalError",
+            QpStatus::NotRun => "NotRun",
+        };
+        for s in QpStatus::ALL {
+            assert_eq!(s.as_str(), spelt(s));
+            assert_eq!(s.as_str(), format!("{s:?}"), "the spelling of before");
+        }
+        let mut unique: Vec<&str> = QpStatus::ALL.iter().map(|s| s.as_str()).collect();
+        unique.sort_unstable();
+        unique.dedup();
+        assert_eq!(unique.len(), QpStatus::ALL.len());
     }
 }

@@ -127,7 +127,7 @@ pub async fn run(
 ) -> anyhow::Result<u64> {
     protocol::validate_chunk("--id", &opts.id).map_err(anyhow::Error::msg)?;
     let src = Source::new(&opts.id)?;
-    let token_key = src.token_key(keys, "predictor");
+    let token_key = src.token_key(keys, protocol::Component::Predictor.as_str());
     let state = Arc::new(Mutex::new(State {
         pred: opts.spec.build_with(6, &opts.params)?,
         src,

@@ -166,7 +166,7 @@ impl Deriver {
         let Some((robot, topic)) = Topic::parse(key) else {
             return;
         };
-        let at = |t: Topic<'_>| format!("auvms/{robot}/{}", t.path());
+        let at = |t: Topic<'_>| t.key_of(robot);
         match topic {
             Topic::VehicleState => {
                 if let Ok(s) = protocol::decode::<VehicleState>(payload) {
@@ -239,7 +239,7 @@ impl Deriver {
             return;
         };
         let stamp = s.header.stamp_ns;
-        let frames_topic = format!("auvms/{robot}/{}", Topic::Frames.path());
+        let frames_topic = Topic::Frames.key_of(robot);
         for f in frames_of(system, &s) {
             push(
                 out,
@@ -257,7 +257,7 @@ impl Deriver {
             let scene = crate::scene::arm_scene(system, stamp);
             push(
                 out,
-                format!("auvms/{robot}/{}", Topic::Scene.path()),
+                Topic::Scene.key_of(robot),
                 foxglove::SCENE_UPDATE,
                 &scene,
                 stamp,
@@ -343,7 +343,7 @@ fn path(robot: &str, id: &str, s: &VehicleState, f: &Forecast, out: &mut Vec<Der
         frame_id: foxglove::FRAME_WORLD.into(),
         poses,
     };
-    let topic = format!("auvms/{robot}/{}", Topic::ForecastPath(id).path());
+    let topic = Topic::ForecastPath(id).key_of(robot);
     push(
         out,
         topic,

@@ -169,7 +169,7 @@ impl LiveCounts {
 
 /// The topic of the frames derived from `robot`'s states, as a recording names it.
 pub fn frames_topic(robot: &str) -> String {
-    format!("auvms/{robot}/{}", Topic::Frames.path())
+    Topic::Frames.key_of(robot)
 }
 
 /// A live view: which channels exist, and what each sample becomes.

@@ -253,7 +253,9 @@ impl Contents {
         self.messages.iter().any(|m| {
             self.channels
                 .get(&m.header.channel_id)
-                .is_some_and(|c| c.topic.starts_with("auvms/"))
+                .is_some_and(|c| {
+                    (c.topic.strip_prefix(protocol::keys::ROOT)).is_some_and(|r| r.starts_with('/'))
+                })
         })
     }
 

@@ -6,13 +6,25 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 
-use crate::certs::{predictor_name, Ca, Issued, BASE_NAMES, VALID_DAYS};
+use crate::certs::{
+    base_names, default_names, predictor_name, predictor_names, Ca, Issued, VALID_DAYS,
+};
+
+/// The id of the predictor `auvms up` starts when it is given none: the built-in scenario's
+/// `predictor.model`, named by its spec (as `up` names it).
+pub fn default_predictor_id() -> String {
+    crate::scenario::Scenario::reference()
+        .predictor
+        .model
+        .to_string()
+}
 
 /// Make the project CA and a certificate per component for Zenoh's TLS transport with mutual
 /// authentication: `ca.pem`, `ca.key`, and `<name>.pem` + `<name>.key` for vehicle-sim,
-/// planner, recorder, router, operator (switch, ps, play), viewer (subscribe only) and each
-/// `predictor-<id>`. The common name is the certificate's name, which access control names;
-/// keys are written mode 0600, and an existing key is never overwritten.
+/// planner, recorder, router, operator (switch, ps, play), viewer (subscribe only), the
+/// predictor `up` starts by default (`predictor-<predictor.model>`, `predictor-ar2`) and each
+/// `predictor-<id>` of --add. The common name is the certificate's name, which access control
+/// names; keys are written mode 0600, and an existing key is never overwritten.
 #[derive(clap::Args, Debug)]
 pub struct CertsArgs {
     /// Directory to write (made if missing). If it already holds a CA (`ca.key`), only the
@@ -24,7 +36,8 @@ pub struct CertsArgs {
     #[arg(long = "host", value_name = "NAME")]
     hosts: Vec<String>,
     /// Also a certificate for a predictor: `predictor:<id>` (repeatable), e.g.
-    /// --add predictor:ar2; into an existing DIR as well.
+    /// --add predictor:topside; into an existing DIR as well. A new DIR has the default
+    /// predictor's already.
     #[arg(long = "add", value_name = "ROLE:ID")]
     add: Vec<String>,
 }
@@ -95,35 +108,39 @@ fn refuse_existing(dir: &Path, names: &[String]) -> anyhow::Result<()> {
 
 /// Runs `auvms certs`.
 pub fn run(a: CertsArgs) -> anyhow::Result<()> {
-    let mut names = Vec::new();
+    let mut ids = Vec::new();
     for add in &a.add {
         match add.split_once(':') {
-            Some(("predictor", id)) => names.push(predictor_name(id)?),
+            Some(("predictor", id)) => {
+                predictor_name(id)?;
+                ids.push(id.to_string());
+            }
             _ => anyhow::bail!(
                 "--add {add}: only predictor:<id> can be added (the other roles are made with \
                  the CA: {})",
-                BASE_NAMES.join(", ")
+                base_names().join(", ")
             ),
         }
     }
     std::fs::create_dir_all(&a.out).with_context(|| format!("cannot make {}", a.out.display()))?;
     let (ca_pem, ca_key) = (a.out.join("ca.pem"), a.out.join("ca.key"));
     let now = time::OffsetDateTime::now_utc();
-    let ca = if ca_key.exists() {
+    let (ca, names) = if ca_key.exists() {
         let cert = std::fs::read_to_string(&ca_pem)
             .with_context(|| format!("{} has a ca.key but no readable ca.pem", a.out.display()))?;
-        Ca::from_pem(&cert, &read_key(&ca_key)?)?
+        let names = predictor_names(ids.iter().map(String::as_str))?;
+        (Ca::from_pem(&cert, &read_key(&ca_key)?)?, names)
     } else {
         anyhow::ensure!(
             !ca_pem.exists(),
             "{} has a ca.pem but no ca.key: cannot sign with it",
             a.out.display()
         );
-        names.splice(0..0, BASE_NAMES.iter().map(|n| n.to_string()));
+        let names = default_names(&default_predictor_id(), &ids)?;
         refuse_existing(&a.out, &names)?;
         let ca = Ca::new(now)?;
         write_pair(&a.out, "ca", &ca.issued())?;
-        ca
+        (ca, names)
     };
     anyhow::ensure!(
         !names.is_empty(),

@@ -6,6 +6,8 @@ use std::time::Duration;
 use clap::Args;
 use node_kit::{shutdown_signal, with_session, ClockKind, CommonArgs};
 use planner::node::{self, PlannerNodeOptions};
+use protocol::acl::Role;
+use protocol::Component;
 
 use super::{write_json, ChildArgs, ScenarioArgs};
 
@@ -62,8 +64,10 @@ pub fn run(a: PlannerArgs) -> anyhow::Result<()> {
         startup_timeout: Duration::from_secs_f64(a.startup_timeout.max(0.0)),
     };
     let log_id = opts.id.clone();
-    with_session(&a.net.as_component("planner"), |session| async move {
-        let _logs = node_kit::log::publish_logs(&session, &keys, "planner", &log_id).await?;
+    let kind = Component::Planner;
+    let cert = Role::of_component(kind, &log_id).cert_name();
+    with_session(&a.net.as_component(cert), |session| async move {
+        let _logs = node_kit::log::publish_logs(&session, &keys, kind.as_str(), &log_id).await?;
         let r = node::run(opts, &session, &keys, shutdown_signal()).await?;
         tracing::info!(
             steps = r.steps,

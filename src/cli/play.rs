@@ -79,7 +79,7 @@ pub fn run(a: PlayArgs) -> anyhow::Result<()> {
         a.speed
     );
     let pb = progress_bar(items.len() as u64, "play", "messages");
-    with_session(&a.net.as_component("operator"), |session| async move {
+    with_session(&a.net.as_component(protocol::acl::Role::Operator.cert_name()), |session| async move {
         let progress = |n| pb.set_position(n);
         let r = play::run(&rec, &items, &opts, &session, shutdown_signal(), progress).await;
         pb.finish_and_clear();

@@ -4,6 +4,8 @@ use clap::Args;
 use node_kit::{shutdown_signal, with_session, ClockKind, CommonArgs};
 use predictor::node::{self, PredictorNodeOptions};
 use predictor::PredictorSpec;
+use protocol::acl::Role;
+use protocol::Component;
 
 use super::{ChildArgs, ScenarioArgs};
 
@@ -46,7 +48,8 @@ pub fn run(a: PredictorArgs) -> anyhow::Result<()> {
         clock: a.clock,
     };
     let log_id = opts.id.clone();
-    let own_cert = format!("{}{}", protocol::acl::PREDICTOR_PREFIX, opts.id);
+    let kind = Component::Predictor;
+    let own_cert = Role::of_component(kind, &opts.id).cert_name();
     if let Some(cert) = a.net.cert.as_deref().filter(|c| *c != own_cert) {
         anyhow::bail!(
             "--cert {cert}: the access control lets only {own_cert} publish the forecasts of \
@@ -58,7 +61,7 @@ pub fn run(a: PredictorArgs) -> anyhow::Result<()> {
     }
     let net = a.net.as_component(own_cert);
     with_session(&net, |session| async move {
-        let _logs = node_kit::log::publish_logs(&session, &keys, "predictor", &log_id).await?;
+        let _logs = node_kit::log::publish_logs(&session, &keys, kind.as_str(), &log_id).await?;
         let n = node::run(opts, &session, &keys, shutdown_signal()).await?;
         tracing::info!(forecasts = n, "predictor done");
         Ok(())

@@ -20,7 +20,7 @@ pub struct PsArgs {
 /// Runs `auvms ps`.
 pub fn run(a: PsArgs) -> anyhow::Result<()> {
     let keys = a.net.keys()?;
-    with_session(&a.net.as_component("operator"), |session| async move {
+    with_session(&a.net.as_component(protocol::acl::Role::Operator.cert_name()), |session| async move {
         // Give the session a moment to reach its peers.
         tokio::time::sleep(Duration::from_millis(300)).await;
         let live = crate::launch::ps(&session, &keys, Duration::from_millis(a.wait_ms)).await?;

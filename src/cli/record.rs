@@ -5,6 +5,8 @@ use std::path::PathBuf;
 use clap::Args;
 use node_kit::{shutdown_signal, with_session, CommonArgs};
 use recorder::node::record::{self, RecordOptions};
+use protocol::acl::Role;
+use protocol::Component;
 
 use super::{ChildArgs, ScenarioArgs};
 
@@ -75,8 +77,10 @@ pub fn run(a: RecordArgs) -> anyhow::Result<()> {
             },
         },
     };
-    with_session(&a.net.as_component("recorder"), |session| async move {
-        let _logs = node_kit::log::publish_logs(&session, &keys, "recorder", &a.id).await?;
+    let kind = Component::Recorder;
+    let cert = Role::of_component(kind, &a.id).cert_name();
+    with_session(&a.net.as_component(cert), |session| async move {
+        let _logs = node_kit::log::publish_logs(&session, &keys, kind.as_str(), &a.id).await?;
         let r = record::run(opts, &session, &keys, shutdown_signal()).await?;
         let s = r.stats;
         let out = out.display();

@@ -7,6 +7,8 @@ use anyhow::Context;
 use clap::Args;
 use node_kit::{shutdown_signal, with_session, ClockKind, CommonArgs};
 use vehicle_sim::node::{self, SimNodeOptions};
+use protocol::acl::Role;
+use protocol::Component;
 
 use super::{ChildArgs, ScenarioArgs};
 
@@ -64,8 +66,10 @@ pub fn run(a: SimArgs) -> anyhow::Result<()> {
         spin: Duration::from_micros(a.spin_us),
     };
     let log_id = opts.id.clone();
-    with_session(&a.net.as_component("vehicle-sim"), |session| async move {
-        let _logs = node_kit::log::publish_logs(&session, &keys, "vehicle-sim", &log_id).await?;
+    let kind = Component::VehicleSim;
+    let cert = Role::of_component(kind, &log_id).cert_name();
+    with_session(&a.net.as_component(cert), |session| async move {
+        let _logs = node_kit::log::publish_logs(&session, &keys, kind.as_str(), &log_id).await?;
         let summary = node::run(opts, &session, &keys, shutdown_signal()).await?;
         tracing::info!(
             ticks = summary.ticks,

@@ -6,6 +6,8 @@ use clap::Args;
 use node_kit::{shutdown_signal, with_session, CommonArgs};
 use recorder::live::{LiveLimits, DEFAULT_MAX_CHANNELS, DEFAULT_MAX_PAYLOAD_BYTES};
 use recorder::node::view::{self, ViewOptions, DEFAULT_CLIENT_BACKLOG};
+use protocol::acl::Role;
+use protocol::Component;
 
 use super::{ChildArgs, ScenarioArgs};
 
@@ -72,7 +74,8 @@ pub fn run(a: ViewArgs) -> anyhow::Result<()> {
         id: a.id.clone(),
         frames: Some(scn.system()?),
     };
-    with_session(&a.net.as_component("viewer"), |session| async move {
+    let cert = Role::of_component(Component::View, &a.id).cert_name();
+    with_session(&a.net.as_component(cert), |session| async move {
         let listening = |addr| println!("{}", view::connect_line(addr));
         let r = view::run(opts, &session, &keys, listening, shutdown_signal()).await?;
         let c = r.counts;

@@ -147,7 +147,7 @@ pub async fn run(
     let pacing = Pacing::of(opts.clock, opts.resend, opts.lockstep_timeout, opts.spin);
     let mut io = Io::declare(session, keys).await?;
     let _token = (session.liveliness())
-        .declare_token(src.token_key(keys, "vehicle-sim"))
+        .declare_token(src.token_key(keys, protocol::Component::VehicleSim.as_str()))
         .await
         .map_err(|e| anyhow::anyhow!("liveliness token: {e}"))?;
     if !wait_for_planner(&mut io, opts.startup_timeout, &mut shutdown).await {

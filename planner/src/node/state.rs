@@ -173,7 +173,7 @@ impl NodeState {
             forecast_shift_steps: shift,
             forecast_use: forecast_use.as_str().to_string(),
             plan_source: outcome.source.as_str().to_string(),
-            primary_status: format!("{:?}", outcome.primary_status),
+            primary_status: outcome.primary_status.as_str().to_string(),
             iterations: outcome.iterations,
             solve_time_us: outcome.solve_time_us,
             step_time_us,

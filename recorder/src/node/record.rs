@@ -136,7 +136,7 @@ pub async fn run(
         .map_err(|e| anyhow::anyhow!("cannot subscribe to {}: {e}", opts.keys))?;
     let _token = session
         .liveliness()
-        .declare_token(source.token_key(keys, "recorder"))
+        .declare_token(source.token_key(keys, protocol::Component::Recorder.as_str()))
         .await
         .map_err(|e| anyhow::anyhow!("liveliness token: {e}"))?;
     let mut k = 0u64;

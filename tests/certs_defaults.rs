@@ -1,0 +1,70 @@
+//! The defaults work together: `auvms certs --out DIR` makes every certificate that
+//! `auvms up --secure DIR` needs for the system it starts by default (the simulator, the
+//! planner, the recorder, `up`'s own router session and the default predictor), so that the
+//! two commands as a new user types them run.
+
+#![allow(clippy::expect_used, clippy::unwrap_used)]
+
+mod common;
+
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+fn path(p: &Path) -> &str {
+    p.to_str().expect("a UTF-8 temporary path")
+}
+
+#[test]
+fn certs_with_its_defaults_then_a_secure_up_with_its_defaults_runs() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("certs");
+    let out = common::auvms(&["certs", "--out", path(&dir)]);
+    assert!(out.status.success(), "certs: {}", common::stderr(&out));
+
+    // `up` with no --predictor and no --no-record: the default system. Only what keeps the
+    // test hermetic is given: a free port, its own robot id, the recording and the summary
+    // in the temporary directory, a short deterministic run.
+    let endpoint = format!("tls/127.0.0.1:{}", common::free_port());
+    let json = tmp.path().join("up.json");
+    let rec = tmp.path().join("up.mcap");
+    let up = Command::new(env!("CARGO_BIN_EXE_auvms"))
+        .args([
+            "up",
+            "--secure",
+            path(&dir),
+            "--clock",
+            "lockstep",
+            "--duration",
+            "2",
+            "--quiet",
+            "--robot",
+            "certs-defaults",
+            "--listen",
+            &endpoint,
+            "--record",
+            path(&rec),
+            "--json",
+            path(&json),
+        ])
+        .current_dir(common::workspace_root())
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("the auvms binary runs");
+    let out = common::wait_output(up, Duration::from_secs(120));
+    assert!(
+        out.status.success(),
+        "up --secure with the certificates `certs` makes by default: {}",
+        common::stderr(&out)
+    );
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).expect("up --json")).unwrap();
+    assert_eq!(m["steps"], 20, "the 2 s run, metrics from 1 s on: {m}");
+    assert!(
+        m["fresh_ticks"].as_u64().is_some_and(|n| n > 0),
+        "planned on the default predictor's forecasts: {m}"
+    );
+    assert_eq!(m["fallback_ticks"], 0, "{m}");
+}
