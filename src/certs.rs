@@ -248,7 +248,14 @@ mod tests {
     fn the_defaults_are_every_role_and_the_default_predictor_once() {
         assert_eq!(
             base_names(),
-            ["vehicle-sim", "planner", "recorder", "router", "operator", "viewer"]
+            [
+                "vehicle-sim",
+                "planner",
+                "recorder",
+                "router",
+                "operator",
+                "viewer"
+            ]
         );
         let names = default_names("ar2", &["topside".into(), "ar2".into()]).unwrap();
         assert_eq!(
@@ -261,6 +268,9 @@ mod tests {
             let name = Role::of_component(c, "ar2").cert_name();
             assert!(names.contains(&name), "{c}: {name}");
         }
-        assert!(matches!(default_names("a b", &[]), Err(CertError::Name(..))));
+        assert!(matches!(
+            default_names("a b", &[]),
+            Err(CertError::Name(..))
+        ));
     }
 }

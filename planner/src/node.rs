@@ -217,7 +217,8 @@ pub async fn run(
     });
     let (startup_deadline, token_key) = (
         Instant::now() + opts.startup_timeout,
-        out.src.token_key(keys, protocol::Component::Planner.as_str()),
+        out.src
+            .token_key(keys, protocol::Component::Planner.as_str()),
     );
     let horizon = opts.mpc.horizon;
     let st = Arc::new(Mutex::new(NodeState::new(opts)?));
@@ -254,7 +255,9 @@ pub async fn run(
     // lost) and are taken in batches by the loop below, never in Zenoh's callback: the state
     // lock is not taken on a thread that may hold Zenoh's own.
     let alive = (session.liveliness())
-        .declare_subscriber(keys.alive_of(protocol::Component::Predictor.as_str(), protocol::keys::ANY))
+        .declare_subscriber(
+            keys.alive_of(protocol::Component::Predictor.as_str(), protocol::keys::ANY),
+        )
         .history(true)
         .with(zenoh::handlers::FifoChannel::new(TOKEN_QUEUE))
         .await

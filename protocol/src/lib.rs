@@ -9,8 +9,8 @@
 
 pub mod acl;
 mod component;
-pub mod foxglove;
 mod forecast_use;
+pub mod foxglove;
 pub mod keys;
 mod log;
 mod messages;

@@ -251,11 +251,9 @@ impl Contents {
             return true;
         }
         self.messages.iter().any(|m| {
-            self.channels
-                .get(&m.header.channel_id)
-                .is_some_and(|c| {
-                    (c.topic.strip_prefix(protocol::keys::ROOT)).is_some_and(|r| r.starts_with('/'))
-                })
+            self.channels.get(&m.header.channel_id).is_some_and(|c| {
+                (c.topic.strip_prefix(protocol::keys::ROOT)).is_some_and(|r| r.starts_with('/'))
+            })
         })
     }
 

@@ -79,18 +79,22 @@ pub fn run(a: PlayArgs) -> anyhow::Result<()> {
         a.speed
     );
     let pb = progress_bar(items.len() as u64, "play", "messages");
-    with_session(&a.net.as_component(protocol::acl::Role::Operator.cert_name()), |session| async move {
-        let progress = |n| pb.set_position(n);
-        let r = play::run(&rec, &items, &opts, &session, shutdown_signal(), progress).await;
-        pb.finish_and_clear();
-        let r = r?;
-        eprintln!(
-            "played {} messages in {} pass{}{}",
-            r.published,
-            r.passes,
-            if r.passes == 1 { "" } else { "es" },
-            if r.interrupted { " (stopped)" } else { "" }
-        );
-        Ok(())
-    })
+    with_session(
+        &a.net
+            .as_component(protocol::acl::Role::Operator.cert_name()),
+        |session| async move {
+            let progress = |n| pb.set_position(n);
+            let r = play::run(&rec, &items, &opts, &session, shutdown_signal(), progress).await;
+            pb.finish_and_clear();
+            let r = r?;
+            eprintln!(
+                "played {} messages in {} pass{}{}",
+                r.published,
+                r.passes,
+                if r.passes == 1 { "" } else { "es" },
+                if r.interrupted { " (stopped)" } else { "" }
+            );
+            Ok(())
+        },
+    )
 }

@@ -4,9 +4,9 @@ use std::path::PathBuf;
 
 use clap::Args;
 use node_kit::{shutdown_signal, with_session, CommonArgs};
-use recorder::node::record::{self, RecordOptions};
 use protocol::acl::Role;
 use protocol::Component;
+use recorder::node::record::{self, RecordOptions};
 
 use super::{ChildArgs, ScenarioArgs};
 

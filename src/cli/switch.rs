@@ -22,15 +22,19 @@ pub struct SwitchArgs {
 /// Runs `auvms switch`.
 pub fn run(a: SwitchArgs) -> anyhow::Result<()> {
     let keys = a.net.keys()?;
-    with_session(&a.net.as_component(protocol::acl::Role::Operator.cert_name()), |session| async move {
-        tokio::time::sleep(Duration::from_millis(300)).await;
-        let wait = Duration::from_millis(a.wait_ms);
-        let reply = crate::launch::switch(&session, &keys, &a.predictor, wait).await;
-        let reply = reply?;
-        if !reply.ok {
-            bail!("{}", reply.message);
-        }
-        println!("{} (selected: {})", reply.message, reply.selected);
-        Ok(())
-    })
+    with_session(
+        &a.net
+            .as_component(protocol::acl::Role::Operator.cert_name()),
+        |session| async move {
+            tokio::time::sleep(Duration::from_millis(300)).await;
+            let wait = Duration::from_millis(a.wait_ms);
+            let reply = crate::launch::switch(&session, &keys, &a.predictor, wait).await;
+            let reply = reply?;
+            if !reply.ok {
+                bail!("{}", reply.message);
+            }
+            println!("{} (selected: {})", reply.message, reply.selected);
+            Ok(())
+        },
+    )
 }

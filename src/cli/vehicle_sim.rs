@@ -6,9 +6,9 @@ use std::time::Duration;
 use anyhow::Context;
 use clap::Args;
 use node_kit::{shutdown_signal, with_session, ClockKind, CommonArgs};
-use vehicle_sim::node::{self, SimNodeOptions};
 use protocol::acl::Role;
 use protocol::Component;
+use vehicle_sim::node::{self, SimNodeOptions};
 
 use super::{ChildArgs, ScenarioArgs};
 

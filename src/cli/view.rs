@@ -4,10 +4,10 @@ use std::net::SocketAddr;
 
 use clap::Args;
 use node_kit::{shutdown_signal, with_session, CommonArgs};
-use recorder::live::{LiveLimits, DEFAULT_MAX_CHANNELS, DEFAULT_MAX_PAYLOAD_BYTES};
-use recorder::node::view::{self, ViewOptions, DEFAULT_CLIENT_BACKLOG};
 use protocol::acl::Role;
 use protocol::Component;
+use recorder::live::{LiveLimits, DEFAULT_MAX_CHANNELS, DEFAULT_MAX_PAYLOAD_BYTES};
+use recorder::node::view::{self, ViewOptions, DEFAULT_CLIENT_BACKLOG};
 
 use super::{ChildArgs, ScenarioArgs};
 

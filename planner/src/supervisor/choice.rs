@@ -212,7 +212,9 @@ mod tests {
         HeldForecast {
             start_step,
             incarnation: 1,
-            rows: (0..rows).map(|i| [(start_step + i as u64) as f64; 6]).collect(),
+            rows: (0..rows)
+                .map(|i| [(start_step + i as u64) as f64; 6])
+                .collect(),
             model,
         }
     }
@@ -233,15 +235,21 @@ mod tests {
         let ring = SampleRing::default();
         let (rt, ls) = (cfg(false), cfg(true));
         let on_time = f(7, 3, None);
-        let choose = |c: &SupervisorConfig, alive, latest, k, waited| {
-            choose(c, &ring, alive, latest, k, waited)
-        };
+        let choose =
+            |c: &SupervisorConfig,
+             alive: bool,
+             latest: Option<&HeldForecast>,
+             k: u64,
+             waited: Duration| choose(c, &ring, alive, latest, k, waited);
         assert_eq!(
             choose(&ls, false, Some(&on_time), 7, MS),
             Choice::Fallback(FallbackReason::NotAlive),
             "no token: at once, even in lockstep"
         );
-        assert_eq!(choose(&ls, true, Some(&on_time), 7, MS), Choice::Use { shift: 0 });
+        assert_eq!(
+            choose(&ls, true, Some(&on_time), 7, MS),
+            Choice::Use { shift: 0 }
+        );
         assert_eq!(
             choose(&ls, true, Some(&f(7, 2, None)), 7, MS),
             Choice::Fallback(FallbackReason::Short { rows: 2, need: 3 })
@@ -249,7 +257,10 @@ mod tests {
         let late = f(6, 5, None);
         assert_eq!(choose(&ls, true, Some(&late), 7, 60_000 * MS), Choice::Wait);
         assert_eq!(choose(&rt, true, Some(&late), 7, 10 * MS), Choice::Wait);
-        assert_eq!(choose(&rt, true, Some(&late), 7, 25 * MS), Choice::Use { shift: 1 });
+        assert_eq!(
+            choose(&rt, true, Some(&late), 7, 25 * MS),
+            Choice::Use { shift: 1 }
+        );
         assert_eq!(
             choose(&rt, true, Some(&late), 9, 25 * MS),
             Choice::Fallback(FallbackReason::Stale)

@@ -30,9 +30,7 @@ use std::collections::HashMap;
 use std::time::Duration;
 
 pub use binding::MAX_STREAMS;
-pub use choice::{
-    Choice, FallbackReason, ForecastUse, HeldForecast, HeldModel, SupervisorConfig,
-};
+pub use choice::{Choice, FallbackReason, ForecastUse, HeldForecast, HeldModel, SupervisorConfig};
 pub use ring::SAMPLE_RING_LEN;
 
 use binding::Bindings;

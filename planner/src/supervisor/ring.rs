@@ -99,6 +99,11 @@ mod tests {
         assert!(!r.window(2, 4, &mut [0.0; 24]), "before the first sample");
         assert!(!r.window(6, 2, &mut [0.0; 6]), "the wrong output length");
         assert_eq!(r.window_start(6, 0), None, "an empty window");
-        assert_eq!(r.window_start(2, 3), Some(0));
+        assert_eq!(
+            r.window_start(2, 3),
+            None,
+            "a gap after the window: not found, never a wrong window"
+        );
+        assert_eq!(r.window_start(6, 3), Some(3));
     }
 }

@@ -115,7 +115,10 @@ fn every_kind_of_process_holds_a_certificate_the_tether_has_and_speaks_as_itself
         );
         // Whoever may speak as the kind is the role its processes hold.
         let speaker = component_speakers(c).speaker;
-        assert!(speaker == Who::Nobody || is(speaker, &role), "{c}: {speaker:?}");
+        assert!(
+            speaker == Who::Nobody || is(speaker, &role),
+            "{c}: {speaker:?}"
+        );
         // Its token and log lines are rows of the rules.
         for t in [
             Topic::Log {
@@ -167,7 +170,14 @@ fn roles_parse_and_refuse_what_is_not_in_the_table() {
     let names: Vec<String> = Role::BASE.iter().map(Role::cert_name).collect();
     assert_eq!(
         names,
-        ["vehicle-sim", "planner", "recorder", "router", "operator", "viewer"],
+        [
+            "vehicle-sim",
+            "planner",
+            "recorder",
+            "router",
+            "operator",
+            "viewer"
+        ],
         "the certificates' names and their order (the rules' order) are on the wire"
     );
     for n in &names {

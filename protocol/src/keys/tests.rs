@@ -5,39 +5,43 @@ use super::*;
 /// One topic of each variant of [`Topic`].
 fn one_of_each() -> Vec<Topic<'static>> {
     vec![
-    Topic::VehicleState,
-    Topic::Disturbance,
-    Topic::Forecast("x"),
-    Topic::ArmCommand,
-    Topic::Target,
-    Topic::PlannerStatus,
-    Topic::PlannerForecastSource,
-    Topic::PlannerSwitch,
-    Topic::ForecastScore("x"),
-    Topic::SimTruth,
-    Topic::SimSummary,
-    Topic::RecorderStatus,
-    Topic::Frames,
-    Topic::Log {
-        component: "planner",
-        id: "p",
-    },
-    Topic::Scene,
-    Topic::TargetPose,
-    Topic::ForecastPath("x"),
-    Topic::Logs,
-    Topic::Alive {
-        component: "planner",
-        id: "p",
-        incarnation: 3,
-    },
+        Topic::VehicleState,
+        Topic::Disturbance,
+        Topic::Forecast("x"),
+        Topic::ArmCommand,
+        Topic::Target,
+        Topic::PlannerStatus,
+        Topic::PlannerForecastSource,
+        Topic::PlannerSwitch,
+        Topic::ForecastScore("x"),
+        Topic::SimTruth,
+        Topic::SimSummary,
+        Topic::RecorderStatus,
+        Topic::Frames,
+        Topic::Log {
+            component: "planner",
+            id: "p",
+        },
+        Topic::Scene,
+        Topic::TargetPose,
+        Topic::ForecastPath("x"),
+        Topic::Logs,
+        Topic::Alive {
+            component: "planner",
+            id: "p",
+            incarnation: 3,
+        },
     ]
 }
 
 #[test]
 fn every_topic_has_its_kind_and_every_kind_its_templates() {
     let kinds: Vec<TopicKind> = one_of_each().iter().map(Topic::kind).collect();
-    assert_eq!(kinds, TopicKind::ALL, "one example of each variant, in the table's order");
+    assert_eq!(
+        kinds,
+        TopicKind::ALL,
+        "one example of each variant, in the table's order"
+    );
     for &kind in TopicKind::ALL {
         let ts = kind.templates();
         assert!(!ts.is_empty(), "{kind:?}");

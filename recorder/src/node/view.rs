@@ -258,7 +258,9 @@ pub async fn run(
         .map_err(|e| anyhow::anyhow!("cannot subscribe to {}: {e}", opts.keys))?;
     let _token = session
         .liveliness()
-        .declare_token(node_kit::Source::new(&opts.id)?.token_key(keys, protocol::Component::View.as_str()))
+        .declare_token(
+            node_kit::Source::new(&opts.id)?.token_key(keys, protocol::Component::View.as_str()),
+        )
         .await
         .map_err(|e| anyhow::anyhow!("liveliness token: {e}"))?;
     listening(addr);

@@ -34,10 +34,17 @@ impl Io {
             commands: (session.declare_subscriber(keys.arm_command()).await)
                 .map_err(|e| sub(e, &keys.arm_command()))?,
             alive: (session.liveliness())
-                .declare_subscriber(keys.alive_of(protocol::Component::Planner.as_str(), protocol::keys::ANY))
+                .declare_subscriber(
+                    keys.alive_of(protocol::Component::Planner.as_str(), protocol::keys::ANY),
+                )
                 .history(true)
                 .await
-                .map_err(|e| sub(e, &keys.alive_of(protocol::Component::Planner.as_str(), protocol::keys::ANY)))?,
+                .map_err(|e| {
+                    sub(
+                        e,
+                        &keys.alive_of(protocol::Component::Planner.as_str(), protocol::keys::ANY),
+                    )
+                })?,
             state: control_publisher(session, keys.vehicle_state()).await?,
             dist: control_publisher(session, keys.disturbance()).await?,
             target: data_publisher(session, keys.target()).await?,
