@@ -9,6 +9,7 @@
 
 pub mod acl;
 mod component;
+mod forecast_use;
 pub mod foxglove;
 pub mod keys;
 mod log;
@@ -20,6 +21,7 @@ mod validate;
 pub mod wire;
 
 pub use component::Component;
+pub use forecast_use::{ForecastUse, FORECAST_USES};
 pub use keys::{validate_chunk, Keys, Token, Topic};
 pub use log::{LogLine, LOG_LEVELS, MAX_LOG_MESSAGE_BYTES, MAX_LOG_NAME_BYTES};
 pub use messages::*;
