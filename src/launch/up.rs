@@ -240,26 +240,35 @@ fn spawn(
 
 fn start(opts: &UpOptions, name: &str, args: &[String]) -> anyhow::Result<Child> {
     let mut cmd = Command::new(&opts.exe);
-    cmd.args(args).arg("--config").arg(&opts.config_file);
-    if let Some(m) = &opts.motion {
-        cmd.arg("--motion").arg(m);
-    }
-    cmd.arg("--robot")
-        .arg(&opts.robot)
-        .arg("--parent-pid")
-        .arg(std::process::id().to_string())
+    cmd.args(command_line(opts, args, std::process::id()))
         .stdin(Stdio::null())
         .stdout(Stdio::null())
         .stderr(Stdio::inherit())
         .kill_on_drop(true);
-    for e in &opts.child_connect {
-        cmd.arg("--connect").arg(e);
-    }
-    if let Some(dir) = &opts.secure {
-        cmd.arg("--secure").arg(dir);
-    }
     cmd.spawn()
         .with_context(|| format!("cannot start {name} ({})", opts.exe.display()))
+}
+
+/// A child's whole command line (after the executable): its own arguments, then what every
+/// child gets: the resolved scenario, the sea, the robot, the parent's pid, the endpoints and
+/// the certificate directory.
+fn command_line(opts: &UpOptions, args: &[String], parent_pid: u32) -> Vec<String> {
+    let mut v: Vec<String> = args.to_vec();
+    v.push("--config".into());
+    v.push(opts.config_file.display().to_string());
+    if let Some(m) = &opts.motion {
+        v.push("--motion".into());
+        v.push(m.display().to_string());
+    }
+    v.extend(["--robot".into(), opts.robot.clone()]);
+    v.extend(["--parent-pid".into(), parent_pid.to_string()]);
+    for e in &opts.child_connect {
+        v.extend(["--connect".into(), e.clone()]);
+    }
+    if let Some(dir) = &opts.secure {
+        v.extend(["--secure".into(), dir.display().to_string()]);
+    }
+    v
 }
 
 /// Sends SIGTERM to a child (once), noting when.
@@ -367,47 +376,36 @@ fn recorder_args(out: &std::path::Path, clock: &str) -> Vec<String> {
     ]
 }
 
-/// Starts every child: the recorder and the live view first (and waits for their tokens, so
-/// that nothing of the run is missed), the predictors, the planner, the simulator. In
-/// lockstep with a remote predictor selected, the planner and the simulator start once that
-/// predictor has joined (so that step 0 is planned on it, as in every lockstep run).
-async fn start_children(
-    opts: &UpOptions,
-    session: &zenoh::Session,
-    keys: &Keys,
-) -> anyhow::Result<Vec<Proc>> {
+/// One child to start: who (for messages), its kind, its own arguments.
+#[derive(Debug, Clone, PartialEq, Eq)]
+struct ChildCommand {
+    name: String,
+    kind: &'static str,
+    args: Vec<String>,
+}
+
+fn strings(args: &[&str]) -> Vec<String> {
+    args.iter().map(|a| a.to_string()).collect()
+}
+
+/// Every child's own arguments, in start order: the recorder, the live view, the local
+/// predictors, the planner, the simulator.
+fn child_commands(opts: &UpOptions) -> Vec<ChildCommand> {
     let clock = opts.clock.as_str().to_string();
-    let mut procs = Vec::new();
-    let token_wait = Duration::from_secs(15);
+    let mut v = Vec::new();
+    let mut push = |name: &str, kind: &'static str, args: Vec<String>| {
+        v.push(ChildCommand {
+            name: name.to_string(),
+            kind,
+            args,
+        })
+    };
     if let Some(out) = &opts.record {
-        let mut p = spawn(opts, "recorder", "recorder", recorder_args(out, &clock))?;
-        let hint = "pass --no-record to run without it";
-        wait_for_token(
-            session,
-            keys,
-            ("recorder", None),
-            Some(&mut p),
-            token_wait,
-            hint,
-        )
-        .await?;
-        procs.push(p);
+        push("recorder", "recorder", recorder_args(out, &clock));
     }
     if let Some(addr) = opts.foxglove {
         let args = vec!["view".to_string(), "--foxglove".into(), addr.to_string()];
-        let mut p = spawn(opts, "live view", "view", args)?;
-        let hint = "pass --foxglove HOST:PORT with a free port, or leave --foxglove out";
-        wait_for_token(
-            session,
-            keys,
-            ("view", None),
-            Some(&mut p),
-            token_wait,
-            hint,
-        )
-        .await?;
-        procs.push(p);
-        eprintln!("{}", recorder::node::view::connect_line(addr));
+        push("live view", "view", args);
     }
     let predictor_steps = (opts.horizon + 2).to_string();
     for p in &opts.predictors {
@@ -425,16 +423,10 @@ async fn start_children(
             "--clock",
             &clock,
         ];
-        let args = args.iter().map(|a| a.to_string()).collect();
-        procs.push(spawn(
-            opts,
-            &format!("predictor {}", p.id),
-            "predictor",
-            args,
-        )?);
+        push(&format!("predictor {}", p.id), "predictor", strings(&args));
     }
     let selected = &opts.predictors[0];
-    let mut planner_args: Vec<String> = [
+    let mut planner_args = strings(&[
         "planner",
         "--horizon",
         &opts.horizon.to_string(),
@@ -442,62 +434,92 @@ async fn start_children(
         selected.id(),
         "--clock",
         &clock,
-    ]
-    .iter()
-    .map(|a| a.to_string())
-    .collect();
-    if let SessionPredictor::Remote(id) = selected {
-        // The endpoint a topside host connects to (an unspecified address: this host's).
-        let listen = opts.child_connect.first().map_or_else(
-            || "tcp/<onboard host>:7447".to_string(),
-            |e| {
-                e.replace("0.0.0.0", "<onboard host>")
-                    .replace("[::]", "<onboard host>")
-            },
-        );
-        let hint = match &opts.secure {
-            None => format!(
-                "start it on the topside host: auvms predictor --model ar2 --id {id} --mode \
-                 client --connect {listen} --robot {} (and --listen tcp/0.0.0.0:7447 here)",
-                opts.robot
-            ),
-            Some(dir) => format!(
-                "start it on the topside host: auvms predictor --model ar2 --id {id} --mode \
-                 client --connect {listen} --robot {} --secure DIR, DIR holding ca.pem and \
-                 predictor-{id}.pem/.key from {} (and --listen tls/0.0.0.0:7447 here)",
-                opts.robot,
-                dir.display()
-            ),
+    ]);
+    if matches!(selected, SessionPredictor::Remote(_)) && opts.clock != ClockKind::Lockstep {
+        // Realtime: the planner starts at once on its fallback and takes the remote stream
+        // when it arrives.
+        planner_args.extend(["--startup-timeout".to_string(), "0".into()]);
+    }
+    push("planner", "planner", planner_args);
+    push("vehicle-sim", "vehicle-sim", strings(&["vehicle-sim", "--clock", &clock]));
+    v
+}
+
+/// The hint for starting the selected remote predictor `id` on the topside host.
+fn remote_hint(opts: &UpOptions, id: &str) -> String {
+    // The endpoint a topside host connects to (an unspecified address: this host's).
+    let listen = opts.child_connect.first().map_or_else(
+        || "tcp/<onboard host>:7447".to_string(),
+        |e| {
+            e.replace("0.0.0.0", "<onboard host>")
+                .replace("[::]", "<onboard host>")
+        },
+    );
+    match &opts.secure {
+        None => format!(
+            "start it on the topside host: auvms predictor --model ar2 --id {id} --mode \
+             client --connect {listen} --robot {} (and --listen tcp/0.0.0.0:7447 here)",
+            opts.robot
+        ),
+        Some(dir) => format!(
+            "start it on the topside host: auvms predictor --model ar2 --id {id} --mode \
+             client --connect {listen} --robot {} --secure DIR, DIR holding ca.pem and \
+             predictor-{id}.pem/.key from {} (and --listen tls/0.0.0.0:7447 here)",
+            opts.robot,
+            dir.display()
+        ),
+    }
+}
+
+/// Starts every child: the recorder and the live view first (and waits for their tokens, so
+/// that nothing of the run is missed), the predictors, the planner, the simulator. In
+/// lockstep with a remote predictor selected, the planner and the simulator start once that
+/// predictor has joined (so that step 0 is planned on it, as in every lockstep run).
+async fn start_children(
+    opts: &UpOptions,
+    session: &zenoh::Session,
+    keys: &Keys,
+) -> anyhow::Result<Vec<Proc>> {
+    let mut procs = Vec::new();
+    let token_wait = Duration::from_secs(15);
+    for c in child_commands(opts) {
+        if c.kind == "planner" {
+            if let SessionPredictor::Remote(id) = &opts.predictors[0] {
+                let hint = remote_hint(opts, id);
+                if opts.clock == ClockKind::Lockstep {
+                    eprintln!(
+                        "auvms up: waiting up to {} s for the remote predictor '{id}' ({hint})",
+                        opts.remote_wait.as_secs()
+                    );
+                    wait_for_token(
+                        session,
+                        keys,
+                        ("predictor", Some(id)),
+                        None,
+                        opts.remote_wait,
+                        &hint,
+                    )
+                    .await?;
+                } else {
+                    eprintln!("auvms up: planning on the fallback until the remote predictor '{id}' joins ({hint})");
+                }
+            }
+        }
+        let mut p = spawn(opts, &c.name, c.kind, c.args)?;
+        let hint = match c.kind {
+            "recorder" => "pass --no-record to run without it",
+            "view" => "pass --foxglove HOST:PORT with a free port, or leave --foxglove out",
+            _ => {
+                procs.push(p);
+                continue;
+            }
         };
-        if opts.clock == ClockKind::Lockstep {
-            eprintln!(
-                "auvms up: waiting up to {} s for the remote predictor '{id}' ({hint})",
-                opts.remote_wait.as_secs()
-            );
-            wait_for_token(
-                session,
-                keys,
-                ("predictor", Some(id)),
-                None,
-                opts.remote_wait,
-                &hint,
-            )
-            .await?;
-        } else {
-            // Realtime: the planner starts at once on its fallback and takes the remote
-            // stream when it arrives.
-            eprintln!("auvms up: planning on the fallback until the remote predictor '{id}' joins ({hint})");
-            planner_args.extend(["--startup-timeout".to_string(), "0".into()]);
+        wait_for_token(session, keys, (c.kind, None), Some(&mut p), token_wait, hint).await?;
+        procs.push(p);
+        if let (Some(addr), "view") = (opts.foxglove, c.kind) {
+            eprintln!("{}", recorder::node::view::connect_line(addr));
         }
     }
-    procs.push(spawn(opts, "planner", "planner", planner_args)?);
-    let args = ["vehicle-sim", "--clock", &clock];
-    procs.push(spawn(
-        opts,
-        "vehicle-sim",
-        "vehicle-sim",
-        args.iter().map(|a| a.to_string()).collect(),
-    )?);
     Ok(procs)
 }
 
@@ -1105,6 +1127,9 @@ pub async fn run(
         interrupted,
     })
 }
+
+#[cfg(test)]
+mod golden;
 
 #[cfg(test)]
 mod tests {

@@ -1,0 +1,139 @@
+//! Golden tests: every child's command line that `up` builds, pinned before the launcher is
+//! split, so that the split is shown to change none of them.
+
+#![allow(clippy::expect_used, clippy::unwrap_used)]
+
+use super::*;
+
+/// The pid the children are told is their parent's.
+const PID: u32 = 4242;
+
+fn base(clock: ClockKind) -> UpOptions {
+    UpOptions {
+        exe: PathBuf::from("auvms"),
+        config_file: PathBuf::from("run/scenario.toml"),
+        motion: None,
+        scenario_flags: String::new(),
+        robot: "spir".into(),
+        clock,
+        horizon: 3,
+        predictors: vec![SessionPredictor::Local("ar2".parse().unwrap())],
+        remote_wait: Duration::from_secs(30),
+        child_connect: vec!["tcp/127.0.0.1:7447".into()],
+        secure: None,
+        steps: 200,
+        period: Duration::from_millis(50),
+        resend: Duration::from_millis(200),
+        live: false,
+        record: None,
+        foxglove: None,
+    }
+}
+
+/// Each child as `name | kind | its whole command line`, in start order.
+fn lines(opts: &UpOptions) -> Vec<String> {
+    child_commands(opts)
+        .iter()
+        .map(|c| {
+            format!(
+                "{} | {} | {}",
+                c.name,
+                c.kind,
+                command_line(opts, &c.args, PID).join(" ")
+            )
+        })
+        .collect()
+}
+
+fn expect(got: Vec<String>, want: &[&str]) {
+    let want: Vec<String> = want.iter().map(|s| s.to_string()).collect();
+    assert_eq!(got, want, "\ngot:\n{}\n", got.join("\n"));
+}
+
+#[test]
+fn lockstep_default_children() {
+    let tail = "--config run/scenario.toml --robot spir --parent-pid 4242 --connect tcp/127.0.0.1:7447";
+    expect(
+        lines(&base(ClockKind::Lockstep)),
+        &[
+            &format!("predictor ar2 | predictor | predictor --model ar2 --id ar2 --steps 5 --clock lockstep {tail}"),
+            &format!("planner | planner | planner --horizon 3 --predictor ar2 --clock lockstep {tail}"),
+            &format!("vehicle-sim | vehicle-sim | vehicle-sim --clock lockstep {tail}"),
+        ],
+    );
+}
+
+#[test]
+fn realtime_secure_recorded_with_a_live_view_and_two_predictors() {
+    let mut o = base(ClockKind::Realtime);
+    o.horizon = 5;
+    o.motion = Some(PathBuf::from("sea.csv"));
+    o.predictors = vec![
+        SessionPredictor::Local("ar2".parse().unwrap()),
+        SessionPredictor::Local("last:backup".parse().unwrap()),
+    ];
+    o.child_connect = vec!["tls/127.0.0.1:7447".into()];
+    o.secure = Some(PathBuf::from("certs"));
+    o.record = Some(PathBuf::from("rec/run.mcap"));
+    o.foxglove = Some("127.0.0.1:8765".parse().unwrap());
+    let tail = "--config run/scenario.toml --motion sea.csv --robot spir --parent-pid 4242 \
+                --connect tls/127.0.0.1:7447 --secure certs";
+    expect(
+        lines(&o),
+        &[
+            &format!("recorder | recorder | record --out rec/run.mcap --clock realtime {tail}"),
+            &format!("live view | view | view --foxglove 127.0.0.1:8765 {tail}"),
+            &format!("predictor ar2 | predictor | predictor --model ar2 --id ar2 --steps 7 --clock realtime {tail}"),
+            &format!("predictor backup | predictor | predictor --model last --id backup --steps 7 --clock realtime {tail}"),
+            &format!("planner | planner | planner --horizon 5 --predictor ar2 --clock realtime {tail}"),
+            &format!("vehicle-sim | vehicle-sim | vehicle-sim --clock realtime {tail}"),
+        ],
+    );
+}
+
+#[test]
+fn a_selected_remote_predictor_in_lockstep_and_in_realtime() {
+    let mut o = base(ClockKind::Lockstep);
+    o.predictors = vec![
+        SessionPredictor::Remote("topside-x".into()),
+        SessionPredictor::Local("rls16".parse().unwrap()),
+    ];
+    o.child_connect = vec!["tcp/127.0.0.1:17447".into(), "tcp/10.0.0.9:7447".into()];
+    let tail = "--config run/scenario.toml --robot spir --parent-pid 4242 --connect \
+                tcp/127.0.0.1:17447 --connect tcp/10.0.0.9:7447";
+    expect(
+        lines(&o),
+        &[
+            &format!("predictor rls16 | predictor | predictor --model rls16 --id rls16 --steps 5 --clock lockstep {tail}"),
+            &format!("planner | planner | planner --horizon 3 --predictor topside-x --clock lockstep {tail}"),
+            &format!("vehicle-sim | vehicle-sim | vehicle-sim --clock lockstep {tail}"),
+        ],
+    );
+    // Realtime: the planner starts at once on its fallback.
+    o.clock = ClockKind::Realtime;
+    o.record = Some(PathBuf::from("r.mcap"));
+    expect(
+        lines(&o),
+        &[
+            &format!("recorder | recorder | record --out r.mcap --clock realtime {tail}"),
+            &format!("predictor rls16 | predictor | predictor --model rls16 --id rls16 --steps 5 --clock realtime {tail}"),
+            &format!("planner | planner | planner --horizon 3 --predictor topside-x --clock realtime --startup-timeout 0 {tail}"),
+            &format!("vehicle-sim | vehicle-sim | vehicle-sim --clock realtime {tail}"),
+        ],
+    );
+}
+
+#[test]
+fn a_remote_predictor_that_is_not_selected_changes_no_command_line() {
+    let mut o = base(ClockKind::Realtime);
+    o.predictors.push(SessionPredictor::Remote("topside-x".into()));
+    let tail = "--config run/scenario.toml --robot spir --parent-pid 4242 --connect tcp/127.0.0.1:7447";
+    expect(
+        lines(&o),
+        &[
+            &format!("predictor ar2 | predictor | predictor --model ar2 --id ar2 --steps 5 --clock realtime {tail}"),
+            &format!("planner | planner | planner --horizon 3 --predictor ar2 --clock realtime {tail}"),
+            &format!("vehicle-sim | vehicle-sim | vehicle-sim --clock realtime {tail}"),
+        ],
+    );
+}
