@@ -10,7 +10,8 @@ use node_kit::{
 };
 
 use super::{write_json, ScenarioArgs};
-use crate::launch::up::{self, PredictorLaunch, SessionPredictor, UpMetrics, UpOptions};
+use crate::launch::plan::{self, PredictorLaunch, SessionPredictor, UpOptions};
+use crate::launch::up::{self, UpMetrics, UpOutcome};
 use crate::table::Table;
 
 /// Start the whole system: simulator, predictors and planner as separate processes on one
@@ -84,53 +85,97 @@ pub struct UpArgs {
 
 /// Runs `auvms up`.
 pub fn run(a: UpArgs) -> anyhow::Result<()> {
+    let scn = scenario(&a)?;
+    let predictors = predictors(&a, &scn)?;
+    plan::check_wait(a.wait_secs)?;
+    // Check the sea here, so that a bad file fails before anything starts.
+    a.scenario.sea(&scn)?;
+    let net = session_args(&a)?;
+    let keys = net.keys()?;
+    let secure = secure_dir(&a, &net, &predictors)?;
+    // Every child gets the one resolved scenario.
+    let dir = tempfile::Builder::new()
+        .prefix("auvms-up-")
+        .tempdir()
+        .context("cannot make a temporary directory")?;
+    let config_file = dir.path().join("scenario.toml");
+    std::fs::write(&config_file, toml::to_string(&scn)?)
+        .with_context(|| format!("cannot write {}", config_file.display()))?;
+    if let Some(warning) = plan::check_foxglove(a.foxglove)? {
+        eprintln!("{warning}");
+    }
+    let opts = UpOptions {
+        exe: std::env::current_exe().context("cannot find the auvms executable")?,
+        config_file,
+        motion: a.scenario.motion.clone(),
+        scenario_flags: a.scenario.to_flags().join(" "),
+        robot: net.robot.clone(),
+        clock: a.clock,
+        horizon: scn.mpc.horizon,
+        predictors,
+        remote_wait: std::time::Duration::from_secs_f64(a.wait_secs),
+        child_connect: plan::child_endpoints(&net.listen, &net.connect),
+        secure,
+        steps: scn.steps() as u64,
+        period: std::time::Duration::from_secs_f64(scn.timing.dt_secs),
+        resend: std::time::Duration::from_secs_f64(scn.runtime.resend_period_secs),
+        live: !a.quiet,
+        record: (!a.no_record).then(|| {
+            (a.record.clone()).unwrap_or_else(|| recorder::node::record::default_path(&net.robot))
+        }),
+        foxglove: a.foxglove,
+    };
+    // Before the session's threads and the children start: they inherit it.
+    if let Err(e) = node_kit::priority::set_process_nice(a.nice) {
+        tracing::warn!(
+            "--nice {}: {e}; the loop runs at the priority up was given",
+            a.nice
+        );
+    }
+    let is_secure = net.secure.is_some();
+    with_session(&net, |session| async move {
+        let _logs = node_kit::log::publish_logs(&session, &keys, "up", "up").await?;
+        let started = Instant::now();
+        let outcome = up::run(opts, &session, &keys, shutdown_signal()).await?;
+        print_outcome(&a, &outcome, started, is_secure)?;
+        drop(dir);
+        exit_status(&a, &outcome)
+    })
+}
+
+/// The scenario of the flags, at the horizon of `--horizon` (checked).
+fn scenario(a: &UpArgs) -> anyhow::Result<crate::scenario::Scenario> {
     let mut scn = a.scenario.scenario()?;
     let horizon = a.horizon.unwrap_or(scn.mpc.horizon);
     scn.mpc_config(horizon)
         .validate()
         .map_err(|e| anyhow::anyhow!("--horizon {horizon}: {e}"))?;
     scn.mpc.horizon = horizon;
+    Ok(scn)
+}
+
+/// The session's predictors, each checked against the scenario.
+fn predictors(
+    a: &UpArgs,
+    scn: &crate::scenario::Scenario,
+) -> anyhow::Result<Vec<SessionPredictor>> {
     for p in &a.predictors {
-        super::runtime_predictor("--predictor", p.spec, &scn)?;
+        super::runtime_predictor("--predictor", p.spec, scn)?;
     }
-    for id in &a.remote_predictors {
-        protocol::validate_chunk("--remote-predictor", id).map_err(anyhow::Error::msg)?;
+    if a.predictors.is_empty() && a.remote_predictors.is_empty() {
+        super::runtime_predictor("predictor.model", scn.predictor.model, scn)?;
     }
-    let local = a.predictors.iter().cloned().map(SessionPredictor::Local);
-    let remote = a
-        .remote_predictors
-        .iter()
-        .cloned()
-        .map(SessionPredictor::Remote);
-    let mut predictors: Vec<SessionPredictor> = if a.remote_first {
-        remote.chain(local).collect()
-    } else {
-        local.chain(remote).collect()
-    };
-    if predictors.is_empty() {
-        let spec = scn.predictor.model;
-        super::runtime_predictor("predictor.model", spec, &scn)?;
-        predictors.push(SessionPredictor::Local(PredictorLaunch {
-            spec,
-            id: spec.to_string(),
-        }));
-    }
-    let mut ids = std::collections::BTreeSet::new();
-    if let Some(dup) = predictors.iter().find(|p| !ids.insert(p.id().to_string())) {
-        anyhow::bail!(
-            "predictor id '{}' is given twice: give each predictor its own id (SPEC:ID)",
-            dup.id()
-        );
-    }
-    if !(a.wait_secs.is_finite() && a.wait_secs >= 0.0) {
-        anyhow::bail!(
-            "--wait {}: give a number of seconds, 0 or more",
-            a.wait_secs
-        );
-    }
-    // Check the sea here, so that a bad file fails before anything starts.
-    a.scenario.sea(&scn)?;
-    // `up` listens (so that any Zenoh client can join) unless it joins a system.
+    plan::session_predictors(
+        &a.predictors,
+        &a.remote_predictors,
+        a.remote_first,
+        scn.predictor.model,
+    )
+}
+
+/// The network flags of up's own session: it listens (so that any Zenoh client can join)
+/// unless it joins a system, with the `router` certificate.
+fn session_args(a: &UpArgs) -> anyhow::Result<CommonArgs> {
     let mut net = a.net.clone();
     if net.mode == node_kit::Mode::Client && net.connect.is_empty() {
         anyhow::bail!(
@@ -144,202 +189,108 @@ pub fn run(a: UpArgs) -> anyhow::Result<()> {
             None => DEFAULT_ENDPOINT.to_string(),
         });
     }
-    if let Some(cert) = net.cert.as_deref().filter(|c| *c != "router") {
-        anyhow::bail!(
-            "--cert {cert}: up's own session forwards for its components and for every client \
-             connected to it, and the access control takes forwarded messages only from the \
-             router certificate: leave --cert out (up uses `router`)"
-        );
-    }
-    let net = net.as_component("router");
-    let is_secure = net.secure.is_some();
-    let keys = net.keys()?;
-    let secure = match &net.secure {
-        Some(_) if net.robot.ends_with(protocol::acl::SANDBOX_SUFFIX) => anyhow::bail!(
-            "--robot {}: a robot id ending in {} names the replay sandbox of another robot, \
-             which every certificate of the tether may write: a secure up runs the live arm \
-             under its own id (a predictor or a recorder may still work in the sandbox)",
-            net.robot,
-            protocol::acl::SANDBOX_SUFFIX
-        ),
-        Some(dir) => {
-            // Checked here, so that a bad directory or a missing certificate fails before
-            // anything starts: up's own, every child's, and every remote predictor's (which
-            // the access control must name).
-            net.zenoh_config()?;
-            let certs = node_kit::secure::CertDir::open(dir)?;
-            let mut own = vec!["vehicle-sim".to_string(), "planner".to_string()];
-            if !a.no_record {
-                own.push("recorder".into());
-            }
-            for p in &predictors {
-                let name = protocol::acl::Role::Predictor(p.id().to_string()).cert_name();
-                let found = match p {
-                    SessionPredictor::Local(_) => certs.identity(&name).map(|_| ()),
-                    SessionPredictor::Remote(_) => certs.certificate(&name).map(|_| ()),
-                };
-                found?;
-            }
-            for name in own {
-                certs.identity(&name)?;
-            }
-            Some(certs.path().to_path_buf())
+    plan::check_up_cert(net.cert.as_deref())?;
+    Ok(net.as_component("router"))
+}
+
+/// A secure tether's certificate directory, checked here so that a bad directory or a
+/// missing certificate fails before anything starts: up's own, every child's, and every
+/// remote predictor's (which the access control must name). Insecure: the warning of a
+/// session that listens beyond loopback.
+fn secure_dir(
+    a: &UpArgs,
+    net: &CommonArgs,
+    predictors: &[SessionPredictor],
+) -> anyhow::Result<Option<PathBuf>> {
+    let Some(dir) = &net.secure else {
+        if let Some(warning) = insecure_warning(net)? {
+            eprintln!("{warning}");
         }
-        None => {
-            if let Some(warning) = insecure_warning(&net)? {
-                eprintln!("{warning}");
-            }
-            None
-        }
+        return Ok(None);
     };
-    let child_connect: Vec<String> = if net.connect.is_empty() {
-        net.listen
-            .iter()
-            .map(|e| loopback_for_unspecified(e))
-            .collect()
-    } else {
-        net.connect.clone()
-    };
-    // Every child gets the one resolved scenario.
-    let dir = tempfile::Builder::new()
-        .prefix("auvms-up-")
-        .tempdir()
-        .context("cannot make a temporary directory")?;
-    let config_file = dir.path().join("scenario.toml");
-    std::fs::write(&config_file, toml::to_string(&scn)?)
-        .with_context(|| format!("cannot write {}", config_file.display()))?;
-    if let Some(addr) = a.foxglove {
-        if addr.port() == 0 {
-            anyhow::bail!(
-                "--foxglove {addr}: give the port the viewer is to connect to (port 0 is only \
-                 for `auvms view`, which prints the port it took)"
-            );
-        }
-        if !addr.ip().is_loopback() {
-            eprintln!(
-                "warning: the live view listens on {addr} without authentication: anyone who \
-                 reaches it sees the run"
-            );
-        }
+    plan::check_secure_robot(&net.robot)?;
+    net.zenoh_config()?;
+    let certs = node_kit::secure::CertDir::open(dir)?;
+    let mut own = vec!["vehicle-sim".to_string(), "planner".to_string()];
+    if !a.no_record {
+        own.push("recorder".into());
     }
-    let record = (!a.no_record).then(|| {
-        (a.record.clone()).unwrap_or_else(|| recorder::node::record::default_path(&net.robot))
-    });
-    let opts = UpOptions {
-        exe: std::env::current_exe().context("cannot find the auvms executable")?,
-        config_file,
-        motion: a.scenario.motion.clone(),
-        scenario_flags: a.scenario.to_flags().join(" "),
-        robot: net.robot.clone(),
-        clock: a.clock,
-        horizon,
-        predictors,
-        remote_wait: std::time::Duration::from_secs_f64(a.wait_secs),
-        child_connect,
-        secure,
-        steps: scn.steps() as u64,
-        period: std::time::Duration::from_secs_f64(scn.timing.dt_secs),
-        resend: std::time::Duration::from_secs_f64(scn.runtime.resend_period_secs),
-        live: !a.quiet,
-        record,
-        foxglove: a.foxglove,
-    };
-    // Before the session's threads and the children start: they inherit it.
-    if let Err(e) = node_kit::priority::set_process_nice(a.nice) {
-        tracing::warn!(
-            "--nice {}: {e}; the loop runs at the priority up was given",
-            a.nice
-        );
+    for p in predictors {
+        let name = protocol::acl::Role::Predictor(p.id().to_string()).cert_name();
+        let found = match p {
+            SessionPredictor::Local(_) => certs.identity(&name).map(|_| ()),
+            SessionPredictor::Remote(_) => certs.certificate(&name).map(|_| ()),
+        };
+        found?;
     }
-    with_session(&net, |session| async move {
-        let _logs = node_kit::log::publish_logs(&session, &keys, "up", "up").await?;
-        let started = Instant::now();
-        let outcome = up::run(opts, &session, &keys, shutdown_signal()).await?;
-        match &outcome.metrics {
-            None => println!("auvms up: stopped before the run started"),
-            Some(m) => {
-                println!(
-                    "auvms up: {} clock, N={}, {} steps in {:.2} s{}\n",
-                    a.clock.as_str(),
-                    m.metrics.horizon,
-                    m.metrics.steps,
-                    started.elapsed().as_secs_f64(),
-                    if outcome.interrupted {
-                        " (stopped before the end of the run)"
-                    } else {
-                        ""
-                    }
-                );
-                print!("{}", table(m));
-                if is_secure {
-                    println!(
-                        "secure tether: TLS with mutual authentication; {} connections refused",
-                        node_kit::secure::refused_peers()
-                    );
-                }
-                if let Some(path) = &a.json {
-                    write_json(path, m)?;
-                    println!("wrote {}", path.display());
-                }
-            }
-        }
-        drop(dir);
+    for name in own {
+        certs.identity(&name)?;
+    }
+    Ok(Some(certs.path().to_path_buf()))
+}
+
+/// The summary of the run, its table and `--json`.
+fn print_outcome(
+    a: &UpArgs,
+    outcome: &UpOutcome,
+    started: Instant,
+    is_secure: bool,
+) -> anyhow::Result<()> {
+    let Some(m) = &outcome.metrics else {
+        println!("auvms up: stopped before the run started");
+        return Ok(());
+    };
+    println!(
+        "auvms up: {} clock, N={}, {} steps in {:.2} s{}\n",
+        a.clock.as_str(),
+        m.metrics.horizon,
+        m.metrics.steps,
+        started.elapsed().as_secs_f64(),
         if outcome.interrupted {
-            return Err(super::Interrupted.into());
+            " (stopped before the end of the run)"
+        } else {
+            ""
         }
-        if a.fail_on_faults {
-            let faults = outcome.metrics.as_ref().map(UpMetrics::faults);
-            if let Some(faults) = faults.filter(|f| !f.is_empty()) {
-                let list: Vec<String> = faults.iter().map(|(f, n)| format!("{f} {n}")).collect();
-                eprintln!(
-                    "auvms up: the run had faults ({}): exit code {EXIT_FAULTS} (--fail-on-faults)",
-                    list.join(", ")
-                );
-                return Err(Faults.into());
-            }
-        }
-        Ok(())
-    })
-}
-
-/// The host of an endpoint `proto/HOST:PORT` (brackets removed from an IPv6 address).
-fn endpoint_host(endpoint: &str) -> &str {
-    let addr = endpoint.split_once('/').map_or(endpoint, |(_, a)| a);
-    let addr = addr.split(['?', '#']).next().unwrap_or(addr);
-    let host = addr.rsplit_once(':').map_or(addr, |(h, _)| h);
-    host.trim_start_matches('[').trim_end_matches(']')
-}
-
-/// Whether an endpoint listens on loopback only (127.0.0.0/8, ::1, localhost).
-fn is_loopback_endpoint(endpoint: &str) -> bool {
-    let host = endpoint_host(endpoint);
-    host == "localhost"
-        || host
-            .parse::<std::net::IpAddr>()
-            .is_ok_and(|ip| ip.is_loopback())
-}
-
-/// The endpoint a child on this host connects to for one `up` listens on: an unspecified
-/// address (0.0.0.0, ::) becomes 127.0.0.1, the name a certificate carries.
-fn loopback_for_unspecified(endpoint: &str) -> String {
-    let host = endpoint_host(endpoint);
-    let unspecified = host
-        .parse::<std::net::IpAddr>()
-        .is_ok_and(|ip| ip.is_unspecified());
-    match (unspecified, endpoint.split_once('/')) {
-        (true, Some((proto, addr))) => {
-            let port = addr.rsplit_once(':').map_or("", |(_, p)| p);
-            format!("{proto}/127.0.0.1:{port}")
-        }
-        _ => endpoint.to_string(),
+    );
+    print!("{}", table(m));
+    if is_secure {
+        println!(
+            "secure tether: TLS with mutual authentication; {} connections refused",
+            node_kit::secure::refused_peers()
+        );
     }
+    if let Some(path) = &a.json {
+        write_json(path, m)?;
+        println!("wrote {}", path.display());
+    }
+    Ok(())
+}
+
+/// The end of `up`: 130 after Ctrl-C; with `--fail-on-faults`, [`EXIT_FAULTS`] after a run
+/// with faults.
+fn exit_status(a: &UpArgs, outcome: &UpOutcome) -> anyhow::Result<()> {
+    if outcome.interrupted {
+        return Err(super::Interrupted.into());
+    }
+    if a.fail_on_faults {
+        let faults = outcome.metrics.as_ref().map(UpMetrics::faults);
+        if let Some(faults) = faults.filter(|f| !f.is_empty()) {
+            let list: Vec<String> = faults.iter().map(|(f, n)| format!("{f} {n}")).collect();
+            eprintln!(
+                "auvms up: the run had faults ({}): exit code {EXIT_FAULTS} (--fail-on-faults)",
+                list.join(", ")
+            );
+            return Err(Faults.into());
+        }
+    }
+    Ok(())
 }
 
 /// The warning an insecure `up` gives once on start when its session listens beyond
 /// loopback: on an endpoint of the flags or, without --listen, of the --zenoh-config file.
 fn insecure_warning(net: &CommonArgs) -> anyhow::Result<Option<String>> {
     let listen = node_kit::secure::session_endpoints(&net.zenoh_config()?, "listen/endpoints");
-    Ok(listen.iter().find(|e| !is_loopback_endpoint(e)).map(|e| {
+    Ok(listen.iter().find(|e| !plan::is_loopback_endpoint(e)).map(|e| {
         format!(
             "warning: insecure: listening on {e} without --secure: anyone who reaches it can \
              command the arm. Make certificates with `auvms certs --out DIR` and start with \
@@ -442,26 +393,5 @@ mod tests {
         assert!(w.contains("tcp/0.0.0.0:7448"), "{w}");
         // The flag overrides the file.
         assert!(warns(&net(&["tcp/127.0.0.1:7447"], &[], Some(file))).is_none());
-    }
-
-    #[test]
-    fn loopback_endpoints_and_the_address_children_connect_to() {
-        assert!(is_loopback_endpoint("tcp/127.0.0.1:7447"));
-        assert!(is_loopback_endpoint("tls/localhost:7447"));
-        assert!(is_loopback_endpoint("tcp/[::1]:7447"));
-        assert!(!is_loopback_endpoint("tcp/0.0.0.0:7447"));
-        assert!(!is_loopback_endpoint("tls/10.0.0.1:7447"));
-        assert_eq!(
-            loopback_for_unspecified("tls/0.0.0.0:7447"),
-            "tls/127.0.0.1:7447"
-        );
-        assert_eq!(
-            loopback_for_unspecified("tcp/[::]:7447"),
-            "tcp/127.0.0.1:7447"
-        );
-        assert_eq!(
-            loopback_for_unspecified("tls/10.0.0.1:7447"),
-            "tls/10.0.0.1:7447"
-        );
     }
 }

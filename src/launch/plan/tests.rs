@@ -9,37 +9,19 @@ use super::*;
 const PID: u32 = 4242;
 
 fn base(clock: ClockKind) -> UpOptions {
-    UpOptions {
-        exe: PathBuf::from("auvms"),
-        config_file: PathBuf::from("run/scenario.toml"),
-        motion: None,
-        scenario_flags: String::new(),
-        robot: "spir".into(),
-        clock,
-        horizon: 3,
-        predictors: vec![SessionPredictor::Local("ar2".parse().unwrap())],
-        remote_wait: Duration::from_secs(30),
-        child_connect: vec!["tcp/127.0.0.1:7447".into()],
-        secure: None,
-        steps: 200,
-        period: Duration::from_millis(50),
-        resend: Duration::from_millis(200),
-        live: false,
-        record: None,
-        foxglove: None,
-    }
+    example(clock)
 }
 
 /// Each child as `name | kind | its whole command line`, in start order.
 fn lines(opts: &UpOptions) -> Vec<String> {
-    child_commands(opts)
+    children(opts)
         .iter()
         .map(|c| {
             format!(
                 "{} | {} | {}",
-                c.name,
-                c.kind,
-                command_line(opts, &c.args, PID).join(" ")
+                c.name(),
+                c.kind(),
+                command_line(opts, &c.args(opts), PID).join(" ")
             )
         })
         .collect()

@@ -1,0 +1,270 @@
+//! The plan of an `up` session, pure: its options, the checks of the flags, the endpoints, and
+//! the one builder of every child's command line ([`children`]). A new kind of child is a
+//! variant of [`Child`] (its name, its kind and its arguments are then asked for by the
+//! compiler); a new flag of a child is a line of [`Child::args`].
+
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use node_kit::ClockKind;
+use protocol::Component;
+
+mod checks;
+mod endpoints;
+
+pub use checks::{
+    check_foxglove, check_secure_robot, check_up_cert, check_wait, session_predictors,
+};
+pub use endpoints::{child_endpoints, is_loopback_endpoint, remote_hint};
+
+/// One predictor to start: its spec and id.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct PredictorLaunch {
+    /// `none`, `last`, `arP`.
+    pub spec: predictor::PredictorSpec,
+    /// Its id (default: the spec).
+    pub id: String,
+}
+
+impl std::str::FromStr for PredictorLaunch {
+    type Err = String;
+    /// `SPEC` or `SPEC:ID` (`ar2`, `ar3:topside-ar3`).
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let (spec, id) = s.split_once(':').unwrap_or((s, s));
+        let spec: predictor::PredictorSpec = spec.parse().map_err(|e| format!("{e}"))?;
+        let id = if id == s {
+            spec.to_string()
+        } else {
+            id.to_string()
+        };
+        protocol::validate_chunk("predictor id", &id)?;
+        Ok(Self { spec, id })
+    }
+}
+
+/// A predictor of the session: started by `up`, or expected to join over the network.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum SessionPredictor {
+    /// A child process of `up`.
+    Local(PredictorLaunch),
+    /// No process: a predictor with this id joins from another host.
+    Remote(String),
+}
+
+impl SessionPredictor {
+    /// Its id.
+    pub fn id(&self) -> &str {
+        match self {
+            Self::Local(p) => &p.id,
+            Self::Remote(id) => id,
+        }
+    }
+}
+
+/// Options of `up`.
+#[derive(Debug, Clone)]
+pub struct UpOptions {
+    /// The auvms executable to start the components with.
+    pub exe: PathBuf,
+    /// The resolved scenario every component is started with (`--config FILE`).
+    pub config_file: PathBuf,
+    /// The sea (`--motion FILE`), if not the built-in one.
+    pub motion: Option<PathBuf>,
+    /// The user's scenario flags, for the recording's metadata.
+    pub scenario_flags: String,
+    /// Robot id.
+    pub robot: String,
+    /// Which clock.
+    pub clock: ClockKind,
+    /// Horizon N.
+    pub horizon: usize,
+    /// Predictors, local and remote; the planner starts on the first.
+    pub predictors: Vec<SessionPredictor>,
+    /// Lockstep with a remote predictor selected: how long to wait for it to join.
+    pub remote_wait: Duration,
+    /// Endpoints the children connect to (up's own listen endpoint, or --connect).
+    pub child_connect: Vec<String>,
+    /// A secure tether: the certificate directory every child is started with (`--secure
+    /// DIR`; each child uses its own certificate of it).
+    pub secure: Option<PathBuf>,
+    /// Steps in the run (for the progress display).
+    pub steps: u64,
+    /// The control period (stalls are counted in it).
+    pub period: Duration,
+    /// The simulator's resend period of a waiting lockstep step (a restarted component has at
+    /// least that long more before it can stall).
+    pub resend: Duration,
+    /// Draw the live summary.
+    pub live: bool,
+    /// Record the session into this file (the recorder starts first).
+    pub record: Option<PathBuf>,
+    /// Serve the session live over the Foxglove WebSocket protocol on this address (the live
+    /// view starts before the components, like the recorder).
+    pub foxglove: Option<SocketAddr>,
+}
+
+/// One child of a session.
+#[derive(Debug, Clone, Copy)]
+pub enum Child<'a> {
+    /// The recorder, recording into this file (a part of the session's recording).
+    Recorder(&'a Path),
+    /// The live view, serving on this address.
+    View(SocketAddr),
+    /// A local predictor.
+    Predictor(&'a PredictorLaunch),
+    /// The planner, starting on the session's first predictor.
+    Planner,
+    /// The simulator, whose exit ends the run.
+    VehicleSim,
+}
+
+impl Child<'_> {
+    /// Its kind (`up --json`'s key of its restarts).
+    pub fn kind(&self) -> Component {
+        match self {
+            Child::Recorder(_) => Component::Recorder,
+            Child::View(_) => Component::View,
+            Child::Predictor(_) => Component::Predictor,
+            Child::Planner => Component::Planner,
+            Child::VehicleSim => Component::VehicleSim,
+        }
+    }
+
+    /// Who it is, in messages: `predictor ar2`, `planner`, ...
+    pub fn name(&self) -> String {
+        match self {
+            Child::View(_) => "live view".to_string(),
+            Child::Predictor(p) => format!("predictor {}", p.id),
+            Child::Recorder(_) | Child::Planner | Child::VehicleSim => self.kind().to_string(),
+        }
+    }
+
+    /// Its own arguments (its subcommand first; [`command_line`] adds what every child gets).
+    pub fn args(&self, opts: &UpOptions) -> Vec<String> {
+        let clock = opts.clock.as_str();
+        let mut v: Vec<String> = match self {
+            Child::Recorder(out) => strings(&["record", "--out", &out.display().to_string()]),
+            Child::View(addr) => strings(&["view", "--foxglove", &addr.to_string()]),
+            Child::Predictor(p) => strings(&[
+                "predictor",
+                "--model",
+                &p.spec.to_string(),
+                "--id",
+                &p.id,
+                "--steps",
+                &(opts.horizon + 2).to_string(),
+            ]),
+            Child::Planner => strings(&[
+                "planner",
+                "--horizon",
+                &opts.horizon.to_string(),
+                "--predictor",
+                opts.predictors[0].id(),
+            ]),
+            Child::VehicleSim => strings(&["vehicle-sim"]),
+        };
+        match self {
+            Child::View(_) => {}
+            _ => v.extend(strings(&["--clock", clock])),
+        }
+        if matches!(self, Child::Planner) && waits_for_remote(opts) == Some(false) {
+            // Realtime: the planner starts at once on its fallback and takes the remote
+            // stream when it arrives.
+            v.extend(strings(&["--startup-timeout", "0"]));
+        }
+        v
+    }
+}
+
+/// With a remote predictor selected: whether the planner waits for it before it starts
+/// (lockstep, `true`) or plans on its fallback until it joins (realtime, `false`).
+pub fn waits_for_remote(opts: &UpOptions) -> Option<bool> {
+    match opts.predictors.first() {
+        Some(SessionPredictor::Remote(_)) => Some(opts.clock == ClockKind::Lockstep),
+        _ => None,
+    }
+}
+
+fn strings(args: &[&str]) -> Vec<String> {
+    args.iter().map(|a| a.to_string()).collect()
+}
+
+/// Every child of the session in start order: the recorder and the live view (each waited
+/// for), the local predictors, the planner, the simulator.
+pub fn children(opts: &UpOptions) -> Vec<Child<'_>> {
+    let mut v = Vec::new();
+    v.extend(opts.record.as_deref().map(Child::Recorder));
+    v.extend(opts.foxglove.map(Child::View));
+    for p in &opts.predictors {
+        if let SessionPredictor::Local(p) = p {
+            v.push(Child::Predictor(p));
+        }
+    }
+    v.extend([Child::Planner, Child::VehicleSim]);
+    v
+}
+
+/// A child's whole command line (after the executable): its own arguments, then what every
+/// child gets: the resolved scenario, the sea, the robot, the parent's pid, the endpoints and
+/// the certificate directory.
+pub fn command_line(opts: &UpOptions, args: &[String], parent_pid: u32) -> Vec<String> {
+    let mut v: Vec<String> = args.to_vec();
+    v.push("--config".into());
+    v.push(opts.config_file.display().to_string());
+    if let Some(m) = &opts.motion {
+        v.push("--motion".into());
+        v.push(m.display().to_string());
+    }
+    v.extend(["--robot".into(), opts.robot.clone()]);
+    v.extend(["--parent-pid".into(), parent_pid.to_string()]);
+    for e in &opts.child_connect {
+        v.extend(["--connect".into(), e.clone()]);
+    }
+    if let Some(dir) = &opts.secure {
+        v.extend(["--secure".into(), dir.display().to_string()]);
+    }
+    v
+}
+
+/// What to do when a child fails to start: the hint of the children `up` waits for (their
+/// liveliness token) before it starts the next; `None` for the others.
+pub fn ready_hint(kind: Component) -> Option<&'static str> {
+    match kind {
+        Component::Recorder => Some("pass --no-record to run without it"),
+        Component::View => {
+            Some("pass --foxglove HOST:PORT with a free port, or leave --foxglove out")
+        }
+        Component::VehicleSim | Component::Planner | Component::Predictor => None,
+    }
+}
+
+/// The options of a test: the reference run with `ar2`, connecting to `tcp/127.0.0.1:7447`.
+#[cfg(test)]
+pub(crate) fn example(clock: ClockKind) -> UpOptions {
+    UpOptions {
+        exe: PathBuf::from("auvms"),
+        config_file: PathBuf::from("run/scenario.toml"),
+        motion: None,
+        scenario_flags: String::new(),
+        robot: "spir".into(),
+        clock,
+        horizon: 3,
+        predictors: vec![SessionPredictor::Local(PredictorLaunch {
+            spec: predictor::PredictorSpec::Ar(2),
+            id: "ar2".into(),
+        })],
+        remote_wait: Duration::from_secs(30),
+        child_connect: vec!["tcp/127.0.0.1:7447".into()],
+        secure: None,
+        steps: 200,
+        period: Duration::from_millis(50),
+        resend: Duration::from_millis(200),
+        live: false,
+        record: None,
+        foxglove: None,
+    }
+}
+
+#[cfg(test)]
+mod tests;
