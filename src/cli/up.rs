@@ -114,6 +114,8 @@ pub fn run(a: UpArgs) -> anyhow::Result<()> {
         horizon: scn.mpc.horizon,
         predictors,
         remote_wait: std::time::Duration::from_secs_f64(a.wait_secs),
+        listen: net.listen.clone(),
+        connect: net.connect.clone(),
         child_connect: plan::child_endpoints(&net.listen, &net.connect),
         secure,
         steps: scn.steps() as u64,

@@ -83,6 +83,10 @@ pub struct UpOptions {
     pub predictors: Vec<SessionPredictor>,
     /// Lockstep with a remote predictor selected: how long to wait for it to join.
     pub remote_wait: Duration,
+    /// Endpoints up's own session listens on (where a topside host may join).
+    pub listen: Vec<String>,
+    /// Endpoints up's own session connects to (a system or a router it joins).
+    pub connect: Vec<String>,
     /// Endpoints the children connect to (up's own listen endpoint, or --connect).
     pub child_connect: Vec<String>,
     /// A secure tether: the certificate directory every child is started with (`--secure
@@ -255,6 +259,8 @@ pub(crate) fn example(clock: ClockKind) -> UpOptions {
             id: "ar2".into(),
         })],
         remote_wait: Duration::from_secs(30),
+        listen: vec!["tcp/127.0.0.1:7447".into()],
+        connect: Vec::new(),
         child_connect: vec!["tcp/127.0.0.1:7447".into()],
         secure: None,
         steps: 200,

@@ -119,3 +119,73 @@ fn a_remote_predictor_that_is_not_selected_changes_no_command_line() {
         ],
     );
 }
+
+#[test]
+fn the_recording_keeps_the_flags_the_user_typed_not_the_resolved_file() {
+    let mut o = base(ClockKind::Lockstep);
+    o.record = Some(PathBuf::from("r.mcap"));
+    o.scenario_flags = "--clock lockstep --seed 3 --config mine.toml".into();
+    let rec = children(&o)[0];
+    assert_eq!(rec.kind(), Component::Recorder);
+    let args = rec.args(&o);
+    let at = (args.iter().position(|a| a == "--session-flags"))
+        .unwrap_or_else(|| panic!("the recorder is not given the session's flags: {args:?}"));
+    assert_eq!(
+        args[at + 1],
+        "--clock lockstep --seed 3 --config mine.toml"
+    );
+    // A restarted recorder (the next part of the recording) keeps them too.
+    let part = recorder::part_path(Path::new("r.mcap"), 1);
+    assert!(Child::Recorder(&part).args(&o).contains(&o.scenario_flags));
+}
+
+#[test]
+fn the_topside_hint_names_the_port_listened_on_and_a_host_topside_reaches() {
+    let mut o = base(ClockKind::Lockstep);
+    o.predictors = vec![SessionPredictor::Remote("topside-x".into())];
+    let hint = |o: &mut UpOptions, listen: &str| {
+        o.listen = vec![listen.to_string()];
+        o.child_connect = child_endpoints(&o.listen, &o.connect);
+        remote_hint(o, "topside-x")
+    };
+    // Listening on every address: the topside host connects to this host's address there.
+    let h = hint(&mut o, "tcp/0.0.0.0:17447");
+    assert!(h.contains("--connect tcp/<onboard-host>:17447 "), "{h}");
+    assert!(!h.contains("127.0.0.1") && !h.contains("--listen"), "{h}");
+    // On one address: that one.
+    let h = hint(&mut o, "tcp/10.0.0.2:17447");
+    assert!(h.contains("--connect tcp/10.0.0.2:17447 "), "{h}");
+    assert!(!h.contains("--listen"), "{h}");
+    // On loopback only (the default): the topside host cannot join until up listens beyond
+    // it, on the same port.
+    let h = hint(&mut o, "tcp/127.0.0.1:7447");
+    assert!(h.contains("--connect tcp/<onboard-host>:7447 "), "{h}");
+    assert!(h.contains("--listen tcp/0.0.0.0:7447 here"), "{h}");
+    // Secure: TLS on the port listened on.
+    o.secure = Some(PathBuf::from("certs"));
+    let h = hint(&mut o, "tls/0.0.0.0:17448");
+    assert!(h.contains("--connect tls/<onboard-host>:17448 "), "{h}");
+    assert!(h.contains("predictor-topside-x.pem") && !h.contains("--listen"), "{h}");
+    // Joining a system: the topside host joins the same one.
+    o.secure = None;
+    o.listen.clear();
+    o.connect = vec!["tcp/10.0.0.5:7447".into()];
+    o.child_connect = child_endpoints(&o.listen, &o.connect);
+    let h = remote_hint(&o, "topside-x");
+    assert!(h.contains("--connect tcp/10.0.0.5:7447 "), "{h}");
+    assert!(!h.contains("--listen"), "{h}");
+}
+
+#[test]
+fn the_horizon_reaches_the_children_only_in_the_resolved_scenario_file() {
+    let mut o = base(ClockKind::Lockstep);
+    o.record = Some(PathBuf::from("r.mcap"));
+    for c in children(&o) {
+        let args = c.args(&o);
+        for flag in ["--horizon", "--steps"] {
+            assert!(!args.iter().any(|a| a == flag), "{}: {args:?}", c.name());
+        }
+        let line = command_line(&o, &args, PID);
+        assert!(line.windows(2).any(|w| w == ["--config", "run/scenario.toml"]));
+    }
+}
