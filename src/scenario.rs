@@ -513,5 +513,13 @@ impl Scenario {
 /// Rows a forecast carries beyond the horizon, so that a late one can still be shifted.
 pub const FORECAST_EXTRA_ROWS: usize = 2;
 
+/// Where a scenario came from, in messages: its `--config` file, or the built-in reference.
+pub fn source_name(config: Option<&std::path::Path>) -> String {
+    config.map_or_else(
+        || "the built-in reference scenario".to_string(),
+        |p| p.display().to_string(),
+    )
+}
+
 #[cfg(test)]
 mod tests;

@@ -16,7 +16,8 @@ pub struct PlannerArgs {
     scenario: ScenarioArgs,
     #[command(flatten)]
     net: CommonArgs,
-    /// MPC horizon N [default: mpc.horizon].
+    /// MPC horizon N, for a planner run by hand [default: mpc.horizon of the scenario; `up`
+    /// passes none: its resolved scenario file holds N].
     #[arg(long)]
     horizon: Option<usize>,
     /// The predictor id to start on [default: predictor.model].
@@ -44,7 +45,21 @@ pub fn run(a: PlannerArgs) -> anyhow::Result<()> {
     a.child.bind();
     let scn = a.scenario.scenario()?;
     let keys = a.net.keys()?;
-    let horizon = a.horizon.unwrap_or(scn.mpc.horizon);
+    let (horizon, from) = match a.horizon {
+        Some(n) => (n, "--horizon".to_string()),
+        None => (
+            scn.mpc.horizon,
+            format!(
+                "mpc.horizon of {}",
+                crate::scenario::source_name(a.scenario.config.as_deref())
+            ),
+        ),
+    };
+    let uses = format!("planning at horizon N = {horizon} ({from})");
+    if a.child.parent_pid.is_none() {
+        // Run by hand: say it (under `up`, the log says it).
+        eprintln!("auvms planner: {uses}");
+    }
     let rt = &scn.runtime;
     let opts = PlannerNodeOptions {
         system: scn.system()?,
@@ -64,6 +79,7 @@ pub fn run(a: PlannerArgs) -> anyhow::Result<()> {
     let log_id = opts.id.clone();
     with_session(&a.net.as_component("planner"), |session| async move {
         let _logs = node_kit::log::publish_logs(&session, &keys, "planner", &log_id).await?;
+        tracing::info!("{uses}");
         let r = node::run(opts, &session, &keys, shutdown_signal()).await?;
         tracing::info!(
             steps = r.steps,

@@ -20,7 +20,8 @@ pub struct PredictorArgs {
     /// Component id; forecasts go to forecast/<id> [default: the model].
     #[arg(long)]
     id: Option<String>,
-    /// Steps per forecast [default: mpc.horizon + 2].
+    /// Steps per forecast, for a predictor run by hand [default: mpc.horizon of the scenario
+    /// + 2; `up` passes none: its resolved scenario file holds N].
     #[arg(long)]
     steps: Option<usize>,
     /// realtime or lockstep (for stamps).
@@ -30,6 +31,27 @@ pub struct PredictorArgs {
     child: ChildArgs,
 }
 
+/// The steps of each forecast: `--steps`, or the scenario's rule (N + 2); and where they come
+/// from, to say.
+fn forecast_steps(
+    steps: Option<usize>,
+    scn: &crate::scenario::Scenario,
+    args: &ScenarioArgs,
+) -> (usize, String) {
+    match steps {
+        Some(n) => (n, "--steps".to_string()),
+        None => (
+            scn.forecast_steps(),
+            format!(
+                "mpc.horizon {} + {} of {}",
+                scn.mpc.horizon,
+                crate::scenario::FORECAST_EXTRA_ROWS,
+                crate::scenario::source_name(args.config.as_deref())
+            ),
+        ),
+    }
+}
+
 /// Runs `auvms predictor`.
 pub fn run(a: PredictorArgs) -> anyhow::Result<()> {
     a.child.bind();
@@ -37,10 +59,16 @@ pub fn run(a: PredictorArgs) -> anyhow::Result<()> {
     let keys = a.net.keys()?;
     let spec = a.model.unwrap_or(scn.predictor.model);
     super::runtime_predictor("--model", spec, &scn)?;
+    let (steps, from) = forecast_steps(a.steps, &scn, &a.scenario);
+    let uses = format!("forecasts of {steps} steps ({from})");
+    if a.child.parent_pid.is_none() {
+        // Run by hand: say it (under `up`, the log says it).
+        eprintln!("auvms predictor: {uses}");
+    }
     let opts = PredictorNodeOptions {
         spec,
         params: scn.predictor_params(),
-        steps: a.steps.unwrap_or(scn.mpc.horizon + 2).max(1),
+        steps: steps.max(1),
         id: a.id.unwrap_or_else(|| spec.to_string()),
         dt_secs: scn.timing.dt_secs,
         clock: a.clock,
@@ -59,6 +87,7 @@ pub fn run(a: PredictorArgs) -> anyhow::Result<()> {
     let net = a.net.as_component(own_cert);
     with_session(&net, |session| async move {
         let _logs = node_kit::log::publish_logs(&session, &keys, "predictor", &log_id).await?;
+        tracing::info!("{uses}");
         let n = node::run(opts, &session, &keys, shutdown_signal()).await?;
         tracing::info!(forecasts = n, "predictor done");
         Ok(())

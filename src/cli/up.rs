@@ -108,7 +108,7 @@ pub fn run(a: UpArgs) -> anyhow::Result<()> {
         exe: std::env::current_exe().context("cannot find the auvms executable")?,
         config_file,
         motion: a.scenario.motion.clone(),
-        scenario_flags: a.scenario.to_flags().join(" "),
+        scenario_flags: typed_flags(std::env::args()),
         robot: net.robot.clone(),
         clock: a.clock,
         horizon: scn.mpc.horizon,
@@ -143,6 +143,24 @@ pub fn run(a: UpArgs) -> anyhow::Result<()> {
         drop(dir);
         exit_status(&a, &outcome)
     })
+}
+
+/// The command line typed after `auvms up` (from the process's arguments), each word quoted
+/// for a shell where it needs it.
+fn typed_flags(args: impl IntoIterator<Item = String>) -> String {
+    let args: Vec<String> = args.into_iter().skip(1).collect();
+    let after = args.iter().position(|a| a == "up").map_or(0, |i| i + 1);
+    let plain = |c: char| c.is_ascii_alphanumeric() || "-_./:=@%+,".contains(c);
+    (args[after..].iter())
+        .map(|a| {
+            if !a.is_empty() && a.chars().all(plain) {
+                a.clone()
+            } else {
+                format!("'{}'", a.replace('\'', "'\\''"))
+            }
+        })
+        .collect::<Vec<_>>()
+        .join(" ")
 }
 
 /// The scenario of the flags, at the horizon of `--horizon` (checked).
@@ -213,20 +231,21 @@ fn secure_dir(
     plan::check_secure_robot(&net.robot)?;
     net.zenoh_config()?;
     let certs = node_kit::secure::CertDir::open(dir)?;
-    let mut own = vec!["vehicle-sim".to_string(), "planner".to_string()];
+    use protocol::acl::Role;
+    let mut own = vec![Role::VehicleSim, Role::Planner];
     if !a.no_record {
-        own.push("recorder".into());
+        own.push(Role::Recorder);
     }
     for p in predictors {
-        let name = protocol::acl::Role::Predictor(p.id().to_string()).cert_name();
+        let name = Role::Predictor(p.id().to_string()).cert_name();
         let found = match p {
             SessionPredictor::Local(_) => certs.identity(&name).map(|_| ()),
             SessionPredictor::Remote(_) => certs.certificate(&name).map(|_| ()),
         };
         found?;
     }
-    for name in own {
-        certs.identity(&name)?;
+    for role in own {
+        certs.identity(&role.cert_name())?;
     }
     Ok(Some(certs.path().to_path_buf()))
 }
@@ -292,13 +311,16 @@ fn exit_status(a: &UpArgs, outcome: &UpOutcome) -> anyhow::Result<()> {
 /// loopback: on an endpoint of the flags or, without --listen, of the --zenoh-config file.
 fn insecure_warning(net: &CommonArgs) -> anyhow::Result<Option<String>> {
     let listen = node_kit::secure::session_endpoints(&net.zenoh_config()?, "listen/endpoints");
-    Ok(listen.iter().find(|e| !plan::is_loopback_endpoint(e)).map(|e| {
-        format!(
-            "warning: insecure: listening on {e} without --secure: anyone who reaches it can \
+    Ok(listen
+        .iter()
+        .find(|e| !plan::is_loopback_endpoint(e))
+        .map(|e| {
+            format!(
+                "warning: insecure: listening on {e} without --secure: anyone who reaches it can \
              command the arm. Make certificates with `auvms certs --out DIR` and start with \
              --secure DIR"
-        )
-    }))
+            )
+        }))
 }
 
 /// `up --fail-on-faults` on a run that had faults: `auvms` exits with [`EXIT_FAULTS`].
@@ -372,6 +394,27 @@ mod tests {
             cert: None,
             default_cert: None,
         }
+    }
+
+    #[test]
+    fn the_flags_typed_after_up_are_kept_as_typed() {
+        let typed = |line: &[&str]| typed_flags(line.iter().map(|s| s.to_string()));
+        assert_eq!(
+            typed(&[
+                "auvms",
+                "up",
+                "--clock",
+                "lockstep",
+                "--config",
+                "my run.toml"
+            ]),
+            "--clock lockstep --config 'my run.toml'"
+        );
+        assert_eq!(typed(&["/bin/auvms", "up"]), "");
+        assert_eq!(
+            typed(&["auvms", "up", "--seed", "3", "--x", "it's"]),
+            "--seed 3 --x 'it'\\''s'"
+        );
     }
 
     #[test]

@@ -185,7 +185,11 @@ async fn wait_for_token(
 
 /// Before the planner, with a remote predictor selected: says so and, in lockstep, waits for
 /// it to join (so that step 0 is planned on it, as in every lockstep run).
-async fn await_remote(opts: &UpOptions, session: &zenoh::Session, keys: &Keys) -> anyhow::Result<()> {
+async fn await_remote(
+    opts: &UpOptions,
+    session: &zenoh::Session,
+    keys: &Keys,
+) -> anyhow::Result<()> {
     let Some(SessionPredictor::Remote(id)) = opts.predictors.first() else {
         return Ok(());
     };
@@ -257,19 +261,22 @@ pub fn supervise(
             match p.restarts.exited(now, !status.success()) {
                 Decision::RestartAt(at) => {
                     tracing::warn!(child = %p.name, %status, "exited: restarting");
-                    say(bar, format!(
+                    say(
+                        bar,
+                        format!(
                         "auvms up: the {} exited ({status}); restarting it in {} ms (restart {})",
                         p.name,
                         at.duration_since(now).as_millis(),
                         p.restarts.total()
-                    ));
+                    ),
+                    );
                     p.restart_at = Some(at);
                 }
                 Decision::LeaveStopped => {
-                    say(bar, format!(
-                        "auvms up: the {} exited ({status}); not restarted",
-                        p.name
-                    ));
+                    say(
+                        bar,
+                        format!("auvms up: the {} exited ({status}); not restarted", p.name),
+                    );
                 }
                 Decision::GiveUp { restarts } => {
                     return Some(format!(
@@ -292,14 +299,22 @@ pub fn supervise(
 
 /// Starts `p` again; the recorder into the next part of the session's recording
 /// (`<name>.1.mcap`, `<name>.2.mcap`, ...).
-fn restart(opts: &UpOptions, p: &mut Proc, parts: &mut u32, bar: &ProgressBar) -> anyhow::Result<()> {
+fn restart(
+    opts: &UpOptions,
+    p: &mut Proc,
+    parts: &mut u32,
+    bar: &ProgressBar,
+) -> anyhow::Result<()> {
     if let (Component::Recorder, Some(out)) = (p.kind, &opts.record) {
         *parts += 1;
         let part = recorder::part_path(out, *parts);
-        say(bar, format!(
-            "auvms up: recording the rest of the session into {}",
-            part.display()
-        ));
+        say(
+            bar,
+            format!(
+                "auvms up: recording the rest of the session into {}",
+                part.display()
+            ),
+        );
         p.args = Child::Recorder(&part).args(opts);
     }
     p.child = Some(start(opts, &p.name, &p.args)?);

@@ -8,7 +8,9 @@ use std::time::Instant;
 
 use indicatif::ProgressBar;
 use node_kit::ClockKind;
-use protocol::{decode, Component, Forecast, ForecastScore, Keys, SimSummary, SimTruth, VehicleState};
+use protocol::{
+    decode, Component, Forecast, ForecastScore, Keys, SimSummary, SimTruth, VehicleState,
+};
 use vehicle_sim::metrics::percentile;
 
 use super::live::say;

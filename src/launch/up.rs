@@ -3,9 +3,9 @@
 //! the plan of the children's command lines is [`super::plan`], the processes
 //! [`super::children`], what is seen of the run [`super::monitor`].
 
+use std::borrow::Cow;
 use std::future::Future;
 use std::pin::Pin;
-use std::borrow::Cow;
 use std::time::Duration;
 
 use anyhow::bail;
@@ -120,14 +120,19 @@ pub async fn run(
     let bar = live::bar(opts.live, opts.steps);
     let mut mon = Monitor::new(&opts, keys);
     let mut end = Ending::default();
-    watch(&opts, &inbound, &mut procs, &mut mon, &bar, shutdown, &mut end).await;
+    watch(
+        &opts, &inbound, &mut procs, &mut mon, &bar, shutdown, &mut end,
+    )
+    .await;
     bar.finish_and_clear();
     finish(&opts, &inbound, &mut procs, &mut mon, &bar, &mut end).await;
     if let Some(f) = end.failure {
         bail!("{f}");
     }
     let tallies = children::tallies(&procs);
-    let metrics = (end.summary).map(|sm| mon.metrics(&opts, sm, tallies, end.interrupted));
+    let metrics = end
+        .summary
+        .map(|sm| mon.metrics(&opts, sm, tallies, end.interrupted));
     Ok(UpOutcome {
         metrics,
         interrupted: end.interrupted,
@@ -282,4 +287,3 @@ fn recording_line(out: &std::path::Path, parts: u32, note: Option<String>) -> St
         ),
     }
 }
-

@@ -131,7 +131,14 @@ fn a_configuration_without_runtime_or_forgetting_still_loads() {
     );
     // The shipped file says the same as the defaults.
     assert_eq!(Scenario::reference().runtime, RuntimeSection::default());
-    let e =
-        Scenario::from_toml_str("[runtime]\nscore_every_steps = 0\n", "rt.toml").unwrap_err();
+    let e = Scenario::from_toml_str("[runtime]\nscore_every_steps = 0\n", "rt.toml").unwrap_err();
     assert!(e.to_string().contains("runtime.score_every_steps"), "{e}");
+}
+
+#[test]
+fn a_forecast_is_the_horizon_and_two_rows_more() {
+    let s = Scenario::from_toml_str("[mpc]\nhorizon = 5\n", "mine.toml").expect("valid");
+    assert_eq!(s.forecast_steps(), 7);
+    assert_eq!(Scenario::reference().forecast_steps(), 5);
+    assert_eq!(source_name(None), "the built-in reference scenario");
 }

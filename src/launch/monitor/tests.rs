@@ -15,7 +15,10 @@ fn the_live_line_shows_the_stalls_and_who_is_stalled() {
     let bar = ProgressBar::hidden();
     assert!(mon.line().contains("| stalls 0 |"), "{}", mon.line());
     let t0 = Instant::now();
-    for (c, id) in [(Component::VehicleSim, "sim"), (Component::Planner, "planner")] {
+    for (c, id) in [
+        (Component::VehicleSim, "sim"),
+        (Component::Planner, "planner"),
+    ] {
         let key = keys.alive(c.as_str(), id, 1);
         mon.stalls.token(c, id, &key, true, t0);
     }

@@ -45,27 +45,89 @@ pub fn child_endpoints(listen: &[String], connect: &[String]) -> Vec<String> {
     }
 }
 
-/// The hint for starting the selected remote predictor `id` on the topside host.
+/// The name a topside host is told for this host, whose address on the tether `up` does not
+/// know.
+const ONBOARD_HOST: &str = "<onboard-host>";
+
+/// The port of an endpoint `proto/HOST:PORT`.
+fn endpoint_port(endpoint: &str) -> &str {
+    let addr = endpoint.split(['?', '#']).next().unwrap_or(endpoint);
+    addr.rsplit_once(':').map_or("", |(_, p)| p)
+}
+
+/// `endpoint` with its host replaced by `host`.
+fn with_host(endpoint: &str, host: &str) -> String {
+    let proto = endpoint.split_once('/').map_or("tcp", |(p, _)| p);
+    format!("{proto}/{host}:{}", endpoint_port(endpoint))
+}
+
+/// Where a topside host connects to join the session, and, when up listens on loopback only
+/// (so that no other host can join), the endpoint up must listen on instead: the first
+/// endpoint up listens on beyond loopback (an unspecified address, 0.0.0.0 or ::, named
+/// [`ONBOARD_HOST`]); else the system up joins; else the port up listens on, on this host.
+fn topside_endpoint(opts: &UpOptions) -> (String, Option<String>) {
+    let unspecified = |e: &str| {
+        endpoint_host(e)
+            .parse::<std::net::IpAddr>()
+            .is_ok_and(|ip| ip.is_unspecified())
+    };
+    if let Some(e) = opts.listen.iter().find(|e| !is_loopback_endpoint(e)) {
+        let e = if unspecified(e) {
+            with_host(e, ONBOARD_HOST)
+        } else {
+            e.clone()
+        };
+        return (e, None);
+    }
+    if let Some(e) = opts.connect.first() {
+        let e = if is_loopback_endpoint(e) {
+            with_host(e, ONBOARD_HOST)
+        } else {
+            e.clone()
+        };
+        return (e, None);
+    }
+    let proto = if opts.secure.is_some() { "tls" } else { "tcp" };
+    let port = opts.listen.first().map(|e| endpoint_port(e)).unwrap_or("");
+    let port = if port.is_empty() || port == "0" {
+        "7447"
+    } else {
+        port
+    };
+    let here = format!("{proto}/0.0.0.0:{port}");
+    (format!("{proto}/{ONBOARD_HOST}:{port}"), Some(here))
+}
+
+/// The hint for starting the selected remote predictor `id` on the topside host: the endpoint
+/// it connects to (the port up listens on, on an address the topside host reaches) and, when
+/// up listens on loopback only, where up must listen instead.
 pub fn remote_hint(opts: &UpOptions, id: &str) -> String {
-    // The endpoint a topside host connects to (an unspecified address: this host's).
-    let listen = opts.child_connect.first().map_or_else(
-        || "tcp/<onboard host>:7447".to_string(),
-        |e| {
-            e.replace("0.0.0.0", "<onboard host>")
-                .replace("[::]", "<onboard host>")
-        },
+    let (connect, listen_here) = topside_endpoint(opts);
+    let mut notes = Vec::new();
+    if connect.contains(ONBOARD_HOST) {
+        notes.push(format!(
+            "{ONBOARD_HOST}: this host's address as the topside host reaches it"
+        ));
+    }
+    if let Some(here) = listen_here {
+        notes.push(format!(
+            "and --listen {here} here: up listens on loopback only"
+        ));
+    }
+    let notes = if notes.is_empty() {
+        String::new()
+    } else {
+        format!(" ({})", notes.join("; "))
+    };
+    let start = format!(
+        "start it on the topside host: auvms predictor --model ar2 --id {id} --mode client \
+         --connect {connect} --robot {}",
+        opts.robot
     );
     match &opts.secure {
-        None => format!(
-            "start it on the topside host: auvms predictor --model ar2 --id {id} --mode \
-             client --connect {listen} --robot {} (and --listen tcp/0.0.0.0:7447 here)",
-            opts.robot
-        ),
+        None => format!("{start}{notes}"),
         Some(dir) => format!(
-            "start it on the topside host: auvms predictor --model ar2 --id {id} --mode \
-             client --connect {listen} --robot {} --secure DIR, DIR holding ca.pem and \
-             predictor-{id}.pem/.key from {} (and --listen tls/0.0.0.0:7447 here)",
-            opts.robot,
+            "{start} --secure DIR, DIR holding ca.pem and predictor-{id}.pem/.key from {}{notes}",
             dir.display()
         ),
     }

@@ -71,7 +71,8 @@ pub struct UpOptions {
     pub config_file: PathBuf,
     /// The sea (`--motion FILE`), if not the built-in one.
     pub motion: Option<PathBuf>,
-    /// The user's scenario flags, for the recording's metadata.
+    /// The command line the user typed after `auvms up`, for the recording's metadata
+    /// (`scenario_flags`).
     pub scenario_flags: String,
     /// Robot id.
     pub robot: String,
@@ -145,10 +146,22 @@ impl Child<'_> {
     }
 
     /// Its own arguments (its subcommand first; [`command_line`] adds what every child gets).
+    /// The horizon is not among them: every child reads N (and a predictor its forecast's
+    /// length, N + 2) from the resolved scenario file.
     pub fn args(&self, opts: &UpOptions) -> Vec<String> {
         let clock = opts.clock.as_str();
-        let mut v: Vec<String> = match self {
-            Child::Recorder(out) => strings(&["record", "--out", &out.display().to_string()]),
+        match self {
+            Child::Recorder(out) => strings(&[
+                "record",
+                "--out",
+                &out.display().to_string(),
+                "--clock",
+                clock,
+                // The flags the user typed, for the recording's metadata (its `--config` is
+                // the resolved file, which is gone after the session).
+                "--session-flags",
+                &opts.scenario_flags,
+            ]),
             Child::View(addr) => strings(&["view", "--foxglove", &addr.to_string()]),
             Child::Predictor(p) => strings(&[
                 "predictor",
@@ -156,28 +169,26 @@ impl Child<'_> {
                 &p.spec.to_string(),
                 "--id",
                 &p.id,
-                "--steps",
-                &(opts.horizon + 2).to_string(),
+                "--clock",
+                clock,
             ]),
-            Child::Planner => strings(&[
-                "planner",
-                "--horizon",
-                &opts.horizon.to_string(),
-                "--predictor",
-                opts.predictors[0].id(),
-            ]),
-            Child::VehicleSim => strings(&["vehicle-sim"]),
-        };
-        match self {
-            Child::View(_) => {}
-            _ => v.extend(strings(&["--clock", clock])),
+            Child::Planner => {
+                let mut v = strings(&[
+                    "planner",
+                    "--predictor",
+                    opts.predictors[0].id(),
+                    "--clock",
+                    clock,
+                ]);
+                if waits_for_remote(opts) == Some(false) {
+                    // Realtime: the planner starts at once on its fallback and takes the
+                    // remote stream when it arrives.
+                    v.extend(strings(&["--startup-timeout", "0"]));
+                }
+                v
+            }
+            Child::VehicleSim => strings(&["vehicle-sim", "--clock", clock]),
         }
-        if matches!(self, Child::Planner) && waits_for_remote(opts) == Some(false) {
-            // Realtime: the planner starts at once on its fallback and takes the remote
-            // stream when it arrives.
-            v.extend(strings(&["--startup-timeout", "0"]));
-        }
-        v
     }
 }
 
@@ -250,7 +261,7 @@ pub(crate) fn example(clock: ClockKind) -> UpOptions {
         exe: PathBuf::from("auvms"),
         config_file: PathBuf::from("run/scenario.toml"),
         motion: None,
-        scenario_flags: String::new(),
+        scenario_flags: "--seed 3".into(),
         robot: "spir".into(),
         clock,
         horizon: 3,

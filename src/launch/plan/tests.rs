@@ -1,5 +1,7 @@
-//! Golden tests: every child's command line that `up` builds, pinned before the launcher is
-//! split, so that the split is shown to change none of them.
+//! Golden tests: every child's command line that `up` builds, pinned before the launcher was
+//! split (the split changed none of them), then changed on purpose by the fixes of issue 20:
+//! the recorder is given the user's flags (`--session-flags`), and the horizon reaches the
+//! planner and the predictors only in the resolved scenario file (no `--horizon`, `--steps`).
 
 #![allow(clippy::expect_used, clippy::unwrap_used)]
 
@@ -34,12 +36,13 @@ fn expect(got: Vec<String>, want: &[&str]) {
 
 #[test]
 fn lockstep_default_children() {
-    let tail = "--config run/scenario.toml --robot spir --parent-pid 4242 --connect tcp/127.0.0.1:7447";
+    let tail =
+        "--config run/scenario.toml --robot spir --parent-pid 4242 --connect tcp/127.0.0.1:7447";
     expect(
         lines(&base(ClockKind::Lockstep)),
         &[
-            &format!("predictor ar2 | predictor | predictor --model ar2 --id ar2 --steps 5 --clock lockstep {tail}"),
-            &format!("planner | planner | planner --horizon 3 --predictor ar2 --clock lockstep {tail}"),
+            &format!("predictor ar2 | predictor | predictor --model ar2 --id ar2 --clock lockstep {tail}"),
+            &format!("planner | planner | planner --predictor ar2 --clock lockstep {tail}"),
             &format!("vehicle-sim | vehicle-sim | vehicle-sim --clock lockstep {tail}"),
         ],
     );
@@ -63,11 +66,11 @@ fn realtime_secure_recorded_with_a_live_view_and_two_predictors() {
     expect(
         lines(&o),
         &[
-            &format!("recorder | recorder | record --out rec/run.mcap --clock realtime {tail}"),
+            &format!("recorder | recorder | record --out rec/run.mcap --clock realtime --session-flags --seed 3 {tail}"),
             &format!("live view | view | view --foxglove 127.0.0.1:8765 {tail}"),
-            &format!("predictor ar2 | predictor | predictor --model ar2 --id ar2 --steps 7 --clock realtime {tail}"),
-            &format!("predictor backup | predictor | predictor --model last --id backup --steps 7 --clock realtime {tail}"),
-            &format!("planner | planner | planner --horizon 5 --predictor ar2 --clock realtime {tail}"),
+            &format!("predictor ar2 | predictor | predictor --model ar2 --id ar2 --clock realtime {tail}"),
+            &format!("predictor backup | predictor | predictor --model last --id backup --clock realtime {tail}"),
+            &format!("planner | planner | planner --predictor ar2 --clock realtime {tail}"),
             &format!("vehicle-sim | vehicle-sim | vehicle-sim --clock realtime {tail}"),
         ],
     );
@@ -86,8 +89,8 @@ fn a_selected_remote_predictor_in_lockstep_and_in_realtime() {
     expect(
         lines(&o),
         &[
-            &format!("predictor rls16 | predictor | predictor --model rls16 --id rls16 --steps 5 --clock lockstep {tail}"),
-            &format!("planner | planner | planner --horizon 3 --predictor topside-x --clock lockstep {tail}"),
+            &format!("predictor rls16 | predictor | predictor --model rls16 --id rls16 --clock lockstep {tail}"),
+            &format!("planner | planner | planner --predictor topside-x --clock lockstep {tail}"),
             &format!("vehicle-sim | vehicle-sim | vehicle-sim --clock lockstep {tail}"),
         ],
     );
@@ -97,9 +100,9 @@ fn a_selected_remote_predictor_in_lockstep_and_in_realtime() {
     expect(
         lines(&o),
         &[
-            &format!("recorder | recorder | record --out r.mcap --clock realtime {tail}"),
-            &format!("predictor rls16 | predictor | predictor --model rls16 --id rls16 --steps 5 --clock realtime {tail}"),
-            &format!("planner | planner | planner --horizon 3 --predictor topside-x --clock realtime --startup-timeout 0 {tail}"),
+            &format!("recorder | recorder | record --out r.mcap --clock realtime --session-flags --seed 3 {tail}"),
+            &format!("predictor rls16 | predictor | predictor --model rls16 --id rls16 --clock realtime {tail}"),
+            &format!("planner | planner | planner --predictor topside-x --clock realtime --startup-timeout 0 {tail}"),
             &format!("vehicle-sim | vehicle-sim | vehicle-sim --clock realtime {tail}"),
         ],
     );
@@ -108,13 +111,15 @@ fn a_selected_remote_predictor_in_lockstep_and_in_realtime() {
 #[test]
 fn a_remote_predictor_that_is_not_selected_changes_no_command_line() {
     let mut o = base(ClockKind::Realtime);
-    o.predictors.push(SessionPredictor::Remote("topside-x".into()));
-    let tail = "--config run/scenario.toml --robot spir --parent-pid 4242 --connect tcp/127.0.0.1:7447";
+    o.predictors
+        .push(SessionPredictor::Remote("topside-x".into()));
+    let tail =
+        "--config run/scenario.toml --robot spir --parent-pid 4242 --connect tcp/127.0.0.1:7447";
     expect(
         lines(&o),
         &[
-            &format!("predictor ar2 | predictor | predictor --model ar2 --id ar2 --steps 5 --clock realtime {tail}"),
-            &format!("planner | planner | planner --horizon 3 --predictor ar2 --clock realtime {tail}"),
+            &format!("predictor ar2 | predictor | predictor --model ar2 --id ar2 --clock realtime {tail}"),
+            &format!("planner | planner | planner --predictor ar2 --clock realtime {tail}"),
             &format!("vehicle-sim | vehicle-sim | vehicle-sim --clock realtime {tail}"),
         ],
     );
@@ -130,10 +135,7 @@ fn the_recording_keeps_the_flags_the_user_typed_not_the_resolved_file() {
     let args = rec.args(&o);
     let at = (args.iter().position(|a| a == "--session-flags"))
         .unwrap_or_else(|| panic!("the recorder is not given the session's flags: {args:?}"));
-    assert_eq!(
-        args[at + 1],
-        "--clock lockstep --seed 3 --config mine.toml"
-    );
+    assert_eq!(args[at + 1], "--clock lockstep --seed 3 --config mine.toml");
     // A restarted recorder (the next part of the recording) keeps them too.
     let part = recorder::part_path(Path::new("r.mcap"), 1);
     assert!(Child::Recorder(&part).args(&o).contains(&o.scenario_flags));
@@ -165,7 +167,10 @@ fn the_topside_hint_names_the_port_listened_on_and_a_host_topside_reaches() {
     o.secure = Some(PathBuf::from("certs"));
     let h = hint(&mut o, "tls/0.0.0.0:17448");
     assert!(h.contains("--connect tls/<onboard-host>:17448 "), "{h}");
-    assert!(h.contains("predictor-topside-x.pem") && !h.contains("--listen"), "{h}");
+    assert!(
+        h.contains("predictor-topside-x.pem") && !h.contains("--listen"),
+        "{h}"
+    );
     // Joining a system: the topside host joins the same one.
     o.secure = None;
     o.listen.clear();
@@ -186,6 +191,8 @@ fn the_horizon_reaches_the_children_only_in_the_resolved_scenario_file() {
             assert!(!args.iter().any(|a| a == flag), "{}: {args:?}", c.name());
         }
         let line = command_line(&o, &args, PID);
-        assert!(line.windows(2).any(|w| w == ["--config", "run/scenario.toml"]));
+        assert!(line
+            .windows(2)
+            .any(|w| w == ["--config", "run/scenario.toml"]));
     }
 }

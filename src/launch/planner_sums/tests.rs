@@ -65,7 +65,11 @@ fn the_counters_are_the_sums_of_each_incarnations_newest_status() {
     assert!(s.last().is_none());
     s.take(&status(1, 0, 1)).unwrap();
     s.take(&status(1, 1, 10)).unwrap();
-    assert_eq!(s.counts(), counts(10), "the newest of an incarnation, not a sum");
+    assert_eq!(
+        s.counts(),
+        counts(10),
+        "the newest of an incarnation, not a sum"
+    );
     // A restarted planner counts from 0 again: its counts add to its predecessor's.
     s.take(&status(2, 0, 3)).unwrap();
     assert_eq!(s.counts(), counts(13));

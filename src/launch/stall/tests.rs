@@ -7,7 +7,9 @@ use protocol::Keys;
 
 /// The liveliness key of `component`/`id` of incarnation `inc`.
 fn key(component: Component, id: &str, inc: u64) -> String {
-    Keys::new("spir").unwrap().alive(component.as_str(), id, inc)
+    Keys::new("spir")
+        .unwrap()
+        .alive(component.as_str(), id, inc)
 }
 
 const P: Duration = Duration::from_millis(50);
@@ -70,7 +72,13 @@ fn started(part: Part, e: &StallEvent) -> bool {
 }
 
 fn recorder_alive(w: &mut StallWatch, at: Instant) {
-    w.token(Component::Recorder, "recorder", &key(Component::Recorder, "recorder", 1), true, at);
+    w.token(
+        Component::Recorder,
+        "recorder",
+        &key(Component::Recorder, "recorder", 1),
+        true,
+        at,
+    );
 }
 
 #[test]
@@ -463,8 +471,20 @@ fn tokens_of_unwatched_components_and_a_flood_are_bounded() {
     let (mut w, t0) = watch(false);
     // A second token of the planner (a restart seen before the old token's loss): alive
     // until both are gone.
-    w.token(Component::Planner, "planner", &key(Component::Planner, "planner", 2), true, t0);
-    w.token(Component::Planner, "planner", &key(Component::Planner, "planner", 1), false, t0);
+    w.token(
+        Component::Planner,
+        "planner",
+        &key(Component::Planner, "planner", 2),
+        true,
+        t0,
+    );
+    w.token(
+        Component::Planner,
+        "planner",
+        &key(Component::Planner, "planner", 1),
+        false,
+        t0,
+    );
     assert!(w.is_alive(Part::Planner));
     for i in 0..1000 {
         w.token(
