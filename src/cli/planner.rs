@@ -57,7 +57,8 @@ pub fn run(a: PlannerArgs) -> anyhow::Result<()> {
     };
     let uses = format!("planning at horizon N = {horizon} ({from})");
     if a.child.parent_pid.is_none() {
-        // Run by hand: say it (under `up`, the log says it).
+        // Run by hand: say it (under `up`, whose resolved scenario holds N, nothing more is
+        // said, so that a session and its recording are as before).
         eprintln!("auvms planner: {uses}");
     }
     let rt = &scn.runtime;
@@ -79,7 +80,6 @@ pub fn run(a: PlannerArgs) -> anyhow::Result<()> {
     let log_id = opts.id.clone();
     with_session(&a.net.as_component("planner"), |session| async move {
         let _logs = node_kit::log::publish_logs(&session, &keys, "planner", &log_id).await?;
-        tracing::info!("{uses}");
         let r = node::run(opts, &session, &keys, shutdown_signal()).await?;
         tracing::info!(
             steps = r.steps,

@@ -62,7 +62,8 @@ pub fn run(a: PredictorArgs) -> anyhow::Result<()> {
     let (steps, from) = forecast_steps(a.steps, &scn, &a.scenario);
     let uses = format!("forecasts of {steps} steps ({from})");
     if a.child.parent_pid.is_none() {
-        // Run by hand: say it (under `up`, the log says it).
+        // Run by hand: say it (under `up`, whose resolved scenario holds N, nothing more is
+        // said, so that a session and its recording are as before).
         eprintln!("auvms predictor: {uses}");
     }
     let opts = PredictorNodeOptions {
@@ -87,7 +88,6 @@ pub fn run(a: PredictorArgs) -> anyhow::Result<()> {
     let net = a.net.as_component(own_cert);
     with_session(&net, |session| async move {
         let _logs = node_kit::log::publish_logs(&session, &keys, "predictor", &log_id).await?;
-        tracing::info!("{uses}");
         let n = node::run(opts, &session, &keys, shutdown_signal()).await?;
         tracing::info!(forecasts = n, "predictor done");
         Ok(())
