@@ -8,6 +8,7 @@ mod common;
 mod viewer;
 
 mod certs;
+mod certs_defaults;
 mod cli;
 mod disk_full;
 mod distributed;

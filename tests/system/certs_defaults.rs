@@ -5,10 +5,8 @@
 
 #![allow(clippy::expect_used, clippy::unwrap_used)]
 
-mod common;
-
+use crate::common;
 use std::path::Path;
-use std::process::{Command, Stdio};
 use std::time::Duration;
 
 fn path(p: &Path) -> &str {
@@ -28,39 +26,20 @@ fn certs_with_its_defaults_then_a_secure_up_with_its_defaults_runs() {
     let endpoint = format!("tls/127.0.0.1:{}", common::free_port());
     let json = tmp.path().join("up.json");
     let rec = tmp.path().join("up.mcap");
-    let up = Command::new(env!("CARGO_BIN_EXE_auvms"))
-        .args([
-            "up",
-            "--secure",
-            path(&dir),
-            "--clock",
-            "lockstep",
-            "--duration",
-            "2",
-            "--quiet",
-            "--robot",
-            "certs-defaults",
-            "--listen",
-            &endpoint,
-            "--record",
-            path(&rec),
-            "--json",
-            path(&json),
-        ])
-        .current_dir(common::workspace_root())
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
+    let out = common::Up::listening("certs-defaults", &endpoint)
+        .args(&["--secure", path(&dir)])
+        .lockstep()
+        .duration(2)
+        .record(&rec)
+        .json(&json)
         .spawn()
-        .expect("the auvms binary runs");
-    let out = common::wait_output(up, Duration::from_secs(120));
+        .finish(Duration::from_secs(120));
     assert!(
         out.status.success(),
         "up --secure with the certificates `certs` makes by default: {}",
         common::stderr(&out)
     );
-    let m: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&json).expect("up --json")).unwrap();
+    let m = common::read_json(&json);
     assert_eq!(m["steps"], 20, "the 2 s run, metrics from 1 s on: {m}");
     assert!(
         m["fresh_ticks"].as_u64().is_some_and(|n| n > 0),
