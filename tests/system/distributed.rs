@@ -29,15 +29,14 @@ fn lockstep_up_equals_sweep_bit_for_bit() {
         let what = format!("{spec} N={horizon}: up vs sweep");
         common::assert_same_figures(&up, &common::figures_of(&sw), &what);
         assert_eq!(up["steps"], sw.steps);
-        for field in [
+        let zero = [
             "missed_ticks",
             "fallback_ticks",
             "safe_stops",
             "dropped_messages",
             "limit_violations",
-        ] {
-            assert_eq!(up[field], 0, "{spec}: {field}");
-        }
+        ];
+        common::assert_zero(&up, &zero, spec);
         for field in [
             "solve_p50_us",
             "solve_p99_us",

@@ -8,20 +8,13 @@
 
 use std::io::Cursor;
 
-use protocol::{encode, ArmCommand, Header, Keys, SCHEMA_VERSION};
+use protocol::{encode, ArmCommand, Header, Keys};
 use recorder::{read_recording, Recorder, RecorderOptions};
 
 use crate::rng::Rng;
 
 fn header(k: u64) -> Header {
-    Header {
-        schema: SCHEMA_VERSION,
-        k,
-        stamp_ns: k * 50_000_000,
-        source: "fuzz".into(),
-        incarnation: 7,
-        seq: k,
-    }
+    crate::common::header_at(k, 0, "fuzz", 7)
 }
 
 /// A valid recording of `n` steps: commands, states (with their frames), a raw payload.

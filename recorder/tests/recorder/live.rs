@@ -12,14 +12,7 @@ use recorder::live::{ChannelSpec, LiveDrop, LiveLimits, LiveView};
 use recorder::{Recorder, RecorderOptions};
 
 fn header(k: u64) -> Header {
-    Header {
-        schema: SCHEMA_VERSION,
-        k,
-        stamp_ns: 1_700_000_000_000_000_000 + k * 50_000_000,
-        source: "test".into(),
-        incarnation: 1,
-        seq: k,
-    }
+    crate::common::header_at(k, 1_700_000_000_000_000_000, "test", 1)
 }
 
 fn state(k: u64) -> VehicleState {

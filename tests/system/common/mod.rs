@@ -463,6 +463,13 @@ pub fn figures_of(m: &auvms::lab::closed_loop::RunMetrics) -> serde_json::Value 
     })
 }
 
+/// Every one of `fields` of a run's `--json` `m` is 0.
+pub fn assert_zero(m: &serde_json::Value, fields: &[&str], what: &str) {
+    for f in fields {
+        assert_eq!(m[*f], 0, "{what}: {f} in {m}");
+    }
+}
+
 /// A counter of a run's `--json`.
 pub fn n(m: &serde_json::Value, field: &str) -> u64 {
     m[field]

@@ -8,15 +8,21 @@ use std::io::{self, Seek, SeekFrom, Write};
 use protocol::{encode, ArmCommand, Header, Keys, VehicleState, SCHEMA_VERSION};
 use recorder::{FrameTransform, Recorder, RecorderError, RecorderOptions};
 
-fn header(k: u64) -> Header {
+/// The header of step `k` (50 ms steps from `start_ns`, sequence number `k`) of `source`'s
+/// incarnation `incarnation`.
+pub fn header_at(k: u64, start_ns: u64, source: &str, incarnation: u64) -> Header {
     Header {
         schema: SCHEMA_VERSION,
         k,
-        stamp_ns: 1_000 + k * 50_000_000,
-        source: "test".into(),
-        incarnation: 3,
+        stamp_ns: start_ns + k * 50_000_000,
+        source: source.into(),
+        incarnation,
         seq: k,
     }
+}
+
+fn header(k: u64) -> Header {
+    header_at(k, 1_000, "test", 3)
 }
 
 /// The state of step `k` (the vehicle 1 mm deeper each step, the arm still) under `header`.
