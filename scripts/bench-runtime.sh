@@ -10,19 +10,8 @@
 # Environment: AUVMS_BIN=PATH runs that binary instead of building; RT_SECS=S sets the length
 # of the realtime runs (default 60); LOCKSTEP_SECS=S that of the lockstep runs (default 500,
 # 10,000 ticks).
-set -euo pipefail
-cd "$(dirname "$0")/.."
-if [ -n "${AUVMS_BIN:-}" ]; then
-  B=$AUVMS_BIN
-else
-  cargo build --release --quiet
-  B=${CARGO_TARGET_DIR:-./target}/release/auvms
-fi
-rt_secs=${RT_SECS:-60}
-ls_secs=${LOCKSTEP_SECS:-500}
-port=$((20000 + RANDOM % 20000))
+source "$(dirname "$0")/bench-common.sh"
 ep="tcp/127.0.0.1:$port"
-out=$(mktemp -d)
 trap 'kill $(jobs -p) 2>/dev/null || true; rm -rf "$out"' EXIT
 
 # One line per run: the summary (vehicle-sim --summary-json) or up's metrics (--json).

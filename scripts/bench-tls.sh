@@ -8,19 +8,8 @@
 # Usage: scripts/bench-tls.sh   (builds the release binary first)
 # Environment: AUVMS_BIN=PATH runs that binary instead of building; RT_SECS=S (default 60);
 # LOCKSTEP_SECS=S (default 500, 10,000 ticks); ROUNDS=R (default 2).
-set -euo pipefail
-cd "$(dirname "$0")/.."
-if [ -n "${AUVMS_BIN:-}" ]; then
-  B=$AUVMS_BIN
-else
-  cargo build --release --quiet
-  B=${CARGO_TARGET_DIR:-./target}/release/auvms
-fi
-rt_secs=${RT_SECS:-60}
-ls_secs=${LOCKSTEP_SECS:-500}
+source "$(dirname "$0")/bench-common.sh"
 rounds=${ROUNDS:-2}
-port=$((20000 + RANDOM % 20000))
-out=$(mktemp -d)
 trap 'rm -rf "$out"' EXIT
 "$B" certs --out "$out/certs" --add predictor:ar2 >/dev/null
 

@@ -13,6 +13,8 @@
 pub mod active_set;
 pub mod clarabel_backend;
 pub mod controller;
+#[cfg(any(test, feature = "test-fixtures"))]
+pub mod fixtures;
 pub mod mpc;
 #[cfg(feature = "node")]
 pub mod node;

@@ -199,23 +199,9 @@ mod tests {
     #![allow(clippy::unwrap_used, clippy::expect_used)]
 
     use super::*;
-    use crate::{ActiveSetSettings, Backend, ClarabelSettings};
 
     fn cfg() -> MpcConfig {
-        MpcConfig {
-            horizon: 3,
-            dt_secs: 0.05,
-            w_position_per_mm2: 1.0,
-            w_attitude_per_deg2: 200.0,
-            w_acceleration_per_rad2_s4: 1.0,
-            qdot_max_rad_s: [1.2; 6],
-            q_min_rad: [-std::f64::consts::PI; 6],
-            q_max_rad: [std::f64::consts::PI; 6],
-            q_nominal_rad: [0.0, -1.2, 1.6, -0.4, 1.5, 0.0],
-            backend: Backend::ActiveSet,
-            active_set: ActiveSetSettings::default(),
-            clarabel: ClarabelSettings::default(),
-        }
+        crate::fixtures::small_mpc()
     }
 
     #[test]

@@ -250,3 +250,46 @@ impl ChildArgs {
         }
     }
 }
+
+/// The session of component `kind` with id `id`: under --secure, the certificate the access
+/// control gives that component (unless --cert names another). With `logs`, the component's
+/// log records are also published on the bus (under its kind and id) while `f` runs. `f` runs
+/// on the session, which is closed however `f` ends.
+pub fn run_component<T, F, Fut>(
+    net: &node_kit::CommonArgs,
+    logs: Option<protocol::Keys>,
+    kind: protocol::Component,
+    id: &str,
+    f: F,
+) -> anyhow::Result<T>
+where
+    F: FnOnce(zenoh::Session) -> Fut,
+    Fut: std::future::Future<Output = anyhow::Result<T>>,
+{
+    let cert = protocol::acl::Role::of_component(kind, id).cert_name();
+    let log_id = id.to_string();
+    node_kit::with_session(&net.as_component(cert), move |session| async move {
+        let _logs = match &logs {
+            Some(keys) => {
+                Some(node_kit::log::publish_logs(&session, keys, kind.as_str(), &log_id).await?)
+            }
+            None => None,
+        };
+        f(session).await
+    })
+}
+
+/// The session of an operator's command (`ps`, `switch`): under --secure, the operator's
+/// certificate (unless --cert names another); `f` runs once the session has had a moment
+/// (300 ms) to reach its peers.
+pub fn with_operator_session<T, F, Fut>(net: &node_kit::CommonArgs, f: F) -> anyhow::Result<T>
+where
+    F: FnOnce(zenoh::Session) -> Fut,
+    Fut: std::future::Future<Output = anyhow::Result<T>>,
+{
+    let cert = protocol::acl::Role::Operator.cert_name();
+    node_kit::with_session(&net.as_component(cert), move |session| async move {
+        tokio::time::sleep(std::time::Duration::from_millis(300)).await;
+        f(session).await
+    })
+}

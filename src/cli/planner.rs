@@ -4,12 +4,11 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use clap::Args;
-use node_kit::{shutdown_signal, with_session, ClockKind, CommonArgs};
+use node_kit::{shutdown_signal, ClockKind, CommonArgs};
 use planner::node::{self, PlannerNodeOptions};
-use protocol::acl::Role;
 use protocol::Component;
 
-use super::{write_json, ChildArgs, ScenarioArgs};
+use super::{run_component, write_json, ChildArgs, ScenarioArgs};
 
 /// Run the MPC planner as a Zenoh process.
 #[derive(Args, Debug)]
@@ -79,20 +78,23 @@ pub fn run(a: PlannerArgs) -> anyhow::Result<()> {
         score_every: rt.score_every_steps,
         startup_timeout: Duration::from_secs_f64(a.startup_timeout.max(0.0)),
     };
-    let log_id = opts.id.clone();
-    let kind = Component::Planner;
-    let cert = Role::of_component(kind, &log_id).cert_name();
-    with_session(&a.net.as_component(cert), |session| async move {
-        let _logs = node_kit::log::publish_logs(&session, &keys, kind.as_str(), &log_id).await?;
-        let r = node::run(opts, &session, &keys, shutdown_signal()).await?;
-        tracing::info!(
-            steps = r.steps,
-            fallbacks = r.fallback_ticks,
-            "planner done"
-        );
-        if let Some(path) = &a.report_json {
-            write_json(path, &r)?;
-        }
-        Ok(())
-    })
+    let id = opts.id.clone();
+    run_component(
+        &a.net,
+        Some(keys.clone()),
+        Component::Planner,
+        &id,
+        |session| async move {
+            let r = node::run(opts, &session, &keys, shutdown_signal()).await?;
+            tracing::info!(
+                steps = r.steps,
+                fallbacks = r.fallback_ticks,
+                "planner done"
+            );
+            if let Some(path) = &a.report_json {
+                write_json(path, &r)?;
+            }
+            Ok(())
+        },
+    )
 }

@@ -1,13 +1,13 @@
 //! `auvms predictor`: one predictor as a Zenoh process.
 
 use clap::Args;
-use node_kit::{shutdown_signal, with_session, ClockKind, CommonArgs};
+use node_kit::{shutdown_signal, ClockKind, CommonArgs};
 use predictor::node::{self, PredictorNodeOptions};
 use predictor::PredictorSpec;
 use protocol::acl::Role;
 use protocol::Component;
 
-use super::{ChildArgs, ScenarioArgs};
+use super::{run_component, ChildArgs, ScenarioArgs};
 
 /// Run one predictor as a Zenoh process, publishing on forecast/<id>.
 #[derive(Args, Debug)]
@@ -76,7 +76,6 @@ pub fn run(a: PredictorArgs) -> anyhow::Result<()> {
         dt_secs: scn.timing.dt_secs,
         clock: a.clock,
     };
-    let log_id = opts.id.clone();
     let kind = Component::Predictor;
     let own_cert = Role::of_component(kind, &opts.id).cert_name();
     if let Some(cert) = a.net.cert.as_deref().filter(|c| *c != own_cert) {
@@ -88,11 +87,16 @@ pub fn run(a: PredictorArgs) -> anyhow::Result<()> {
             opts.id
         );
     }
-    let net = a.net.as_component(own_cert);
-    with_session(&net, |session| async move {
-        let _logs = node_kit::log::publish_logs(&session, &keys, kind.as_str(), &log_id).await?;
-        let n = node::run(opts, &session, &keys, shutdown_signal()).await?;
-        tracing::info!(forecasts = n, "predictor done");
-        Ok(())
-    })
+    let id = opts.id.clone();
+    run_component(
+        &a.net,
+        Some(keys.clone()),
+        kind,
+        &id,
+        |session| async move {
+            let n = node::run(opts, &session, &keys, shutdown_signal()).await?;
+            tracing::info!(forecasts = n, "predictor done");
+            Ok(())
+        },
+    )
 }

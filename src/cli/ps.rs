@@ -3,7 +3,7 @@
 use std::time::Duration;
 
 use clap::Args;
-use node_kit::{with_session, CommonArgs};
+use node_kit::CommonArgs;
 
 use crate::table::Table;
 
@@ -20,26 +20,21 @@ pub struct PsArgs {
 /// Runs `auvms ps`.
 pub fn run(a: PsArgs) -> anyhow::Result<()> {
     let keys = a.net.keys()?;
-    with_session(
-        &a.net
-            .as_component(protocol::acl::Role::Operator.cert_name()),
-        |session| async move {
-            // Give the session a moment to reach its peers.
-            tokio::time::sleep(Duration::from_millis(300)).await;
-            let live = crate::launch::ps(&session, &keys, Duration::from_millis(a.wait_ms)).await?;
-            if live.is_empty() {
-                println!(
+    let robot = a.net.robot.clone();
+    super::with_operator_session(&a.net, |session| async move {
+        let live = crate::launch::ps(&session, &keys, Duration::from_millis(a.wait_ms)).await?;
+        if live.is_empty() {
+            println!(
                 "no live components of robot '{}' (is `auvms up` running? --connect to reach it)",
-                a.net.robot
+                robot
             );
-            } else {
-                let mut t = Table::new(["component", "id"]);
-                for (c, id) in live {
-                    t.row([c, id]);
-                }
-                print!("{t}");
+        } else {
+            let mut t = Table::new(["component", "id"]);
+            for (c, id) in live {
+                t.row([c, id]);
             }
-            Ok(())
-        },
-    )
+            print!("{t}");
+        }
+        Ok(())
+    })
 }

@@ -3,12 +3,11 @@
 use std::path::PathBuf;
 
 use clap::Args;
-use node_kit::{shutdown_signal, with_session, CommonArgs};
-use protocol::acl::Role;
+use node_kit::{shutdown_signal, CommonArgs};
 use protocol::Component;
 use recorder::node::record::{self, RecordOptions};
 
-use super::{ChildArgs, ScenarioArgs};
+use super::{run_component, ChildArgs, ScenarioArgs};
 
 /// Record every sample on the robot's keys into an MCAP file (Foxglove and the Python mcap
 /// library read it).
@@ -77,36 +76,41 @@ pub fn run(a: RecordArgs) -> anyhow::Result<()> {
             },
         },
     };
-    let kind = Component::Recorder;
-    let cert = Role::of_component(kind, &a.id).cert_name();
-    with_session(&a.net.as_component(cert), |session| async move {
-        let _logs = node_kit::log::publish_logs(&session, &keys, kind.as_str(), &a.id).await?;
-        let r = record::run(opts, &session, &keys, shutdown_signal()).await?;
-        let s = r.stats;
-        let out = out.display();
-        match &r.failure {
-            None => eprintln!(
+    run_component(
+        &a.net,
+        Some(keys.clone()),
+        Component::Recorder,
+        &a.id,
+        |session| async move {
+            let r = record::run(opts, &session, &keys, shutdown_signal()).await?;
+            let s = r.stats;
+            let out = out.display();
+            match &r.failure {
+                None => {
+                    eprintln!(
                 "recorded {} messages ({} raw, {} derived frames, {} bytes, {} channels) into \
                  {out}; {} dropped, {} not written",
                 s.messages, s.raw_messages, s.frames, s.bytes, s.channels, r.dropped, r.unwritten
-            ),
-            // Not an error of the process: the run went on, and the file is readable.
-            Some(f) => eprintln!(
-                "recorded {} messages into {out}, then the recording failed{}: {} messages \
+            )
+                }
+                // Not an error of the process: the run went on, and the file is readable.
+                Some(f) => eprintln!(
+                    "recorded {} messages into {out}, then the recording failed{}: {} messages \
                  could not be written ({} after the failure or refused, {} dropped); the \
                  file is readable to its last complete chunk, and `auvms recover {out} \
                  FIXED.mcap` makes it complete",
-                s.messages_in_closed_chunks,
-                if f.disk_full {
-                    " (the disk is full)"
-                } else {
-                    ""
-                },
-                r.unwritten + r.dropped,
-                r.unwritten,
-                r.dropped
-            ),
-        }
-        Ok(())
-    })
+                    s.messages_in_closed_chunks,
+                    if f.disk_full {
+                        " (the disk is full)"
+                    } else {
+                        ""
+                    },
+                    r.unwritten + r.dropped,
+                    r.unwritten,
+                    r.dropped
+                ),
+            }
+            Ok(())
+        },
+    )
 }

@@ -4,7 +4,7 @@ use std::time::Duration;
 
 use anyhow::bail;
 use clap::Args;
-use node_kit::{with_session, CommonArgs};
+use node_kit::CommonArgs;
 
 /// Make the planner use another predictor's forecasts from the next tick on.
 #[derive(Args, Debug)]
@@ -22,19 +22,14 @@ pub struct SwitchArgs {
 /// Runs `auvms switch`.
 pub fn run(a: SwitchArgs) -> anyhow::Result<()> {
     let keys = a.net.keys()?;
-    with_session(
-        &a.net
-            .as_component(protocol::acl::Role::Operator.cert_name()),
-        |session| async move {
-            tokio::time::sleep(Duration::from_millis(300)).await;
-            let wait = Duration::from_millis(a.wait_ms);
-            let reply = crate::launch::switch(&session, &keys, &a.predictor, wait).await;
-            let reply = reply?;
-            if !reply.ok {
-                bail!("{}", reply.message);
-            }
-            println!("{} (selected: {})", reply.message, reply.selected);
-            Ok(())
-        },
-    )
+    super::with_operator_session(&a.net, |session| async move {
+        let wait = Duration::from_millis(a.wait_ms);
+        let reply = crate::launch::switch(&session, &keys, &a.predictor, wait).await;
+        let reply = reply?;
+        if !reply.ok {
+            bail!("{}", reply.message);
+        }
+        println!("{} (selected: {})", reply.message, reply.selected);
+        Ok(())
+    })
 }

@@ -5,12 +5,11 @@ use std::time::Duration;
 
 use anyhow::Context;
 use clap::Args;
-use node_kit::{shutdown_signal, with_session, ClockKind, CommonArgs};
-use protocol::acl::Role;
+use node_kit::{shutdown_signal, ClockKind, CommonArgs};
 use protocol::Component;
 use vehicle_sim::node::{self, SimNodeOptions};
 
-use super::{ChildArgs, ScenarioArgs};
+use super::{run_component, ChildArgs, ScenarioArgs};
 
 /// Run the simulated vehicle and arm as a Zenoh process.
 #[derive(Args, Debug)]
@@ -65,21 +64,24 @@ pub fn run(a: SimArgs) -> anyhow::Result<()> {
         startup_timeout: Duration::from_secs_f64(a.startup_timeout.max(0.0)),
         spin: Duration::from_micros(a.spin_us),
     };
-    let log_id = opts.id.clone();
-    let kind = Component::VehicleSim;
-    let cert = Role::of_component(kind, &log_id).cert_name();
-    with_session(&a.net.as_component(cert), |session| async move {
-        let _logs = node_kit::log::publish_logs(&session, &keys, kind.as_str(), &log_id).await?;
-        let summary = node::run(opts, &session, &keys, shutdown_signal()).await?;
-        tracing::info!(
-            ticks = summary.ticks,
-            pos_mean_mm = summary.pos_mean_mm,
-            "vehicle-sim done"
-        );
-        if let Some(path) = &a.summary_json {
-            std::fs::write(path, protocol::encode(&summary))
-                .with_context(|| format!("cannot write {}", path.display()))?;
-        }
-        Ok(())
-    })
+    let id = opts.id.clone();
+    run_component(
+        &a.net,
+        Some(keys.clone()),
+        Component::VehicleSim,
+        &id,
+        |session| async move {
+            let summary = node::run(opts, &session, &keys, shutdown_signal()).await?;
+            tracing::info!(
+                ticks = summary.ticks,
+                pos_mean_mm = summary.pos_mean_mm,
+                "vehicle-sim done"
+            );
+            if let Some(path) = &a.summary_json {
+                std::fs::write(path, protocol::encode(&summary))
+                    .with_context(|| format!("cannot write {}", path.display()))?;
+            }
+            Ok(())
+        },
+    )
 }

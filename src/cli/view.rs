@@ -3,13 +3,12 @@
 use std::net::SocketAddr;
 
 use clap::Args;
-use node_kit::{shutdown_signal, with_session, CommonArgs};
-use protocol::acl::Role;
+use node_kit::{shutdown_signal, CommonArgs};
 use protocol::Component;
 use recorder::live::{LiveLimits, DEFAULT_MAX_CHANNELS, DEFAULT_MAX_PAYLOAD_BYTES};
 use recorder::node::view::{self, ViewOptions, DEFAULT_CLIENT_BACKLOG};
 
-use super::{ChildArgs, ScenarioArgs};
+use super::{run_component, ChildArgs, ScenarioArgs};
 
 /// Serve a running system live over the Foxglove WebSocket protocol: the channels a recording
 /// holds (one per key, with its JSON Schema) and the frames derived from each vehicle state,
@@ -74,8 +73,7 @@ pub fn run(a: ViewArgs) -> anyhow::Result<()> {
         id: a.id.clone(),
         frames: Some(scn.system()?),
     };
-    let cert = Role::of_component(Component::View, &a.id).cert_name();
-    with_session(&a.net.as_component(cert), |session| async move {
+    run_component(&a.net, None, Component::View, &a.id, |session| async move {
         let listening = |addr| println!("{}", view::connect_line(addr));
         let r = view::run(opts, &session, &keys, listening, shutdown_signal()).await?;
         let c = r.counts;

@@ -9,7 +9,6 @@ use std::time::Duration;
 use kinematics::Transform;
 use node_kit::{ClockKind, CommonArgs, Mode, Source};
 use planner::node::{run, PlannerNodeOptions};
-use planner::{ActiveSetSettings, Backend, ClarabelSettings, MpcConfig};
 use protocol::{
     encode, ArmCommand, Disturbance, Forecast, Keys, LinearRecursion, PlannerStatus, Target,
     VehicleState,
@@ -23,20 +22,7 @@ const WAIT: Duration = Duration::from_secs(10);
 fn options(clock: ClockKind) -> PlannerNodeOptions {
     PlannerNodeOptions {
         system: kinematics::fixtures::reference_system(),
-        mpc: MpcConfig {
-            horizon: 3,
-            dt_secs: 0.05,
-            w_position_per_mm2: 1.0,
-            w_attitude_per_deg2: 200.0,
-            w_acceleration_per_rad2_s4: 1.0,
-            qdot_max_rad_s: [1.2; 6],
-            q_min_rad: [-std::f64::consts::PI; 6],
-            q_max_rad: [std::f64::consts::PI; 6],
-            q_nominal_rad: [0.0, -1.2, 1.6, -0.4, 1.5, 0.0],
-            backend: Backend::ActiveSet,
-            active_set: ActiveSetSettings::default(),
-            clarabel: ClarabelSettings::default(),
-        },
+        mpc: planner::fixtures::small_mpc(),
         id: "planner".into(),
         clock,
         predictor: "ar2".into(),
