@@ -106,12 +106,7 @@ fn certs_makes_a_ca_and_every_component_and_adds_predictors_later() {
 
     // Never an existing key.
     let out = common::auvms(&["certs", "--out", d, "--add", "predictor:ar3"]);
-    assert!(!out.status.success());
-    let err = common::stderr(&out);
-    assert!(
-        err.contains("refusing to overwrite") && err.contains("predictor-ar3.key"),
-        "{err}"
-    );
+    common::assert_fails_saying(&out, &["refusing to overwrite", "predictor-ar3.key"]);
 
     // Bad input: another role, a bad id, a CA key others may read.
     for (args, says) in [
@@ -121,19 +116,11 @@ fn certs_makes_a_ca_and_every_component_and_adds_predictors_later() {
         let mut all = vec!["certs", "--out", d];
         all.extend(args);
         let out = common::auvms(&all);
-        assert!(!out.status.success());
-        assert!(
-            common::stderr(&out).contains(says),
-            "{}",
-            common::stderr(&out)
-        );
+        common::assert_fails_saying(&out, &[says]);
     }
     std::fs::set_permissions(dir.join("ca.key"), std::fs::Permissions::from_mode(0o644)).unwrap();
     let out = common::auvms(&["certs", "--out", d, "--add", "predictor:ar4"]);
-    assert!(!out.status.success());
-    let err = common::stderr(&out);
-    assert!(err.contains("ca.key") && err.contains("chmod 600"), "{err}");
-    assert!(!err.contains("panicked"), "{err}");
+    common::assert_fails_saying(&out, &["ca.key", "chmod 600"]);
 
     // A directory with a component's key but no CA: refused before anything is written, so
     // no new CA ends up beside the old key.
@@ -141,12 +128,7 @@ fn certs_makes_a_ca_and_every_component_and_adds_predictors_later() {
     std::fs::create_dir_all(&half).unwrap();
     std::fs::write(half.join("planner.key"), "old").unwrap();
     let out = common::auvms(&["certs", "--out", half.to_str().unwrap()]);
-    assert!(!out.status.success());
-    let err = common::stderr(&out);
-    assert!(
-        err.contains("refusing to overwrite") && err.contains("planner.key"),
-        "{err}"
-    );
+    common::assert_fails_saying(&out, &["refusing to overwrite", "planner.key"]);
     let left: Vec<_> = std::fs::read_dir(&half)
         .unwrap()
         .map(|e| e.unwrap().file_name())

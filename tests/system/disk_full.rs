@@ -487,12 +487,7 @@ fn recover_refuses_to_overwrite_and_explains_bad_input() {
     // OUT exists: refused without --force, and left as it was.
     std::fs::write(&fixed, b"keep me").unwrap();
     let out = run(&[&path(&cut), &path(&fixed)]);
-    assert!(!out.status.success());
-    assert!(
-        common::stderr(&out).contains("exists: pass --force"),
-        "{}",
-        common::stderr(&out)
-    );
+    common::assert_fails_saying(&out, &["exists: pass --force"]);
     assert_eq!(std::fs::read(&fixed).unwrap(), b"keep me");
     let out = run(&[&path(&cut), &path(&fixed), "--force"]);
     assert!(out.status.success(), "{}", common::stderr(&out));
@@ -509,31 +504,16 @@ fn recover_refuses_to_overwrite_and_explains_bad_input() {
     // IN == OUT, however spelt, even with --force: refused, IN untouched.
     let same = dir.path().join(".").join("cut.mcap");
     let out = run(&[&path(&cut), &path(&same), "--force"]);
-    assert!(!out.status.success());
-    assert!(
-        common::stderr(&out).contains("the same file"),
-        "{}",
-        common::stderr(&out)
-    );
+    common::assert_fails_saying(&out, &["the same file"]);
     assert_eq!(std::fs::read(&cut).unwrap(), &bytes[..bytes.len() * 2 / 3]);
     // A missing file, a foreign file, an MCAP file of something else.
     let missing = dir.path().join("missing.mcap");
     let out = run(&[&path(&missing), &path(&dir.path().join("m.mcap"))]);
-    assert!(!out.status.success());
-    let err = common::stderr(&out);
-    assert!(
-        err.contains("cannot read") && err.contains("missing.mcap"),
-        "{err}"
-    );
+    common::assert_fails_saying(&out, &["cannot read", "missing.mcap"]);
     let foreign = dir.path().join("foreign.mcap");
     std::fs::write(&foreign, "t,u,v,w,p,q,r\n").unwrap();
     let out = run(&[&path(&foreign), &path(&dir.path().join("f.mcap"))]);
-    assert!(!out.status.success());
-    assert!(
-        common::stderr(&out).contains("not an MCAP file"),
-        "{}",
-        common::stderr(&out)
-    );
+    common::assert_fails_saying(&out, &["not an MCAP file"]);
     assert!(!dir.path().join("f.mcap").exists());
     let mut w = mcap::Writer::new(std::io::Cursor::new(Vec::new())).unwrap();
     let channel = w
@@ -550,12 +530,7 @@ fn recover_refuses_to_overwrite_and_explains_bad_input() {
     let other = dir.path().join("camera.mcap");
     std::fs::write(&other, w.into_inner().into_inner()).unwrap();
     let out = run(&[&path(&other), &path(&dir.path().join("c.mcap"))]);
-    assert!(!out.status.success());
-    let err = common::stderr(&out);
-    assert!(
-        err.contains("not an auvms recording") && err.contains("camera.mcap"),
-        "{err}"
-    );
+    common::assert_fails_saying(&out, &["not an auvms recording", "camera.mcap"]);
     let help = run(&["--help"]);
     let text = common::stdout(&help);
     assert!(

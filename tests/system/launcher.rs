@@ -92,13 +92,7 @@ fn a_port_in_use_is_a_clear_error_naming_both_flags() {
     let out = common::Up::listening("port-in-use", &format!("tcp/127.0.0.1:{port}"))
         .duration(5)
         .output();
-    let err = common::stderr(&out);
-    assert!(!out.status.success());
-    assert!(
-        err.contains("--listen") && err.contains("--connect"),
-        "{err}"
-    );
-    assert!(!err.contains("panicked"), "{err}");
+    common::assert_fails_saying(&out, &["--listen", "--connect"]);
 }
 
 #[test]

@@ -503,14 +503,7 @@ fn help_says_there_is_no_authentication_and_up_refuses_port_0() {
     assert!(help.contains("--foxglove [<ADDR>]"), "{help}");
     assert!(help.contains("NO authentication"), "{help}");
     let out = common::auvms(&["up", "--foxglove", "127.0.0.1:0", "--duration", "5"]);
-    let err = common::stderr(&out);
-    assert!(!out.status.success());
-    assert!(
-        err.contains("--foxglove 127.0.0.1:0: give the port"),
-        "{err}"
-    );
+    common::assert_fails_saying(&out, &["--foxglove 127.0.0.1:0: give the port"]);
     let out = common::auvms(&["view", "--foxglove", "not-an-address"]);
-    let err = common::stderr(&out);
-    assert!(!out.status.success());
-    assert!(err.contains("--foxglove"), "{err}");
+    common::assert_fails_saying(&out, &["--foxglove"]);
 }

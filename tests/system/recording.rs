@@ -398,19 +398,9 @@ fn a_recorded_sea_with_station_keeping_or_another_period_is_refused() {
         "--station-keeping",
         "10",
     ]);
-    assert!(!out.status.success());
-    assert!(
-        common::stderr(&out).contains("station_keeping_tau_secs = 0"),
-        "{}",
-        common::stderr(&out)
-    );
+    common::assert_fails_saying(&out, &["station_keeping_tau_secs = 0"]);
     let out = common::auvms(&["sweep", "--motion", a.to_str().unwrap(), "--duration", "5"]);
-    assert!(!out.status.success());
-    assert!(
-        common::stderr(&out).contains("covers only 2.000 s"),
-        "{}",
-        common::stderr(&out)
-    );
+    common::assert_fails_saying(&out, &["covers only 2.000 s"]);
 }
 
 #[test]
@@ -463,12 +453,7 @@ fn evaluate_ranks_predictors_on_a_recorded_sea() {
     let bad = dir.path().join("bad.mcap");
     std::fs::write(&bad, "t,u,v,w,p,q,r\n").unwrap();
     let out = common::auvms(&["evaluate", bad.to_str().unwrap()]);
-    assert!(!out.status.success());
-    assert!(
-        common::stderr(&out).contains("not an MCAP file"),
-        "{}",
-        common::stderr(&out)
-    );
+    common::assert_fails_saying(&out, &["not an MCAP file"]);
 }
 
 #[test]

@@ -725,22 +725,12 @@ fn bad_secure_input_is_refused_with_a_clear_error() {
     let key = certs.join("planner.key");
     std::fs::set_permissions(&key, std::fs::Permissions::from_mode(0o644)).unwrap();
     let out = common::auvms(&["planner", "--secure", d]);
-    let err = common::stderr(&out);
-    assert!(!out.status.success());
-    assert!(
-        err.contains("planner.key") && err.contains("chmod 600"),
-        "{err}"
-    );
+    common::assert_fails_saying(&out, &["planner.key", "chmod 600"]);
     // An unreadable certificate.
     let cert = certs.join("operator.pem");
     std::fs::write(&cert, "not a certificate").unwrap();
     let out = common::auvms(&["ps", "--secure", d]);
-    let err = common::stderr(&out);
-    assert!(!out.status.success());
-    assert!(
-        err.contains("operator.pem") && err.contains("not a PEM"),
-        "{err}"
-    );
+    common::assert_fails_saying(&out, &["operator.pem", "not a PEM"]);
 }
 
 #[test]

@@ -176,6 +176,19 @@ pub fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
+/// `out` is a failure that says each of `says` on stderr, and is not a panic; returns its
+/// stderr.
+#[track_caller]
+pub fn assert_fails_saying(out: &Output, says: &[&str]) -> String {
+    let err = stderr(out);
+    assert!(!out.status.success(), "expected a failure; stderr: {err}");
+    for s in says {
+        assert!(err.contains(s), "stderr should say {s:?}: {err}");
+    }
+    assert!(!err.contains("panicked"), "a panic, not an error: {err}");
+    err
+}
+
 /// Standard output as text.
 pub fn stdout(o: &Output) -> String {
     String::from_utf8_lossy(&o.stdout).into_owned()
