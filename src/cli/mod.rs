@@ -234,6 +234,27 @@ pub fn write_json(path: &Path, value: &impl serde::Serialize) -> anyhow::Result<
         .with_context(|| format!("cannot write {}", path.display()))
 }
 
+/// The flags every component process takes: the scenario, the bus and (hidden) the `up` that
+/// started it.
+#[derive(Args, Debug, Clone)]
+pub struct ComponentArgs {
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
+    #[command(flatten)]
+    pub net: node_kit::CommonArgs,
+    #[command(flatten)]
+    pub child: ChildArgs,
+}
+
+impl ComponentArgs {
+    /// Ends this process with the `up` that started it (if one did); returns the scenario and
+    /// the robot's keys.
+    pub fn start(&self) -> anyhow::Result<(Scenario, protocol::Keys)> {
+        self.child.bind();
+        Ok((self.scenario.scenario()?, self.net.keys()?))
+    }
+}
+
 /// The hidden flag `up` gives its children: end with this parent process.
 #[derive(Args, Debug, Clone)]
 pub struct ChildArgs {

@@ -4,19 +4,17 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use clap::Args;
-use node_kit::{shutdown_signal, ClockKind, CommonArgs};
+use node_kit::{shutdown_signal, ClockKind};
 use planner::node::{self, PlannerNodeOptions};
 use protocol::Component;
 
-use super::{run_component, write_json, ChildArgs, ScenarioArgs};
+use super::{run_component, write_json, ComponentArgs};
 
 /// Run the MPC planner as a Zenoh process.
 #[derive(Args, Debug)]
 pub struct PlannerArgs {
     #[command(flatten)]
-    scenario: ScenarioArgs,
-    #[command(flatten)]
-    net: CommonArgs,
+    base: ComponentArgs,
     /// MPC horizon N, for a planner run by hand [default: mpc.horizon of the scenario; `up`
     /// passes none: its resolved scenario file holds N].
     #[arg(long)]
@@ -37,27 +35,23 @@ pub struct PlannerArgs {
     /// this file when it stops.
     #[arg(long, value_name = "FILE")]
     report_json: Option<PathBuf>,
-    #[command(flatten)]
-    child: ChildArgs,
 }
 
 /// Runs `auvms planner`.
 pub fn run(a: PlannerArgs) -> anyhow::Result<()> {
-    a.child.bind();
-    let scn = a.scenario.scenario()?;
-    let keys = a.net.keys()?;
+    let (scn, keys) = a.base.start()?;
     let (horizon, from) = match a.horizon {
         Some(n) => (n, "--horizon".to_string()),
         None => (
             scn.mpc.horizon,
             format!(
                 "mpc.horizon of {}",
-                crate::scenario::source_name(a.scenario.config.as_deref())
+                crate::scenario::source_name(a.base.scenario.config.as_deref())
             ),
         ),
     };
     let uses = format!("planning at horizon N = {horizon} ({from})");
-    if a.child.parent_pid.is_none() {
+    if a.base.child.parent_pid.is_none() {
         // Run by hand: say it (under `up`, whose resolved scenario holds N, nothing more is
         // said, so that a session and its recording are as before).
         eprintln!("auvms planner: {uses}");
@@ -80,7 +74,7 @@ pub fn run(a: PlannerArgs) -> anyhow::Result<()> {
     };
     let id = opts.id.clone();
     run_component(
-        &a.net,
+        &a.base.net,
         Some(keys.clone()),
         Component::Planner,
         &id,

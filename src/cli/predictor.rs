@@ -1,21 +1,19 @@
 //! `auvms predictor`: one predictor as a Zenoh process.
 
 use clap::Args;
-use node_kit::{shutdown_signal, ClockKind, CommonArgs};
+use node_kit::{shutdown_signal, ClockKind};
 use predictor::node::{self, PredictorNodeOptions};
 use predictor::PredictorSpec;
 use protocol::acl::Role;
 use protocol::Component;
 
-use super::{run_component, ChildArgs, ScenarioArgs};
+use super::{run_component, ComponentArgs};
 
 /// Run one predictor as a Zenoh process, publishing on forecast/<id>.
 #[derive(Args, Debug)]
 pub struct PredictorArgs {
     #[command(flatten)]
-    scenario: ScenarioArgs,
-    #[command(flatten)]
-    net: CommonArgs,
+    base: ComponentArgs,
     /// none, last, arP or rlsP [default: predictor.model].
     #[arg(long)]
     model: Option<PredictorSpec>,
@@ -29,8 +27,6 @@ pub struct PredictorArgs {
     /// realtime or lockstep (for stamps).
     #[arg(long, value_enum, default_value = "realtime")]
     clock: ClockKind,
-    #[command(flatten)]
-    child: ChildArgs,
 }
 
 /// The steps of each forecast: `--steps`, or the scenario's rule (N + 2); and where they come
@@ -56,14 +52,12 @@ fn forecast_steps(
 
 /// Runs `auvms predictor`.
 pub fn run(a: PredictorArgs) -> anyhow::Result<()> {
-    a.child.bind();
-    let scn = a.scenario.scenario()?;
-    let keys = a.net.keys()?;
+    let (scn, keys) = a.base.start()?;
     let spec = a.model.unwrap_or(scn.predictor.model);
     super::runtime_predictor("--model", spec, &scn)?;
-    let (steps, from) = forecast_steps(a.steps, &scn, &a.scenario);
+    let (steps, from) = forecast_steps(a.steps, &scn, &a.base.scenario);
     let uses = format!("forecasts of {steps} steps ({from})");
-    if a.child.parent_pid.is_none() {
+    if a.base.child.parent_pid.is_none() {
         // Run by hand: say it (under `up`, whose resolved scenario holds N, nothing more is
         // said, so that a session and its recording are as before).
         eprintln!("auvms predictor: {uses}");
@@ -78,7 +72,7 @@ pub fn run(a: PredictorArgs) -> anyhow::Result<()> {
     };
     let kind = Component::Predictor;
     let own_cert = Role::of_component(kind, &opts.id).cert_name();
-    if let Some(cert) = a.net.cert.as_deref().filter(|c| *c != own_cert) {
+    if let Some(cert) = a.base.net.cert.as_deref().filter(|c| *c != own_cert) {
         anyhow::bail!(
             "--cert {cert}: the access control lets only {own_cert} publish the forecasts of \
              --id {}: leave --cert out, or make that certificate (auvms certs --out DIR --add \
@@ -89,7 +83,7 @@ pub fn run(a: PredictorArgs) -> anyhow::Result<()> {
     }
     let id = opts.id.clone();
     run_component(
-        &a.net,
+        &a.base.net,
         Some(keys.clone()),
         kind,
         &id,

@@ -3,20 +3,18 @@
 use std::path::PathBuf;
 
 use clap::Args;
-use node_kit::{shutdown_signal, CommonArgs};
+use node_kit::shutdown_signal;
 use protocol::Component;
 use recorder::node::record::{self, RecordOptions};
 
-use super::{run_component, ChildArgs, ScenarioArgs};
+use super::{run_component, ComponentArgs};
 
 /// Record every sample on the robot's keys into an MCAP file (Foxglove and the Python mcap
 /// library read it).
 #[derive(Args, Debug)]
 pub struct RecordArgs {
     #[command(flatten)]
-    scenario: ScenarioArgs,
-    #[command(flatten)]
-    net: CommonArgs,
+    base: ComponentArgs,
     /// Output file [default: recordings/<robot>-<UTC time>.mcap].
     #[arg(long, value_name = "FILE.mcap")]
     out: Option<PathBuf>,
@@ -38,24 +36,20 @@ pub struct RecordArgs {
     /// its children get one resolved scenario file instead).
     #[arg(long, hide = true, allow_hyphen_values = true)]
     session_flags: Option<String>,
-    #[command(flatten)]
-    child: ChildArgs,
 }
 
 /// Runs `auvms record`.
 pub fn run(a: RecordArgs) -> anyhow::Result<()> {
-    a.child.bind();
-    let scn = a.scenario.scenario()?;
-    let keys = a.net.keys()?;
-    let out = (a.out.clone()).unwrap_or_else(|| record::default_path(&a.net.robot));
+    let (scn, keys) = a.base.start()?;
+    let out = (a.out.clone()).unwrap_or_else(|| record::default_path(&a.base.net.robot));
     let metadata = [
         ("auvms_version", env!("CARGO_PKG_VERSION").to_string()),
         ("git_commit", env!("AUVMS_GIT_COMMIT").to_string()),
-        ("robot", a.net.robot.clone()),
+        ("robot", a.base.net.robot.clone()),
         ("configuration", toml::to_string(&scn).unwrap_or_default()),
         (
             "scenario_flags",
-            (a.session_flags.clone()).unwrap_or_else(|| a.scenario.to_flags().join(" ")),
+            (a.session_flags.clone()).unwrap_or_else(|| a.base.scenario.to_flags().join(" ")),
         ),
     ]
     .into_iter()
@@ -77,7 +71,7 @@ pub fn run(a: RecordArgs) -> anyhow::Result<()> {
         },
     };
     run_component(
-        &a.net,
+        &a.base.net,
         Some(keys.clone()),
         Component::Recorder,
         &a.id,

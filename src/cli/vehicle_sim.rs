@@ -5,19 +5,17 @@ use std::time::Duration;
 
 use anyhow::Context;
 use clap::Args;
-use node_kit::{shutdown_signal, ClockKind, CommonArgs};
+use node_kit::{shutdown_signal, ClockKind};
 use protocol::Component;
 use vehicle_sim::node::{self, SimNodeOptions};
 
-use super::{run_component, ChildArgs, ScenarioArgs};
+use super::{run_component, ComponentArgs};
 
 /// Run the simulated vehicle and arm as a Zenoh process.
 #[derive(Args, Debug)]
 pub struct SimArgs {
     #[command(flatten)]
-    scenario: ScenarioArgs,
-    #[command(flatten)]
-    net: CommonArgs,
+    base: ComponentArgs,
     /// realtime or lockstep.
     #[arg(long, value_enum, default_value = "realtime")]
     clock: ClockKind,
@@ -38,16 +36,12 @@ pub struct SimArgs {
     /// Write the run's summary (the sim/summary message) as JSON to this file at the end.
     #[arg(long, value_name = "FILE")]
     summary_json: Option<PathBuf>,
-    #[command(flatten)]
-    child: ChildArgs,
 }
 
 /// Runs `auvms vehicle-sim`.
 pub fn run(a: SimArgs) -> anyhow::Result<()> {
-    a.child.bind();
-    let scn = a.scenario.scenario()?;
-    let keys = a.net.keys()?;
-    let (_, disturbance) = a.scenario.sea(&scn)?;
+    let (scn, keys) = a.base.start()?;
+    let (_, disturbance) = a.base.scenario.sea(&scn)?;
     let rt = &scn.runtime;
     let opts = SimNodeOptions {
         sim: scn.sim_config()?,
@@ -66,7 +60,7 @@ pub fn run(a: SimArgs) -> anyhow::Result<()> {
     };
     let id = opts.id.clone();
     run_component(
-        &a.net,
+        &a.base.net,
         Some(keys.clone()),
         Component::VehicleSim,
         &id,

@@ -3,12 +3,12 @@
 use std::net::SocketAddr;
 
 use clap::Args;
-use node_kit::{shutdown_signal, CommonArgs};
+use node_kit::shutdown_signal;
 use protocol::Component;
 use recorder::live::{LiveLimits, DEFAULT_MAX_CHANNELS, DEFAULT_MAX_PAYLOAD_BYTES};
 use recorder::node::view::{self, ViewOptions, DEFAULT_CLIENT_BACKLOG};
 
-use super::{run_component, ChildArgs, ScenarioArgs};
+use super::{run_component, ComponentArgs};
 
 /// Serve a running system live over the Foxglove WebSocket protocol: the channels a recording
 /// holds (one per key, with its JSON Schema) and the frames derived from each vehicle state,
@@ -20,9 +20,7 @@ use super::{run_component, ChildArgs, ScenarioArgs};
 #[derive(Args, Debug)]
 pub struct ViewArgs {
     #[command(flatten)]
-    scenario: ScenarioArgs,
-    #[command(flatten)]
-    net: CommonArgs,
+    base: ComponentArgs,
     /// Address of the WebSocket server (no authentication: keep it on loopback unless the
     /// network is trusted; port 0 picks a free port).
     #[arg(long, value_name = "ADDR", default_value = view::DEFAULT_ADDR)]
@@ -43,15 +41,11 @@ pub struct ViewArgs {
     /// Component id.
     #[arg(long, default_value = "view")]
     id: String,
-    #[command(flatten)]
-    child: ChildArgs,
 }
 
 /// Runs `auvms view`.
 pub fn run(a: ViewArgs) -> anyhow::Result<()> {
-    a.child.bind();
-    let scn = a.scenario.scenario()?;
-    let keys = a.net.keys()?;
+    let (scn, keys) = a.base.start()?;
     protocol::validate_chunk("--id", &a.id).map_err(|e| anyhow::anyhow!("{e}"))?;
     if !a.foxglove.ip().is_loopback() {
         eprintln!(
@@ -63,7 +57,7 @@ pub fn run(a: ViewArgs) -> anyhow::Result<()> {
     let opts = ViewOptions {
         addr: a.foxglove,
         keys: keys.all(),
-        robot: a.net.robot.clone(),
+        robot: a.base.net.robot.clone(),
         queue: a.queue,
         client_backlog: a.client_backlog,
         limits: LiveLimits {
@@ -73,7 +67,7 @@ pub fn run(a: ViewArgs) -> anyhow::Result<()> {
         id: a.id.clone(),
         frames: Some(scn.system()?),
     };
-    run_component(&a.net, None, Component::View, &a.id, |session| async move {
+    run_component(&a.base.net, None, Component::View, &a.id, |session| async move {
         let listening = |addr| println!("{}", view::connect_line(addr));
         let r = view::run(opts, &session, &keys, listening, shutdown_signal()).await?;
         let c = r.counts;
