@@ -238,10 +238,13 @@ pub fn write_json(path: &Path, value: &impl serde::Serialize) -> anyhow::Result<
 /// started it.
 #[derive(Args, Debug, Clone)]
 pub struct ComponentArgs {
+    /// The scenario flags.
     #[command(flatten)]
     pub scenario: ScenarioArgs,
+    /// The bus: robot, mode, endpoints, the secure tether.
     #[command(flatten)]
     pub net: node_kit::CommonArgs,
+    /// The `up` that started this process, if one did.
     #[command(flatten)]
     pub child: ChildArgs,
 }

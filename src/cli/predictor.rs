@@ -7,7 +7,7 @@ use predictor::PredictorSpec;
 use protocol::acl::Role;
 use protocol::Component;
 
-use super::{run_component, ComponentArgs};
+use super::{run_component, ComponentArgs, ScenarioArgs};
 
 /// Run one predictor as a Zenoh process, publishing on forecast/<id>.
 #[derive(Args, Debug)]

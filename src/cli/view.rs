@@ -67,24 +67,30 @@ pub fn run(a: ViewArgs) -> anyhow::Result<()> {
         id: a.id.clone(),
         frames: Some(scn.system()?),
     };
-    run_component(&a.base.net, None, Component::View, &a.id, |session| async move {
-        let listening = |addr| println!("{}", view::connect_line(addr));
-        let r = view::run(opts, &session, &keys, listening, shutdown_signal()).await?;
-        let c = r.counts;
-        eprintln!(
-            "live view: sent {} messages and {} derived frames on {} channels; dropped {} \
+    run_component(
+        &a.base.net,
+        None,
+        Component::View,
+        &a.id,
+        |session| async move {
+            let listening = |addr| println!("{}", view::connect_line(addr));
+            let r = view::run(opts, &session, &keys, listening, shutdown_signal()).await?;
+            let c = r.counts;
+            eprintln!(
+                "live view: sent {} messages and {} derived frames on {} channels; dropped {} \
              ({} oversize, {} on unknown keys, {} invalid, {} beyond the channel limit, {} \
              behind)",
-            c.messages,
-            c.frames,
-            c.channels,
-            c.dropped() + r.queue_dropped,
-            c.oversize,
-            c.unknown_key,
-            c.invalid,
-            c.over_channel_limit,
-            r.queue_dropped
-        );
-        Ok(())
-    })
+                c.messages,
+                c.frames,
+                c.channels,
+                c.dropped() + r.queue_dropped,
+                c.oversize,
+                c.unknown_key,
+                c.invalid,
+                c.over_channel_limit,
+                r.queue_dropped
+            );
+            Ok(())
+        },
+    )
 }
