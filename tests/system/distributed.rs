@@ -173,10 +173,8 @@ fn a_killed_predictor_falls_back_at_once_and_is_taken_back_when_it_returns() {
     let mut restarted: Option<Proc> = None;
     let run = collect(&bus, Duration::from_secs(150), |s| {
         if killed_at.is_none() && s.header.k == 500 {
-            if let Some(mut p) = predictor.take() {
-                // kill -9
-                p.0.kill().unwrap();
-                p.0.wait().unwrap();
+            if let Some(p) = predictor.take() {
+                p.kill9();
             }
             killed_at = Some(s.header.k);
         }
@@ -218,18 +216,8 @@ fn a_killed_predictor_falls_back_at_once_and_is_taken_back_when_it_returns() {
 fn a_killed_planner_stops_the_arm() {
     let _one = common::serial();
     let bus = Bus::new("stop");
-    let _predictor = bus.component(&["predictor", "--model", "ar2", "--clock", "lockstep"]);
-    let mut planner =
-        Some(bus.component(&["planner", "--predictor", "ar2", "--clock", "lockstep"]));
-    let _sim = bus.component(&["vehicle-sim", "--clock", "lockstep", "--duration", "60"]);
-    let run = collect(&bus, Duration::from_secs(120), |s| {
-        if s.header.k == 400 {
-            if let Some(mut p) = planner.take() {
-                p.0.kill().unwrap();
-                p.0.wait().unwrap();
-            }
-        }
-    });
+    let procs = bus.ar2_loop("lockstep", "60");
+    let run = collect_killing(&bus, Duration::from_secs(120), procs.planner, 400);
     let summary = run.summary.expect("the simulator finished on its own");
     assert_eq!(summary.ticks, 1200);
     assert!(summary.stopped_ticks > 700, "{summary:?}");
@@ -246,9 +234,7 @@ fn a_killed_planner_stops_the_arm() {
 fn garbage_on_the_command_key_is_counted_and_the_loop_goes_on() {
     let _one = common::serial();
     let bus = Bus::new("garbage");
-    let _predictor = bus.component(&["predictor", "--model", "ar2", "--clock", "lockstep"]);
-    let _planner = bus.component(&["planner", "--predictor", "ar2", "--clock", "lockstep"]);
-    let _sim = bus.component(&["vehicle-sim", "--clock", "lockstep", "--duration", "30"]);
+    let _procs = bus.ar2_loop("lockstep", "30");
     // A flood of garbage from another thread while the loop runs.
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     let (session, keys, flag) = (bus.session.clone(), bus.keys(), stop.clone());

@@ -147,25 +147,8 @@ fn the_planner_swaps_to_a_python_predictor() {
             .expect("python3 runs"),
     );
     // Wait until the Python predictor is alive.
+    bus.wait_live("predictor", Some("python-lin"), Duration::from_secs(30));
     let keys = bus.keys();
-    let deadline = Instant::now() + Duration::from_secs(30);
-    loop {
-        let live = bus
-            .rt
-            .block_on(auvms::launch::ps(
-                &bus.session,
-                &keys,
-                Duration::from_millis(300),
-            ))
-            .unwrap();
-        if live.contains(&("predictor".to_string(), "python-lin".to_string())) {
-            break;
-        }
-        assert!(
-            Instant::now() < deadline,
-            "the python predictor never came up: {live:?}"
-        );
-    }
     let _planner = bus.component(&["planner", "--predictor", "ar2", "--clock", "lockstep"]);
     let _sim = bus.component(&["vehicle-sim", "--clock", "lockstep", "--duration", "60"]);
     let session = bus.session.clone();
@@ -215,34 +198,11 @@ fn a_recorder_killed_with_9_leaves_a_file_that_report_reads() {
     let dir = tempfile::tempdir().unwrap();
     let file = dir.path().join("killed.mcap");
     let bus = Bus::new("killed");
-    let mut recorder = Some(bus.component(&["record", "--out", file.to_str().unwrap()]));
-    let deadline = Instant::now() + Duration::from_secs(20);
-    loop {
-        let live = bus
-            .rt
-            .block_on(auvms::launch::ps(
-                &bus.session,
-                &bus.keys(),
-                Duration::from_millis(200),
-            ))
-            .unwrap();
-        if live.iter().any(|(c, _)| c == "recorder") {
-            break;
-        }
-        assert!(Instant::now() < deadline, "the recorder never came up");
-    }
-    let _predictor = bus.component(&["predictor", "--model", "ar2", "--clock", "realtime"]);
-    let _planner = bus.component(&["planner", "--predictor", "ar2", "--clock", "realtime"]);
-    let _sim = bus.component(&["vehicle-sim", "--clock", "realtime", "--duration", "4"]);
-    let run = collect(&bus, Duration::from_secs(60), |s| {
-        if s.header.k == 50 {
-            if let Some(mut r) = recorder.take() {
-                // kill -9 after 2.5 s of the run: chunks are closed every second.
-                r.0.kill().unwrap();
-                r.0.wait().unwrap();
-            }
-        }
-    });
+    let recorder = bus.component(&["record", "--out", file.to_str().unwrap()]);
+    bus.wait_live("recorder", None, Duration::from_secs(20));
+    let _procs = bus.ar2_loop("realtime", "4");
+    // kill -9 after 2.5 s of the run: chunks are closed every second.
+    let run = collect_killing(&bus, Duration::from_secs(60), recorder, 50);
     assert!(run.summary.is_some(), "the run itself went on");
     let out = common::auvms(&["report", file.to_str().unwrap()]);
     let text = common::stdout(&out);

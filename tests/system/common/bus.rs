@@ -74,6 +74,55 @@ impl Bus {
         all.extend(["--robot", &self.robot, "--connect", &self.endpoint]);
         spawn(&all)
     }
+
+    /// Starts a loop on this bus: an `ar2` predictor, a planner on it and a simulator of
+    /// `duration` s, all on `clock`.
+    pub fn ar2_loop(&self, clock: &str, duration: &str) -> Loop {
+        Loop {
+            predictor: self.component(&["predictor", "--model", "ar2", "--clock", clock]),
+            planner: self.component(&["planner", "--predictor", "ar2", "--clock", clock]),
+            sim: self.component(&["vehicle-sim", "--clock", clock, "--duration", duration]),
+        }
+    }
+
+    /// Waits until `auvms ps` on this bus lists a live `component` (of id `id`, when given);
+    /// fails with what it does list after `timeout`.
+    #[track_caller]
+    pub fn wait_live(&self, component: &str, id: Option<&str>, timeout: Duration) {
+        let keys = self.keys();
+        let deadline = std::time::Instant::now() + timeout;
+        loop {
+            let live = self
+                .rt
+                .block_on(auvms::launch::ps(
+                    &self.session,
+                    &keys,
+                    Duration::from_millis(300),
+                ))
+                .unwrap();
+            if live
+                .iter()
+                .any(|(c, i)| c == component && id.is_none_or(|id| id == i))
+            {
+                return;
+            }
+            assert!(
+                std::time::Instant::now() < deadline,
+                "the {component} {} never came up: {live:?}",
+                id.unwrap_or("(any id)")
+            );
+        }
+    }
+}
+
+/// The components of a loop on a [`Bus`], each killed when dropped.
+pub struct Loop {
+    /// The `ar2` predictor.
+    pub predictor: Proc,
+    /// The planner, on the predictor's forecasts.
+    pub planner: Proc,
+    /// The vehicle simulator.
+    pub sim: Proc,
 }
 
 /// Collects planner statuses and sim truths until the sim's summary (or the timeout).
@@ -120,6 +169,19 @@ pub fn collect(bus: &Bus, timeout: Duration, mut on_status: impl FnMut(&PlannerS
             }
         }
         run
+    })
+}
+
+/// [`collect`], killing `victim` with -9 (and reaping it) when the planner's status of step
+/// `k` arrives.
+pub fn collect_killing(bus: &Bus, timeout: Duration, victim: Proc, k: u64) -> Run {
+    let mut victim = Some(victim);
+    collect(bus, timeout, |s| {
+        if s.header.k == k {
+            if let Some(p) = victim.take() {
+                p.kill9();
+            }
+        }
     })
 }
 

@@ -41,6 +41,12 @@ impl Drop for Proc {
 }
 
 impl Proc {
+    /// Kills it with -9 now and reaps it.
+    pub fn kill9(mut self) {
+        self.0.kill().unwrap();
+        self.0.wait().unwrap();
+    }
+
     /// Waits for it to exit (at most `timeout`: then kills it and fails with its standard
     /// error), and returns its output (of the streams that were piped).
     pub fn finish(mut self, timeout: std::time::Duration) -> Output {
