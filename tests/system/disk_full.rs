@@ -369,16 +369,13 @@ fn the_json_has_the_errors(run: &FullRun) {
 
     // The control figures are the in-process sweep's, bit for bit; --json has the errors.
     let up = common::read_json(&run.up_json);
-    let sweep = common::bus::sweep_metrics("ar2", 3, DURATION_SECS);
-    common::assert_same_figures(&up, &common::figures_of(&sweep), "up vs sweep");
-    assert_eq!(up["steps"], sweep.steps);
     let zero = [
         "missed_ticks",
         "safe_stops",
         "dropped_messages",
         "limit_violations",
     ];
-    common::assert_zero(&up, &zero, "up onto a full disk");
+    common::bus::assert_up_is_the_sweep(&up, "ar2", 3, DURATION_SECS, &zero, "up onto a full disk");
     let errors = up["recording_errors"].as_u64().unwrap();
     let lost = up["recording_messages_lost"].as_u64().unwrap();
     assert!(errors > 0 && errors == lost + 1, "{up}");

@@ -25,10 +25,6 @@ fn lockstep_up_equals_sweep_bit_for_bit() {
             .json(&json)
             .no_record()
             .run();
-        let sw = sweep_metrics(spec, horizon, 30.0);
-        let what = format!("{spec} N={horizon}: up vs sweep");
-        common::assert_same_figures(&up, &common::figures_of(&sw), &what);
-        assert_eq!(up["steps"], sw.steps);
         let zero = [
             "missed_ticks",
             "fallback_ticks",
@@ -36,7 +32,8 @@ fn lockstep_up_equals_sweep_bit_for_bit() {
             "dropped_messages",
             "limit_violations",
         ];
-        common::assert_zero(&up, &zero, spec);
+        let what = format!("{spec} N={horizon}: up vs sweep");
+        assert_up_is_the_sweep(&up, spec, horizon, 30.0, &zero, &what);
         for field in [
             "solve_p50_us",
             "solve_p99_us",

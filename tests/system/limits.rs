@@ -15,8 +15,7 @@ use predictor::PredictorSpec;
 fn every_sweep_run_respects_the_limits() {
     let _any = common::parallel();
     let scn = Scenario::reference();
-    let series = sea_source::load(&scn, None, 1).expect("sea");
-    let window = series.window(0.0, 60.0).expect("60 s");
+    let window = &common::bus::built_in_sea(&scn, 1, 60.0);
     for horizon in [1, 3, 5] {
         for predictor in ["none", "last", "ar2", "ar3", "ar4"] {
             let predictor: PredictorSpec = predictor.parse().expect("spec");
@@ -43,8 +42,7 @@ fn a_tight_joint_limit_binds_and_is_held() {
     let _any = common::parallel();
     // REFERENCE_SCENARIO.md: +-0.05 rad around q0 on one joint, so that the limit can bind.
     let base = Scenario::reference();
-    let series = sea_source::load(&base, None, 1).expect("sea");
-    let window = series.window(0.0, 60.0).expect("60 s");
+    let window = &common::bus::built_in_sea(&base, 1, 60.0);
     let joint = 0;
     let q0 = base.arm.q0_rad[joint];
     let spec = RunSpec::new(PredictorSpec::Ar(2), 3);

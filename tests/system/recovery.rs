@@ -207,8 +207,7 @@ fn a_far_start_under_the_built_in_sea_ends_as_a_normal_run() {
     let _any = common::parallel();
     let mut scn = Scenario::reference();
     scn.timing.duration_secs = 30.0;
-    let series = sea_source::load(&scn, None, scn.disturbance.seed).expect("sea");
-    let sea = series.window(0.0, 30.0).expect("30 s");
+    let sea = &common::bus::built_in_sea(&scn, scn.disturbance.seed, 30.0);
     let last_10_s = |r: &RunResult| {
         let rows = r.series.as_ref().expect("kept");
         let tail = &rows[rows.len() - 200..];
@@ -241,8 +240,7 @@ fn a_normal_run_never_recovers_and_its_figures_are_unchanged() {
     // The reference scenario's 60 s on the built-in sea (seed 1), N = 1, 3, 5: no step
     // recovers, and the figures are those of the planner before recovery existed, bit for bit.
     let scn = Scenario::reference();
-    let series = sea_source::load(&scn, None, scn.disturbance.seed).expect("sea");
-    let sea = series.window(0.0, 60.0).expect("60 s");
+    let sea = &common::bus::built_in_sea(&scn, scn.disturbance.seed, 60.0);
     let before: [(usize, PredictorSpec, [f64; 4]); 6] = [
         (
             1,
@@ -412,16 +410,11 @@ fn lockstep_up_from_the_limits_equals_the_in_process_loop_bit_for_bit() {
         .run();
     let mut scn = Scenario::from_toml_str(start, "initial.toml").unwrap();
     scn.timing.duration_secs = 15.0;
-    let series = sea_source::load(&scn, None, scn.disturbance.seed).unwrap();
-    let sea = series.window(0.0, 15.0).unwrap();
-    let r = closed_loop::run(
+    let (r, _) = run_from(
         &scn,
-        sea,
-        RunSpec::new(PredictorSpec::Ar(2), 3),
-        false,
-        |_| {},
-    )
-    .unwrap();
+        None,
+        &common::bus::built_in_sea(&scn, scn.disturbance.seed, 15.0),
+    );
     assert!(r.counters.recovering > 0, "the run starts far away");
     let m = &r.metrics;
     println!(

@@ -185,6 +185,15 @@ pub fn collect_killing(bus: &Bus, timeout: Duration, victim: Proc, k: u64) -> Ru
     })
 }
 
+/// The built-in sea of `seed` for `scn`: its first `secs` seconds.
+pub fn built_in_sea(scn: &Scenario, seed: u64, secs: f64) -> Vec<[f64; 6]> {
+    let series = auvms::sea_source::load(scn, None, seed).expect("the built-in sea");
+    series
+        .window(0.0, secs)
+        .unwrap_or_else(|e| panic!("{secs} s of the built-in sea: {e}"))
+        .to_vec()
+}
+
 pub fn sweep_metrics(
     spec: &str,
     horizon: usize,
@@ -192,15 +201,30 @@ pub fn sweep_metrics(
 ) -> auvms::lab::closed_loop::RunMetrics {
     let mut scn = Scenario::reference();
     scn.timing.duration_secs = duration;
-    let series = auvms::sea_source::load(&scn, None, scn.disturbance.seed).unwrap();
-    let window = series.window(0.0, duration).unwrap();
     closed_loop::run(
         &scn,
-        window,
+        &built_in_sea(&scn, scn.disturbance.seed, duration),
         RunSpec::new(spec.parse().unwrap(), horizon),
         false,
         |_| {},
     )
     .unwrap()
     .metrics
+}
+
+/// `up`'s `--json` is the in-process sweep of `spec` at horizon `horizon` over `secs` s: the
+/// same control figures bit for bit and the same steps, with none of `zero` counted.
+#[track_caller]
+pub fn assert_up_is_the_sweep(
+    up: &serde_json::Value,
+    spec: &str,
+    horizon: usize,
+    secs: f64,
+    zero: &[&str],
+    what: &str,
+) {
+    let sweep = sweep_metrics(spec, horizon, secs);
+    super::assert_same_figures(up, &super::figures_of(&sweep), what);
+    assert_eq!(up["steps"], sweep.steps, "{what}: steps");
+    super::assert_zero(up, zero, what);
 }
