@@ -474,12 +474,7 @@ fn recover_refuses_to_overwrite_and_explains_bad_input() {
     };
 
     let out = run(&[&path(&cut), &path(&fixed)]);
-    assert!(out.status.success(), "{}", common::stderr(&out));
-    assert!(
-        common::stdout(&out).contains("cut-off tail"),
-        "{}",
-        common::stdout(&out)
-    );
+    common::assert_succeeds_saying(&out, &["cut-off tail"]);
     let first = std::fs::read(&fixed).unwrap();
     // OUT exists: refused without --force, and left as it was.
     std::fs::write(&fixed, b"keep me").unwrap();
@@ -492,12 +487,7 @@ fn recover_refuses_to_overwrite_and_explains_bad_input() {
     // A complete file is copied, and says so.
     let copy = dir.path().join("copy.mcap");
     let out = run(&[&path(&fixed), &path(&copy)]);
-    assert!(out.status.success(), "{}", common::stderr(&out));
-    assert!(
-        common::stdout(&out).contains("already complete"),
-        "{}",
-        common::stdout(&out)
-    );
+    common::assert_succeeds_saying(&out, &["already complete"]);
     // IN == OUT, however spelt, even with --force: refused, IN untouched.
     let same = dir.path().join(".").join("cut.mcap");
     let out = run(&[&path(&cut), &path(&same), "--force"]);

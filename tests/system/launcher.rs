@@ -205,12 +205,7 @@ fn a_recorder_killed_with_9_leaves_a_file_that_report_reads() {
     let run = collect_killing(&bus, Duration::from_secs(60), recorder, 50);
     assert!(run.summary.is_some(), "the run itself went on");
     let out = common::auvms(&["report", file.to_str().unwrap()]);
-    let text = common::stdout(&out);
-    assert!(out.status.success(), "{}", common::stderr(&out));
-    assert!(
-        text.contains("cut off: read to its last complete chunk"),
-        "{text}"
-    );
+    common::assert_succeeds_saying(&out, &["cut off: read to its last complete chunk"]);
     let bytes = std::fs::read(&file).unwrap();
     let rec = recorder::read_recording("killed.mcap", &bytes).unwrap();
     assert!(!rec.complete);

@@ -411,7 +411,7 @@ fn evaluate_ranks_predictors_on_a_recorded_sea() {
     let a_json = dir.path().join("a.json");
     common::up_recorded("evaluate", &a, "10", &["--json", a_json.to_str().unwrap()]);
     let json = dir.path().join("board.json");
-    let out = common::auvms_ok(&[
+    let out = common::auvms(&[
         "evaluate",
         a.to_str().unwrap(),
         "--predictors",
@@ -421,11 +421,7 @@ fn evaluate_ranks_predictors_on_a_recorded_sea() {
         "--json",
         json.to_str().unwrap(),
     ]);
-    assert!(
-        common::stdout(&out).contains("| 3 | 1 | ar2 |"),
-        "{}",
-        common::stdout(&out)
-    );
+    common::assert_succeeds_saying(&out, &["| 3 | 1 | ar2 |"]);
     let rows: Vec<serde_json::Value> =
         serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     assert_eq!(rows.len(), 6);

@@ -200,6 +200,18 @@ pub fn stdout(o: &Output) -> String {
     String::from_utf8_lossy(&o.stdout).into_owned()
 }
 
+/// `out` is a success (else fails with its stderr) whose stdout says each of `says`; returns
+/// its stdout.
+#[track_caller]
+pub fn assert_succeeds_saying(out: &Output, says: &[&str]) -> String {
+    assert!(out.status.success(), "expected a success: {}", stderr(out));
+    let text = stdout(out);
+    for s in says {
+        assert!(text.contains(s), "stdout should say {s:?}: {text}");
+    }
+    text
+}
+
 /// Waits for `child` for at most `timeout` (then kills it and fails), returning its output.
 pub fn wait_output(child: Child, timeout: std::time::Duration) -> Output {
     Proc(child).finish(timeout)
