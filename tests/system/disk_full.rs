@@ -460,9 +460,7 @@ fn the_file_reads_to_its_last_chunk(run: &FullRun) {
 #[test]
 fn recover_refuses_to_overwrite_and_explains_bad_input() {
     let _any = common::parallel();
-    let dir = tempfile::tempdir().unwrap();
-    let whole = dir.path().join("whole.mcap");
-    let bytes = common::up_recorded("recover-cli", &whole, "2", &[]);
+    let (dir, _, bytes) = common::recorded_in_temp("recover-cli", "whole.mcap", "2");
     let cut = dir.path().join("cut.mcap");
     std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3]).unwrap();
     let path = |p: &Path| p.to_str().unwrap().to_string();

@@ -5,15 +5,18 @@
 
 use crate::common;
 
-/// Plays `file` with `flags` into a listening session in this process, subscribed to
-/// `listen_to`; returns every (key, payload) received, in arrival order.
-/// Waits for `want` messages (at most 30 s), then 300 ms more for any beyond them.
-fn play_into(
+/// The subscriber of a test's session.
+type Sub = zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>;
+
+/// Starts `auvms play file --connect <a listening session in this process> flags`, its output
+/// piped, with the session subscribed to `listen_to`; `gather` takes what arrives (and the
+/// player, to wait for), and what it returns is returned once the session is closed.
+fn play_with<R>(
     file: &std::path::Path,
     listen_to: &str,
-    want: usize,
     flags: &[&str],
-) -> Vec<(String, Vec<u8>)> {
+    gather: impl FnOnce(&Sub, std::process::Child) -> R,
+) -> R {
     let bus = common::TestSession::listen();
     let endpoint = bus.endpoint.clone();
     let sub = bus.subscribe(listen_to);
@@ -25,25 +28,38 @@ fn play_into(
         .stderr(std::process::Stdio::piped())
         .spawn()
         .unwrap();
-    let out = common::wait_output(child, std::time::Duration::from_secs(60));
-    assert!(out.status.success(), "{}", common::stderr(&out));
-    let mut got = Vec::new();
-    collect(&sub, want, |s| {
-        got.push((
-            s.key_expr().as_str().to_string(),
-            s.payload().to_bytes().into_owned(),
-        ))
-    });
+    let got = gather(&sub, child);
     bus.close();
     got
+}
+
+/// Plays `file` with `flags` into a listening session in this process, subscribed to
+/// `listen_to`; returns every (key, payload) received, in arrival order.
+/// Waits for `want` messages (at most 30 s), then 300 ms more for any beyond them.
+fn play_into(
+    file: &std::path::Path,
+    listen_to: &str,
+    want: usize,
+    flags: &[&str],
+) -> Vec<(String, Vec<u8>)> {
+    play_with(file, listen_to, flags, |sub, child| {
+        let out = common::wait_output(child, std::time::Duration::from_secs(60));
+        assert!(out.status.success(), "{}", common::stderr(&out));
+        let mut got = Vec::new();
+        collect(sub, want, |s| {
+            got.push((
+                s.key_expr().as_str().to_string(),
+                s.payload().to_bytes().into_owned(),
+            ))
+        });
+        got
+    })
 }
 
 #[test]
 fn play_sends_the_recorded_messages_again_selected_windowed_and_remapped() {
     let _any = common::parallel();
-    let dir = tempfile::tempdir().unwrap();
-    let a = dir.path().join("a.mcap");
-    let bytes = common::up_recorded("play-src", &a, "2", &[]);
+    let (dir, a, bytes) = common::recorded_in_temp("play-src", "a.mcap", "2");
     let recorded: Vec<(u64, Vec<u8>)> = mcap::MessageStream::new(&bytes)
         .unwrap()
         .map(Result::unwrap)
@@ -143,58 +159,37 @@ fn play_sends_the_recorded_messages_again_selected_windowed_and_remapped() {
 /// Plays steps 0..5 of `file` in a loop into this process until at least `want` messages on
 /// `key` have arrived, then stops the player with SIGINT; returns the payloads in order.
 fn play_looped(file: &std::path::Path, key: &str, want: usize) -> Vec<Vec<u8>> {
-    let bus = common::TestSession::listen();
-    let endpoint = bus.endpoint.clone();
-    let sub = bus.subscribe(key);
-    let child = std::process::Command::new(env!("CARGO_BIN_EXE_auvms"))
-        .args([
-            "play",
-            file.to_str().unwrap(),
-            "--connect",
-            &endpoint,
-            "--keys",
-            key,
-            "--end",
-            "0.25",
-            "--speed",
-            "5",
-            "--loop",
-        ])
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut got = Vec::new();
-    let until = std::time::Instant::now() + std::time::Duration::from_secs(60);
-    while got.len() < want && std::time::Instant::now() < until {
-        match sub.try_recv() {
-            Ok(Some(s)) => got.push(s.payload().to_bytes().into_owned()),
-            _ => std::thread::sleep(std::time::Duration::from_millis(5)),
+    let flags = ["--keys", key, "--end", "0.25", "--speed", "5", "--loop"];
+    play_with(file, key, &flags, |sub, child| {
+        let mut got = Vec::new();
+        let until = std::time::Instant::now() + std::time::Duration::from_secs(60);
+        while got.len() < want && std::time::Instant::now() < until {
+            match sub.try_recv() {
+                Ok(Some(s)) => got.push(s.payload().to_bytes().into_owned()),
+                _ => std::thread::sleep(std::time::Duration::from_millis(5)),
+            }
         }
-    }
-    let pid = child.id().to_string();
-    std::process::Command::new("kill")
-        .args(["-INT", &pid])
-        .status()
-        .unwrap();
-    let out = common::wait_output(child, std::time::Duration::from_secs(30));
-    assert!(out.status.success(), "{}", common::stderr(&out));
-    assert!(
-        common::stderr(&out).contains("(stopped)"),
-        "{}",
-        common::stderr(&out)
-    );
-    bus.close();
-    got
+        let pid = child.id().to_string();
+        std::process::Command::new("kill")
+            .args(["-INT", &pid])
+            .status()
+            .unwrap();
+        let out = common::wait_output(child, std::time::Duration::from_secs(30));
+        assert!(out.status.success(), "{}", common::stderr(&out));
+        assert!(
+            common::stderr(&out).contains("(stopped)"),
+            "{}",
+            common::stderr(&out)
+        );
+        got
+    })
 }
 
 #[test]
 fn a_recorded_sea_played_into_a_new_predictor_gives_the_in_process_forecasts() {
     let _any = common::parallel();
     use predictor::PredictorSpec;
-    let dir = tempfile::tempdir().unwrap();
-    let a = dir.path().join("a.mcap");
-    let bytes = common::up_recorded("feed-src", &a, "2", &[]);
+    let (_dir, a, bytes) = common::recorded_in_temp("feed-src", "a.mcap", "2");
     // The recorded samples, in step order.
     let mut samples: Vec<protocol::Disturbance> = mcap::MessageStream::new(&bytes)
         .unwrap()
@@ -280,11 +275,7 @@ fn a_recorded_sea_played_into_a_new_predictor_gives_the_in_process_forecasts() {
 
 /// Hands `sub`'s samples to `take` until `want` have come (at most 30 s), then for 300 ms more
 /// (so that a test sees any beyond the expected).
-fn collect(
-    sub: &zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
-    want: usize,
-    mut take: impl FnMut(zenoh::sample::Sample),
-) {
+fn collect(sub: &Sub, want: usize, mut take: impl FnMut(zenoh::sample::Sample)) {
     let start = std::time::Instant::now();
     let mut n = 0;
     let mut enough_at: Option<std::time::Instant> = None;

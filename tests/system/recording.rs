@@ -386,9 +386,7 @@ fn a_lockstep_recording_replayed_as_the_sea_gives_the_same_commands() {
 #[test]
 fn a_recorded_sea_with_station_keeping_or_another_period_is_refused() {
     let _any = common::parallel();
-    let dir = tempfile::tempdir().unwrap();
-    let a = dir.path().join("a.mcap");
-    common::up_recorded("replay-d", &a, "2", &[]);
+    let (_dir, a, _) = common::recorded_in_temp("replay-d", "a.mcap", "2");
     let out = common::auvms(&[
         "sweep",
         "--motion",

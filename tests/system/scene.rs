@@ -85,9 +85,7 @@ fn an_up_recording_has_the_scene_and_the_layout_names_only_its_channels() {
 
     // The layout's robot and predictor are up's defaults (spir, ar2); the port is free and
     // scouting is off, so this run is alone on its session.
-    let dir = tempfile::tempdir().unwrap();
-    let rec = dir.path().join("scene.mcap");
-    common::up_recorded("spir", &rec, "10", &[]);
+    let (_dir, rec, _) = common::recorded_in_temp("spir", "scene.mcap", "10");
     if !common::python_has("mcap, jsonschema", "pip install mcap jsonschema") {
         return;
     }

@@ -354,6 +354,19 @@ pub fn up_recorded(robot: &str, rec: &std::path::Path, secs: &str, extra: &[&str
     std::fs::read(rec).expect("the recording written")
 }
 
+/// [`up_recorded`] without flags into `name` in a temporary directory of its own; returns the
+/// directory (removed when dropped), the recording's path and the recording.
+pub fn recorded_in_temp(
+    robot: &str,
+    name: &str,
+    secs: &str,
+) -> (tempfile::TempDir, PathBuf, Vec<u8>) {
+    let dir = tempfile::tempdir().unwrap();
+    let rec = dir.path().join(name);
+    let bytes = up_recorded(robot, &rec, secs, &[]);
+    (dir, rec, bytes)
+}
+
 /// Rewrites the recording `src` as a recording of schema version 1 would hold it (the shape
 /// before the viewer rules: `header.stamp_ns`, rotations and tables as arrays of arrays
 /// without `row_len`, absent optional fields as `null`), into `dst`; returns the messages
