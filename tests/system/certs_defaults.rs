@@ -26,20 +26,16 @@ fn certs_with_its_defaults_then_a_secure_up_with_its_defaults_runs() {
     let endpoint = format!("tls/127.0.0.1:{}", common::free_port());
     let json = tmp.path().join("up.json");
     let rec = tmp.path().join("up.mcap");
-    let out = common::Up::listening("certs-defaults", &endpoint)
+    let m = common::Up::listening("certs-defaults", &endpoint)
         .args(&["--secure", path(&dir)])
         .lockstep()
         .duration(2)
         .record(&rec)
         .json(&json)
-        .spawn()
-        .finish(Duration::from_secs(120));
-    assert!(
-        out.status.success(),
-        "up --secure with the certificates `certs` makes by default: {}",
-        common::stderr(&out)
-    );
-    let m = common::read_json(&json);
+        .run_within(
+            Duration::from_secs(120),
+            "up --secure with the certificates `certs` makes by default",
+        );
     assert_eq!(m["steps"], 20, "the 2 s run, metrics from 1 s on: {m}");
     assert!(
         m["fresh_ticks"].as_u64().is_some_and(|n| n > 0),

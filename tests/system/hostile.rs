@@ -108,19 +108,12 @@ fn run(attack: Attack, dir: &Path) -> (serde_json::Value, u64) {
     });
     let json = dir.join(format!("{robot}.json"));
     let rec = dir.join(format!("{robot}.mcap"));
-    let out = common::Up::connecting(&robot, &bus.endpoint)
+    let m = common::Up::connecting(&robot, &bus.endpoint)
         .lockstep()
         .duration(6)
         .json(&json)
         .record(&rec)
-        .spawn()
-        .finish(Duration::from_secs(120));
-    assert!(
-        out.status.success(),
-        "up under {attack:?}: {}",
-        common::stderr(&out)
-    );
-    let m = common::read_json(&json);
+        .run_within(Duration::from_secs(120), &format!("up under {attack:?}"));
     bus.close();
     let sent = sent.load(Ordering::Relaxed);
     eprintln!(

@@ -37,19 +37,12 @@ fn start_router(config: &Path, port: u16) -> Proc {
 /// `up` in lockstep for 6 s, not recorded, with `extra` flags; its `--json`.
 fn up(up: Up, dir: &Path, extra: &[&str]) -> serde_json::Value {
     let json = dir.join(format!("{}.json", up.robot()));
-    let up = up
-        .no_record()
+    up.no_record()
         .lockstep()
         .duration(6)
         .json(&json)
-        .args(extra);
-    let out = up.spawn().finish(Duration::from_secs(120));
-    assert!(
-        out.status.success(),
-        "up {extra:?}: {}",
-        common::stderr(&out)
-    );
-    common::read_json(&json)
+        .args(extra)
+        .run_within(Duration::from_secs(120), &format!("up {extra:?}"))
 }
 
 /// The topside predictor: ar2 with id `topside`, a client of the router only.

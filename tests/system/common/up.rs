@@ -4,6 +4,7 @@
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
+use std::time::Duration;
 
 use super::{free_port, stderr, workspace_root, Proc};
 
@@ -109,6 +110,16 @@ impl Up {
     pub fn run(&self) -> serde_json::Value {
         let out = self.output();
         assert!(out.status.success(), "{:?}: {}", self.args, stderr(&out));
+        read_json(self.json.as_deref().expect("up --json <path>"))
+    }
+
+    /// Runs it to its end as a child ([`Up::spawn`]; at most `timeout`, then it is killed and
+    /// the test fails), requires success (else fails naming `what`), and returns its `--json`
+    /// (given with [`Up::json`]).
+    #[track_caller]
+    pub fn run_within(&self, timeout: Duration, what: &str) -> serde_json::Value {
+        let out = self.spawn().finish(timeout);
+        assert!(out.status.success(), "{what}: {}", stderr(&out));
         read_json(self.json.as_deref().expect("up --json <path>"))
     }
 
