@@ -6,10 +6,8 @@
 
 #![allow(clippy::expect_used, clippy::unwrap_used)]
 
-use std::io::Cursor;
-
 use protocol::{encode, ArmCommand, Header, Keys};
-use recorder::{read_recording, Recorder, RecorderOptions};
+use recorder::read_recording;
 
 use crate::rng::Rng;
 
@@ -20,17 +18,10 @@ fn header(k: u64) -> Header {
 /// A valid recording of `n` steps: commands, states (with their frames), a raw payload.
 fn seed(n: u64, chunk_interval_ns: u64) -> Vec<u8> {
     let keys = Keys::new("fuzz").unwrap();
-    let mut meta = std::collections::BTreeMap::new();
-    meta.insert("configuration".into(), "[timing]\ndt_secs = 0.05\n".into());
-    let mut rec = Recorder::new(
-        Cursor::new(Vec::new()),
-        RecorderOptions {
-            metadata: meta,
-            chunk_interval_ns,
-            ..RecorderOptions::default()
-        },
-    )
-    .unwrap();
+    let mut rec = crate::common::in_memory(
+        &[("configuration", "[timing]\ndt_secs = 0.05\n")],
+        chunk_interval_ns,
+    );
     for k in 0..n {
         let t = k * 50_000_000;
         let cmd = ArmCommand {

@@ -6,21 +6,11 @@
 use std::io::Cursor;
 
 use protocol::{encode, ArmCommand, Header, Keys, SCHEMA_VERSION};
-use recorder::{read_recording, ReadError, Recorder, RecorderOptions};
+use recorder::{read_recording, ReadError};
 
 fn recording(n: u64) -> Vec<u8> {
     let keys = Keys::new("spir").unwrap();
-    let mut meta = std::collections::BTreeMap::new();
-    meta.insert("configuration".into(), "[timing]".into());
-    let mut rec = Recorder::new(
-        Cursor::new(Vec::new()),
-        RecorderOptions {
-            metadata: meta,
-            chunk_interval_ns: 500_000_000,
-            ..RecorderOptions::default()
-        },
-    )
-    .unwrap();
+    let mut rec = crate::common::in_memory(&[("configuration", "[timing]")], 500_000_000);
     for k in 0..n {
         let cmd = ArmCommand {
             header: Header {

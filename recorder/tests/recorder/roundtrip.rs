@@ -3,11 +3,7 @@
 
 #![allow(clippy::expect_used, clippy::unwrap_used)]
 
-use std::collections::BTreeMap;
-use std::io::Cursor;
-
 use protocol::{encode, ArmCommand, Header, Keys, SCHEMA_VERSION};
-use recorder::{Recorder, RecorderOptions};
 
 fn command(k: u64) -> Vec<u8> {
     encode(&ArmCommand {
@@ -25,17 +21,7 @@ fn command(k: u64) -> Vec<u8> {
 
 fn record(n: u64) -> (Vec<u8>, Vec<u64>) {
     let keys = Keys::new("spir").unwrap();
-    let mut meta = BTreeMap::new();
-    meta.insert("version".into(), "test".into());
-    let mut rec = Recorder::new(
-        Cursor::new(Vec::new()),
-        RecorderOptions {
-            metadata: meta,
-            chunk_interval_ns: 1_000_000_000,
-            ..RecorderOptions::default()
-        },
-    )
-    .unwrap();
+    let mut rec = crate::common::in_memory(&[("version", "test")], 1_000_000_000);
     let mut flush_points = Vec::new();
     for k in 0..n {
         let log = k * 50_000_000 + 5;

@@ -49,6 +49,23 @@ pub fn session_options() -> RecorderOptions {
     }
 }
 
+/// A recorder into memory with `metadata` (name, value) and chunks closed every
+/// `chunk_interval_ns` of log time.
+pub fn in_memory(
+    metadata: &[(&str, &str)],
+    chunk_interval_ns: u64,
+) -> Recorder<io::Cursor<Vec<u8>>> {
+    let options = RecorderOptions {
+        metadata: metadata
+            .iter()
+            .map(|(k, v)| (k.to_string(), v.to_string()))
+            .collect(),
+        chunk_interval_ns,
+        ..RecorderOptions::default()
+    };
+    Recorder::new(io::Cursor::new(Vec::new()), options).unwrap()
+}
+
 /// Records `steps` steps of 50 ms: a command, a state, its frames, now and then a payload
 /// that does not decode; stops at the first error and returns it.
 pub fn session<W: Write + Seek>(rec: &mut Recorder<W>, steps: u64) -> Result<(), RecorderError> {
