@@ -108,6 +108,18 @@ impl Script {
         self.put(self.keys.disturbance(), &d).await;
     }
 
+    /// Step `k`: its sample `nu`, then its state.
+    async fn send_step(&self, k: u64, nu: [f64; 6]) {
+        self.sample(k, nu).await;
+        self.put(self.keys.vehicle_state(), &self.state(k)).await;
+    }
+
+    /// [`Self::send_step`], then the planner's status of it.
+    async fn step(&self, k: u64, nu: [f64; 6]) -> PlannerStatus {
+        self.send_step(k, nu).await;
+        self.status().await
+    }
+
     async fn forecast(&self, start_step: u64, rows: usize, nu: [f64; 6]) {
         self.forecast_with(start_step, rows, nu, None).await;
     }
@@ -220,8 +232,7 @@ async fn lockstep_plans_on_the_forecast_falls_back_when_it_goes_and_resends_with
     let nu = [0.01, 0.0, 0.02, 0.0, 0.01, 0.0];
     s.target().await;
     // Step 0: the state alone is not planned (lockstep waits for the forecast).
-    s.sample(0, nu).await;
-    s.put(s.keys.vehicle_state(), &s.state(0)).await;
+    s.send_step(0, nu).await;
     tokio::time::sleep(Duration::from_millis(100)).await;
     assert!(
         s.statuses.try_recv().unwrap().is_none(),
@@ -247,9 +258,7 @@ async fn lockstep_plans_on_the_forecast_falls_back_when_it_goes_and_resends_with
     // The predictor goes: step 1 is planned at once on the fallback.
     drop(token);
     tokio::time::sleep(Duration::from_millis(300)).await;
-    s.sample(1, nu).await;
-    s.put(s.keys.vehicle_state(), &s.state(1)).await;
-    let st = s.status().await;
+    let st = s.step(1, nu).await;
     assert_eq!(
         (st.header.k, st.used_source.as_str(), st.fallback),
         (1, "fallback-last", true)
@@ -264,8 +273,7 @@ async fn lockstep_plans_on_the_forecast_falls_back_when_it_goes_and_resends_with
         .await
         .unwrap();
     tokio::time::sleep(Duration::from_millis(300)).await;
-    s.sample(2, nu).await;
-    s.put(s.keys.vehicle_state(), &s.state(2)).await;
+    s.send_step(2, nu).await;
     s.forecast(2, 5, nu).await;
     let st = s.status().await;
     assert_eq!(
@@ -277,8 +285,7 @@ async fn lockstep_plans_on_the_forecast_falls_back_when_it_goes_and_resends_with
         .put(s.keys.forecast("ar2"), b"{not json".to_vec())
         .await
         .unwrap();
-    s.sample(3, nu).await;
-    s.put(s.keys.vehicle_state(), &s.state(3)).await;
+    s.send_step(3, nu).await;
     s.forecast(3, 5, nu).await;
     let st = s.status().await;
     assert_eq!((st.header.k, st.dropped.malformed), (3, 1));
@@ -300,17 +307,13 @@ async fn realtime_shifts_a_late_forecast_and_falls_back_on_a_stale_one() {
     s.forecast(4, 5, nu).await;
     tokio::time::sleep(Duration::from_millis(100)).await;
     // Step 5 has no forecast of its own: after the wait, step 4's is shifted by one.
-    s.sample(5, nu).await;
-    s.put(s.keys.vehicle_state(), &s.state(5)).await;
-    let st = s.status().await;
+    let st = s.step(5, nu).await;
     assert_eq!(
         (st.header.k, st.forecast_shift_steps, st.fallback),
         (5, 1, false)
     );
     // Step 9: step 4's forecast is 5 periods old, beyond stale_periods = 2.
-    s.sample(9, nu).await;
-    s.put(s.keys.vehicle_state(), &s.state(9)).await;
-    let st = s.status().await;
+    let st = s.step(9, nu).await;
     assert_eq!((st.header.k, st.used_source.as_str()), (9, "fallback-last"));
     stop.send(()).unwrap();
     let report = tokio::time::timeout(WAIT, node).await.unwrap().unwrap();
@@ -328,16 +331,14 @@ async fn a_forecast_far_beyond_the_recent_samples_is_planned_as_last_value_and_c
     // Steps 1..=3 (step 1 brings the first sample: a forecast before any sample is beyond the
     // guard's bound by itself).
     for k in 1..4 {
-        s.sample(k, nu).await;
-        s.put(s.keys.vehicle_state(), &s.state(k)).await;
+        s.send_step(k, nu).await;
         s.forecast(k, 5, nu).await;
         let st = s.status().await;
         assert_eq!((st.header.k, st.guard_trips), (k, 0));
         s.command().await;
     }
     // 50 m/s against samples of 0.02: beyond 3 x the peak, replaced by last value.
-    s.sample(4, nu).await;
-    s.put(s.keys.vehicle_state(), &s.state(4)).await;
+    s.send_step(4, nu).await;
     s.forecast(4, 5, [50.0; 6]).await;
     let st = s.status().await;
     assert_eq!(
@@ -379,9 +380,7 @@ async fn realtime_re_anchors_a_late_model_and_refuses_a_bad_or_unstable_one() {
     // Step 4's forecast (fitted up to sample 3) with its model, 2 steps late for step 6.
     s.forecast_with(4, 5, [0.0; 6], ar1(0.5, 3)).await;
     tokio::time::sleep(Duration::from_millis(100)).await;
-    s.sample(6, nu).await;
-    s.put(s.keys.vehicle_state(), &s.state(6)).await;
-    let st = s.status().await;
+    let st = s.step(6, nu).await;
     assert_eq!(
         (
             st.header.k,
@@ -413,9 +412,7 @@ async fn realtime_re_anchors_a_late_model_and_refuses_a_bad_or_unstable_one() {
         .replace("\"coefficients\":[0.5", "\"coefficients\":[1e999");
     s.session.put(s.keys.forecast("ar2"), text).await.unwrap();
     tokio::time::sleep(Duration::from_millis(100)).await;
-    s.sample(7, nu).await;
-    s.put(s.keys.vehicle_state(), &s.state(7)).await;
-    let st = s.status().await;
+    let st = s.step(7, nu).await;
     assert_eq!((st.header.k, st.forecast_use.as_str()), (7, "re-anchored"));
     assert_eq!(st.forecast_shift_steps, 3, "still step 4's model");
     assert_eq!((st.dropped.invalid, st.dropped.malformed), (1, 1));
@@ -424,9 +421,7 @@ async fn realtime_re_anchors_a_late_model_and_refuses_a_bad_or_unstable_one() {
     // and a command within the limits.
     s.forecast_with(7, 5, [0.0; 6], ar1(3.0, 6)).await;
     tokio::time::sleep(Duration::from_millis(100)).await;
-    s.sample(8, nu).await;
-    s.put(s.keys.vehicle_state(), &s.state(8)).await;
-    let st = s.status().await;
+    let st = s.step(8, nu).await;
     assert_eq!((st.header.k, st.forecast_use.as_str()), (8, "re-anchored"));
     assert_eq!(st.guard_trips, 1, "{st:?}");
     assert_within_speed_limits(&s.command().await);

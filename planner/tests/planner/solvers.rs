@@ -160,6 +160,22 @@ fn scaling_the_problem_does_not_change_the_answer() {
     }
 }
 
+/// Both backends end a solve of `qp` (from the origin, one after the other) in `status`.
+#[track_caller]
+fn assert_both_end_in(qp: &DenseQp, status: QpStatus, what: &str) {
+    let mut x = vec![0.0; qp.n];
+    assert_eq!(
+        ActiveSetSolver::default().solve(qp, &mut x).status,
+        status,
+        "active set: {what}"
+    );
+    assert_eq!(
+        ClarabelSolver::default().solve(qp, &mut x).status,
+        status,
+        "Clarabel: {what}"
+    );
+}
+
 #[test]
 fn infeasible_problems_are_reported() {
     // x >= 1 and -x >= 0 (x <= 0).
@@ -167,15 +183,7 @@ fn infeasible_problems_are_reported() {
     qp.p[0] = 1.0;
     qp.push_dense_row(&[1.0], 1.0);
     qp.push_dense_row(&[-1.0], 0.0);
-    let mut x = [0.0];
-    assert_eq!(
-        ActiveSetSolver::default().solve(&qp, &mut x).status,
-        QpStatus::Infeasible
-    );
-    assert_eq!(
-        ClarabelSolver::default().solve(&qp, &mut x).status,
-        QpStatus::Infeasible
-    );
+    assert_both_end_in(&qp, QpStatus::Infeasible, "x >= 1 and x <= 0");
 }
 
 #[test]
@@ -195,17 +203,7 @@ fn non_finite_and_non_convex_input_is_rejected_before_the_solve() {
                     qp.b[0] = bad
                 }
             }
-            let mut x = vec![0.0; qp.n];
-            assert_eq!(
-                ActiveSetSolver::default().solve(&qp, &mut x).status,
-                QpStatus::InvalidInput,
-                "{what}"
-            );
-            assert_eq!(
-                ClarabelSolver::default().solve(&qp, &mut x).status,
-                QpStatus::InvalidInput,
-                "{what}"
-            );
+            assert_both_end_in(&qp, QpStatus::InvalidInput, what);
         }
     }
     let mut qp = DenseQp::new(2);
