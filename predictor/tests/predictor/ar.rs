@@ -4,8 +4,6 @@
 
 use predictor::{ArPredictor, Predictor, PredictorSpec};
 use proptest::prelude::*;
-use rand::SeedableRng;
-use rand_distr::{Distribution, Normal};
 
 #[test]
 fn hand_computed_forecast() {
@@ -30,24 +28,12 @@ fn hand_computed_forecast() {
 #[test]
 fn recovers_the_coefficients_of_a_synthetic_ar2_process() {
     // y_k = 1.6 y_{k-1} - 0.8 y_{k-2} + e_k, e ~ N(0, 0.1^2), fixed seed.
-    let (a1, a2) = (1.6, -0.8);
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
-    let noise = Normal::new(0.0, 0.1).expect("valid sigma");
     let window = 4000;
     let mut ar = ArPredictor::new(2, window, 2).expect("valid");
-    let (mut y1, mut y2) = (0.0, 0.0);
-    for k in 0..window + 100 {
-        let y = a1 * y1 + a2 * y2 + noise.sample(&mut rng);
-        // channel 1 is the same process scaled: the fit is per channel and scale-free
-        ar.observe(k as f64 * 0.05, &[y, 10.0 * y]).expect("valid");
-        (y2, y1) = (y1, y);
-    }
+    crate::common::feed_ar2(window + 100, &mut [&mut ar]);
     for c in 0..2 {
         let a = ar.coefficients(c).expect("full");
-        assert!(
-            (a[0] - a1).abs() < 0.03 && (a[1] - a2).abs() < 0.03,
-            "channel {c}: {a:?}"
-        );
+        crate::common::assert_near_ar2(a, (0.03, 0.03), &format!("channel {c}"));
     }
 }
 

@@ -1,4 +1,7 @@
-//! The predictor's integration tests, one binary: one module per theme.
+//! The predictor's integration tests, one binary: one module per theme, and the shared kit
+//! `common`.
+
+mod common;
 
 mod ar;
 mod no_alloc;

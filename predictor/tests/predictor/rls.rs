@@ -38,30 +38,14 @@ fn recovers_the_coefficients_of_a_synthetic_ar2_process() {
     // y_k = 1.6 y_{k-1} - 0.8 y_{k-2} + e_k, e ~ N(0, 0.1^2), fixed seed; rls2 with no
     // forgetting over 5000 samples and rls4 (whose extra coefficients must come out near zero)
     // with the default forgetting. Channel 1 is the same process scaled by 10.
-    let (a1, a2) = (1.6, -0.8);
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
-    let noise = Normal::new(0.0, 0.1).expect("valid sigma");
     let mut rls2 = RlsPredictor::new(2, 2, 1.0).expect("valid");
     let mut rls4 = RlsPredictor::new(4, 2, 0.999).expect("valid");
-    let (mut y1, mut y2) = (0.0, 0.0);
-    for k in 0..5000 {
-        let y = a1 * y1 + a2 * y2 + noise.sample(&mut rng);
-        let t = k as f64 * 0.05;
-        rls2.observe(t, &[y, 10.0 * y]).expect("valid");
-        rls4.observe(t, &[y, 10.0 * y]).expect("valid");
-        (y2, y1) = (y1, y);
-    }
+    crate::common::feed_ar2(5000, &mut [&mut rls2, &mut rls4]);
     for c in 0..2 {
         let a = rls2.coefficients(c).expect("fitted");
-        assert!(
-            (a[0] - a1).abs() < 0.03 && (a[1] - a2).abs() < 0.03,
-            "rls2 channel {c}: {a:?}"
-        );
+        crate::common::assert_near_ar2(a, (0.03, 0.03), &format!("rls2 channel {c}"));
         let a = rls4.coefficients(c).expect("fitted");
-        assert!(
-            (a[0] - a1).abs() < 0.1 && (a[1] - a2).abs() < 0.15,
-            "rls4 channel {c}: {a:?}"
-        );
+        crate::common::assert_near_ar2(a, (0.1, 0.15), &format!("rls4 channel {c}"));
         assert!(
             a[2].abs() < 0.15 && a[3].abs() < 0.1,
             "rls4 channel {c}: {a:?}"
