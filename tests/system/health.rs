@@ -10,7 +10,7 @@
 use crate::common;
 
 use std::io::BufRead;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::Stdio;
 use std::sync::mpsc;
 use std::time::{Duration, Instant, SystemTime};
@@ -113,6 +113,21 @@ impl Running {
     }
 }
 
+/// Starts `up` on robot `robot` with `--fail-on-faults` and its `--json` in a temporary
+/// directory of its own, set up by `configure` (given the directory); returns the directory,
+/// the `--json` path and the running `up`.
+fn start_failing_on_faults(
+    robot: &str,
+    configure: impl FnOnce(Up, &Path) -> Up,
+) -> (tempfile::TempDir, PathBuf, Running) {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("up.json");
+    let up = configure(Up::new(robot), dir.path())
+        .json(&out)
+        .args(&["--fail-on-faults"]);
+    (dir, out, Running::start(&up))
+}
+
 fn signal(pid: u32, sig: libc::c_int) {
     // SAFETY: kill(2) on a process this test started (or a child of it).
     let r = unsafe { libc::kill(pid as i32, sig) };
@@ -145,17 +160,11 @@ fn truths(rec: &Path) -> Vec<(u64, f64)> {
 /// `stalls` in `--json`, the error normal again within 1 s of SIGCONT, exit code 2.
 fn stop_for_a_second(subcommand: &str, component: &str) {
     let _one = common::serial();
-    let dir = tempfile::tempdir().unwrap();
-    let rec = dir.path().join("session.mcap");
-    let out = dir.path().join("up.json");
     let robot = format!("health-{subcommand}");
-    let mut up = Running::start(
-        &Up::new(&robot)
-            .duration(8)
-            .record(&rec)
-            .json(&out)
-            .args(&["--fail-on-faults"]),
-    );
+    let (dir, out, mut up) = start_failing_on_faults(&robot, |up, dir| {
+        up.duration(8).record(&dir.join("session.mcap"))
+    });
+    let rec = dir.path().join("session.mcap");
     let pid = up.pid();
     wait_child(pid, "vehicle-sim", Duration::from_secs(30));
     let victim = wait_child(pid, subcommand, Duration::from_secs(30));
@@ -268,15 +277,9 @@ fn a_stopped_simulator_is_a_stall_reported_within_3_periods() {
 #[test]
 fn fail_on_faults_exits_0_on_a_clean_run() {
     let _one = common::serial();
-    let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("up.json");
-    let up = Running::start(
-        &Up::new("health-clean")
-            .duration(5)
-            .record(&dir.path().join("session.mcap"))
-            .json(&out)
-            .args(&["--fail-on-faults"]),
-    );
+    let (_dir, out, up) = start_failing_on_faults("health-clean", |up, dir| {
+        up.duration(5).record(&dir.join("session.mcap"))
+    });
     let (code, _, err) = up.finish(Duration::from_secs(60));
     assert_eq!(code, Some(0), "a clean run: {err}");
     assert!(!err.contains("STALL"), "{err}");
@@ -291,15 +294,9 @@ fn fail_on_faults_exits_0_on_a_clean_run() {
 #[test]
 fn a_child_that_ignores_sigterm_is_killed_after_1_s_and_counted() {
     let _one = common::serial();
-    let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("up.json");
-    let mut up = Running::start(
-        &Up::new("health-kill")
-            .duration(600)
-            .record(&dir.path().join("session.mcap"))
-            .json(&out)
-            .args(&["--fail-on-faults"]),
-    );
+    let (_dir, out, mut up) = start_failing_on_faults("health-kill", |up, dir| {
+        up.duration(600).record(&dir.join("session.mcap"))
+    });
     let pid = up.pid();
     wait_child(pid, "vehicle-sim", Duration::from_secs(30));
     let planner = wait_child(pid, "planner", Duration::from_secs(30));
@@ -344,16 +341,9 @@ fn a_child_that_ignores_sigterm_is_killed_after_1_s_and_counted() {
 #[test]
 fn in_lockstep_a_stopped_planner_is_a_stall_of_the_planner_alone() {
     let _one = common::serial();
-    let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("up.json");
-    let mut up = Running::start(
-        &Up::new("health-lockstep")
-            .lockstep()
-            .duration(300)
-            .no_record()
-            .json(&out)
-            .args(&["--fail-on-faults"]),
-    );
+    let (_dir, out, mut up) = start_failing_on_faults("health-lockstep", |up, _| {
+        up.lockstep().duration(300).no_record()
+    });
     let pid = up.pid();
     let sim = wait_child(pid, "vehicle-sim", Duration::from_secs(30));
     let planner = wait_child(pid, "planner", Duration::from_secs(30));
