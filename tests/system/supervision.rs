@@ -31,17 +31,33 @@ fn restarts(v: &serde_json::Value) -> (u64, serde_json::Value) {
     (sum, r)
 }
 
-/// Kills the `subcommand` child of a running `up` with -9 once the run is `after` in, and
-/// lets the run end; returns (--json, recording, standard error, the killed pid).
-fn kill_one(
-    subcommand: &str,
-    clock: &str,
-    seconds: &str,
-    after: Duration,
-    dir: &Path,
-) -> (serde_json::Value, std::path::PathBuf, String) {
-    let rec = dir.join("session.mcap");
-    let out = dir.join("up.json");
+/// What [`kill_one`] leaves.
+struct Killed {
+    /// The temporary directory of the run.
+    dir: tempfile::TempDir,
+    /// The run's `--json`.
+    m: serde_json::Value,
+    /// Its recording (the first part).
+    rec: std::path::PathBuf,
+    /// Its standard error.
+    err: String,
+    /// `report`'s output on the recording.
+    report: String,
+}
+
+/// Kills the `subcommand` child of a running `up` (in a temporary directory of its own) with
+/// -9 once the run is `after` in, and lets the run end; requires that the exit was logged,
+/// that the child was restarted once and is not a stall, and that `report` reads the
+/// recording.
+fn kill_one(subcommand: &str, clock: &str, seconds: &str, after: Duration) -> Killed {
+    let dir = tempfile::tempdir().unwrap();
+    let component = if subcommand == "record" {
+        "recorder"
+    } else {
+        subcommand
+    };
+    let rec = dir.path().join("session.mcap");
+    let out = dir.path().join("up.json");
     let robot = format!("sv-{subcommand}-{clock}");
     let up = Up::new(&robot)
         .args(&["--clock", clock])
@@ -85,25 +101,24 @@ fn kill_one(
         "a killed and restarted {subcommand} is not a stall: {m}"
     );
     assert!(
-        err.contains(&format!(
-            "the {}",
-            if subcommand == "record" {
-                "recorder"
-            } else {
-                subcommand
-            }
-        )),
+        err.contains(&format!("the {component}")),
         "the exit is logged: {err}"
     );
-    (m, rec, err)
+    let (sum, r) = restarts(&m);
+    assert_eq!((sum, r[component].as_u64()), (1, Some(1)), "{m}");
+    let report = report_reads(&rec);
+    Killed {
+        dir,
+        m,
+        rec,
+        err,
+        report,
+    }
 }
 
 /// [`kill_one`] in an 8 s realtime run, 3 s in.
-fn kill_one_in_realtime(
-    subcommand: &str,
-    dir: &Path,
-) -> (serde_json::Value, std::path::PathBuf, String) {
-    kill_one(subcommand, "realtime", "8", Duration::from_secs(3), dir)
+fn kill_one_in_realtime(subcommand: &str) -> Killed {
+    kill_one(subcommand, "realtime", "8", Duration::from_secs(3))
 }
 
 /// Every part of a recording is read by `report`.
@@ -115,10 +130,7 @@ fn report_reads(rec: &Path) -> String {
 #[test]
 fn a_killed_predictor_is_restarted_and_the_planner_falls_back_meanwhile() {
     let _one = common::serial();
-    let dir = tempfile::tempdir().unwrap();
-    let (m, rec, _) = kill_one_in_realtime("predictor", dir.path());
-    let (sum, r) = restarts(&m);
-    assert_eq!((sum, r["predictor"].as_u64()), (1, Some(1)), "{m}");
+    let Killed { m, .. } = kill_one_in_realtime("predictor");
     assert_eq!(
         n(&m, "steps"),
         140,
@@ -132,16 +144,15 @@ fn a_killed_predictor_is_restarted_and_the_planner_falls_back_meanwhile() {
         n(&m, "fresh_ticks") > n(&m, "fallback_ticks"),
         "back on the restarted stream: {m}"
     );
-    report_reads(&rec);
 }
 
 #[test]
 fn a_killed_planner_stops_the_arm_and_the_restarted_one_takes_over() {
     let _one = common::serial();
-    let dir = tempfile::tempdir().unwrap();
-    let (m, rec, _) = kill_one_in_realtime("planner", dir.path());
-    let (sum, r) = restarts(&m);
-    assert_eq!((sum, r["planner"].as_u64()), (1, Some(1)), "{m}");
+    // The directory holds the recording read below.
+    let Killed {
+        dir: _dir, m, rec, ..
+    } = kill_one_in_realtime("planner");
     let stopped = n(&m, "arm_stopped_ticks");
     assert!(stopped >= 1, "the simulator stopped the arm: {m}");
     // Commands resume: the restarted planner's commands reach the end of the run.
@@ -179,16 +190,18 @@ fn a_killed_planner_stops_the_arm_and_the_restarted_one_takes_over() {
         stopped < 160 - second.0 + 40,
         "the arm moves again once it commands: {m}"
     );
-    report_reads(&rec);
 }
 
 #[test]
 fn a_killed_recorder_goes_on_into_the_next_part_and_report_reads_them_all() {
     let _one = common::serial();
-    let dir = tempfile::tempdir().unwrap();
-    let (m, rec, err) = kill_one_in_realtime("record", dir.path());
-    let (sum, r) = restarts(&m);
-    assert_eq!((sum, r["recorder"].as_u64()), (1, Some(1)), "{m}");
+    let Killed {
+        dir,
+        m,
+        rec,
+        err,
+        report: text,
+    } = kill_one_in_realtime("record");
     assert_eq!(n(&m, "missed_ticks"), 0, "{m}");
     let part = dir.path().join("session.1.mcap");
     assert!(part.is_file(), "the second part exists: {err}");
@@ -204,7 +217,6 @@ fn a_killed_recorder_goes_on_into_the_next_part_and_report_reads_them_all() {
     };
     let (a, b) = (truths(&rec), truths(&part));
     assert!(a > 20 && b > 20, "both parts hold the run: {a} + {b}");
-    let text = report_reads(&rec);
     assert!(
         text.contains("further part"),
         "report names the parts: {text}"
@@ -234,16 +246,7 @@ fn a_killed_recorder_goes_on_into_the_next_part_and_report_reads_them_all() {
 #[test]
 fn in_lockstep_a_killed_planner_holds_the_step_and_the_arm_never_stops() {
     let _one = common::serial();
-    let dir = tempfile::tempdir().unwrap();
-    let (m, rec, _) = kill_one(
-        "planner",
-        "lockstep",
-        "600",
-        Duration::from_millis(1500),
-        dir.path(),
-    );
-    let (sum, r) = restarts(&m);
-    assert_eq!((sum, r["planner"].as_u64()), (1, Some(1)), "{m}");
+    let Killed { m, .. } = kill_one("planner", "lockstep", "600", Duration::from_millis(1500));
     assert_eq!(
         n(&m, "steps"),
         11_980,
@@ -263,7 +266,6 @@ fn in_lockstep_a_killed_planner_holds_the_step_and_the_arm_never_stops() {
     }
     assert_eq!(n(&m, "arm_stopped_ticks"), 0, "{m}");
     assert_eq!(n(&m, "missed_ticks"), 0, "{m}");
-    report_reads(&rec);
 }
 
 #[test]
