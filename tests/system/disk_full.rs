@@ -400,7 +400,7 @@ fn the_json_has_the_errors(run: &FullRun) {
 fn the_file_reads_to_its_last_chunk(run: &FullRun) {
     let rec = &run.rec;
     let (_, first_failed) = run.first_failed();
-    let bytes = std::fs::read(&rec).unwrap();
+    let bytes = std::fs::read(rec).unwrap();
     let read = recorder::read_recording("run.mcap", &bytes).unwrap();
     assert!(!read.complete);
     let n = read.messages.len() as u64;
@@ -441,7 +441,7 @@ fn the_file_reads_to_its_last_chunk(run: &FullRun) {
     if !common::python_has("mcap", "pip install mcap") {
         return;
     }
-    let stream = py_read("stream", &rec);
+    let stream = py_read("stream", rec);
     assert_eq!(stream["messages"], n, "{stream}");
     assert!(
         stream["tail"].is_string(),

@@ -22,7 +22,10 @@ pub const R: Rotation = [[1.0, 0.0, 0.0], [0.0, 0.5, -0.5], [0.0, 0.5, 0.5]];
 /// One message of every type, every optional field present, as JSON.
 pub fn examples() -> Vec<(&'static str, Value)> {
     fn j<M: Message>(m: &M) -> (&'static str, Value) {
-        (M::NAME, serde_json::from_slice(&encode(m)).unwrap())
+        (
+            M::NAME,
+            serde_json::from_slice(&encode(m)).unwrap_or_else(|e| panic!("{}: {e}", M::NAME)),
+        )
     }
     let drops = DropCounts {
         malformed: 1,
