@@ -369,16 +369,13 @@ fn the_json_has_the_errors(run: &FullRun) {
 
     // The control figures are the in-process sweep's, bit for bit; --json has the errors.
     let up = common::read_json(&run.up_json);
-    let sweep = common::bus::sweep_metrics("ar2", 3, DURATION_SECS);
-    common::assert_same_figures(&up, &common::figures_of(&sweep), "up vs sweep");
-    assert_eq!(up["steps"], sweep.steps);
     let zero = [
         "missed_ticks",
         "safe_stops",
         "dropped_messages",
         "limit_violations",
     ];
-    common::assert_zero(&up, &zero, "up onto a full disk");
+    common::bus::assert_up_is_the_sweep(&up, "ar2", 3, DURATION_SECS, &zero, "up onto a full disk");
     let errors = up["recording_errors"].as_u64().unwrap();
     let lost = up["recording_messages_lost"].as_u64().unwrap();
     assert!(errors > 0 && errors == lost + 1, "{up}");
@@ -403,7 +400,7 @@ fn the_json_has_the_errors(run: &FullRun) {
 fn the_file_reads_to_its_last_chunk(run: &FullRun) {
     let rec = &run.rec;
     let (_, first_failed) = run.first_failed();
-    let bytes = std::fs::read(&rec).unwrap();
+    let bytes = std::fs::read(rec).unwrap();
     let read = recorder::read_recording("run.mcap", &bytes).unwrap();
     assert!(!read.complete);
     let n = read.messages.len() as u64;
@@ -444,7 +441,7 @@ fn the_file_reads_to_its_last_chunk(run: &FullRun) {
     if !common::python_has("mcap", "pip install mcap") {
         return;
     }
-    let stream = py_read("stream", &rec);
+    let stream = py_read("stream", rec);
     assert_eq!(stream["messages"], n, "{stream}");
     assert!(
         stream["tail"].is_string(),
@@ -463,9 +460,7 @@ fn the_file_reads_to_its_last_chunk(run: &FullRun) {
 #[test]
 fn recover_refuses_to_overwrite_and_explains_bad_input() {
     let _any = common::parallel();
-    let dir = tempfile::tempdir().unwrap();
-    let whole = dir.path().join("whole.mcap");
-    let bytes = common::up_recorded("recover-cli", &whole, "2", &[]);
+    let (dir, _, bytes) = common::recorded_in_temp("recover-cli", "whole.mcap", "2");
     let cut = dir.path().join("cut.mcap");
     std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3]).unwrap();
     let path = |p: &Path| p.to_str().unwrap().to_string();
@@ -477,12 +472,7 @@ fn recover_refuses_to_overwrite_and_explains_bad_input() {
     };
 
     let out = run(&[&path(&cut), &path(&fixed)]);
-    assert!(out.status.success(), "{}", common::stderr(&out));
-    assert!(
-        common::stdout(&out).contains("cut-off tail"),
-        "{}",
-        common::stdout(&out)
-    );
+    common::assert_succeeds_saying(&out, &["cut-off tail"]);
     let first = std::fs::read(&fixed).unwrap();
     // OUT exists: refused without --force, and left as it was.
     std::fs::write(&fixed, b"keep me").unwrap();
@@ -495,12 +485,7 @@ fn recover_refuses_to_overwrite_and_explains_bad_input() {
     // A complete file is copied, and says so.
     let copy = dir.path().join("copy.mcap");
     let out = run(&[&path(&fixed), &path(&copy)]);
-    assert!(out.status.success(), "{}", common::stderr(&out));
-    assert!(
-        common::stdout(&out).contains("already complete"),
-        "{}",
-        common::stdout(&out)
-    );
+    common::assert_succeeds_saying(&out, &["already complete"]);
     // IN == OUT, however spelt, even with --force: refused, IN untouched.
     let same = dir.path().join(".").join("cut.mcap");
     let out = run(&[&path(&cut), &path(&same), "--force"]);

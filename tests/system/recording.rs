@@ -386,9 +386,7 @@ fn a_lockstep_recording_replayed_as_the_sea_gives_the_same_commands() {
 #[test]
 fn a_recorded_sea_with_station_keeping_or_another_period_is_refused() {
     let _any = common::parallel();
-    let dir = tempfile::tempdir().unwrap();
-    let a = dir.path().join("a.mcap");
-    common::up_recorded("replay-d", &a, "2", &[]);
+    let (_dir, a, _) = common::recorded_in_temp("replay-d", "a.mcap", "2");
     let out = common::auvms(&[
         "sweep",
         "--motion",
@@ -411,7 +409,7 @@ fn evaluate_ranks_predictors_on_a_recorded_sea() {
     let a_json = dir.path().join("a.json");
     common::up_recorded("evaluate", &a, "10", &["--json", a_json.to_str().unwrap()]);
     let json = dir.path().join("board.json");
-    let out = common::auvms_ok(&[
+    let out = common::auvms(&[
         "evaluate",
         a.to_str().unwrap(),
         "--predictors",
@@ -421,11 +419,7 @@ fn evaluate_ranks_predictors_on_a_recorded_sea() {
         "--json",
         json.to_str().unwrap(),
     ]);
-    assert!(
-        common::stdout(&out).contains("| 3 | 1 | ar2 |"),
-        "{}",
-        common::stdout(&out)
-    );
+    common::assert_succeeds_saying(&out, &["| 3 | 1 | ar2 |"]);
     let rows: Vec<serde_json::Value> =
         serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     assert_eq!(rows.len(), 6);

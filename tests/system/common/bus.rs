@@ -74,6 +74,55 @@ impl Bus {
         all.extend(["--robot", &self.robot, "--connect", &self.endpoint]);
         spawn(&all)
     }
+
+    /// Starts a loop on this bus: an `ar2` predictor, a planner on it and a simulator of
+    /// `duration` s, all on `clock`.
+    pub fn ar2_loop(&self, clock: &str, duration: &str) -> Loop {
+        Loop {
+            predictor: self.component(&["predictor", "--model", "ar2", "--clock", clock]),
+            planner: self.component(&["planner", "--predictor", "ar2", "--clock", clock]),
+            sim: self.component(&["vehicle-sim", "--clock", clock, "--duration", duration]),
+        }
+    }
+
+    /// Waits until `auvms ps` on this bus lists a live `component` (of id `id`, when given);
+    /// fails with what it does list after `timeout`.
+    #[track_caller]
+    pub fn wait_live(&self, component: &str, id: Option<&str>, timeout: Duration) {
+        let keys = self.keys();
+        let deadline = std::time::Instant::now() + timeout;
+        loop {
+            let live = self
+                .rt
+                .block_on(auvms::launch::ps(
+                    &self.session,
+                    &keys,
+                    Duration::from_millis(300),
+                ))
+                .unwrap();
+            if live
+                .iter()
+                .any(|(c, i)| c == component && id.is_none_or(|id| id == i))
+            {
+                return;
+            }
+            assert!(
+                std::time::Instant::now() < deadline,
+                "the {component} {} never came up: {live:?}",
+                id.unwrap_or("(any id)")
+            );
+        }
+    }
+}
+
+/// The components of a loop on a [`Bus`], each killed when dropped.
+pub struct Loop {
+    /// The `ar2` predictor.
+    pub predictor: Proc,
+    /// The planner, on the predictor's forecasts.
+    pub planner: Proc,
+    /// The vehicle simulator.
+    pub sim: Proc,
 }
 
 /// Collects planner statuses and sim truths until the sim's summary (or the timeout).
@@ -123,6 +172,28 @@ pub fn collect(bus: &Bus, timeout: Duration, mut on_status: impl FnMut(&PlannerS
     })
 }
 
+/// [`collect`], killing `victim` with -9 (and reaping it) when the planner's status of step
+/// `k` arrives.
+pub fn collect_killing(bus: &Bus, timeout: Duration, victim: Proc, k: u64) -> Run {
+    let mut victim = Some(victim);
+    collect(bus, timeout, |s| {
+        if s.header.k == k {
+            if let Some(p) = victim.take() {
+                p.kill9();
+            }
+        }
+    })
+}
+
+/// The built-in sea of `seed` for `scn`: its first `secs` seconds.
+pub fn built_in_sea(scn: &Scenario, seed: u64, secs: f64) -> Vec<[f64; 6]> {
+    let series = auvms::sea_source::load(scn, None, seed).expect("the built-in sea");
+    series
+        .window(0.0, secs)
+        .unwrap_or_else(|e| panic!("{secs} s of the built-in sea: {e}"))
+        .to_vec()
+}
+
 pub fn sweep_metrics(
     spec: &str,
     horizon: usize,
@@ -130,15 +201,30 @@ pub fn sweep_metrics(
 ) -> auvms::lab::closed_loop::RunMetrics {
     let mut scn = Scenario::reference();
     scn.timing.duration_secs = duration;
-    let series = auvms::sea_source::load(&scn, None, scn.disturbance.seed).unwrap();
-    let window = series.window(0.0, duration).unwrap();
     closed_loop::run(
         &scn,
-        window,
+        &built_in_sea(&scn, scn.disturbance.seed, duration),
         RunSpec::new(spec.parse().unwrap(), horizon),
         false,
         |_| {},
     )
     .unwrap()
     .metrics
+}
+
+/// `up`'s `--json` is the in-process sweep of `spec` at horizon `horizon` over `secs` s: the
+/// same control figures bit for bit and the same steps, with none of `zero` counted.
+#[track_caller]
+pub fn assert_up_is_the_sweep(
+    up: &serde_json::Value,
+    spec: &str,
+    horizon: usize,
+    secs: f64,
+    zero: &[&str],
+    what: &str,
+) {
+    let sweep = sweep_metrics(spec, horizon, secs);
+    super::assert_same_figures(up, &super::figures_of(&sweep), what);
+    assert_eq!(up["steps"], sweep.steps, "{what}: steps");
+    super::assert_zero(up, zero, what);
 }

@@ -41,6 +41,12 @@ impl Drop for Proc {
 }
 
 impl Proc {
+    /// Kills it with -9 now and reaps it.
+    pub fn kill9(mut self) {
+        self.0.kill().unwrap();
+        self.0.wait().unwrap();
+    }
+
     /// Waits for it to exit (at most `timeout`: then kills it and fails with its standard
     /// error), and returns its output (of the streams that were piped).
     pub fn finish(mut self, timeout: std::time::Duration) -> Output {
@@ -194,6 +200,18 @@ pub fn stdout(o: &Output) -> String {
     String::from_utf8_lossy(&o.stdout).into_owned()
 }
 
+/// `out` is a success (else fails with its stderr) whose stdout says each of `says`; returns
+/// its stdout.
+#[track_caller]
+pub fn assert_succeeds_saying(out: &Output, says: &[&str]) -> String {
+    assert!(out.status.success(), "expected a success: {}", stderr(out));
+    let text = stdout(out);
+    for s in says {
+        assert!(text.contains(s), "stdout should say {s:?}: {text}");
+    }
+    text
+}
+
 /// Waits for `child` for at most `timeout` (then kills it and fails), returning its output.
 pub fn wait_output(child: Child, timeout: std::time::Duration) -> Output {
     Proc(child).finish(timeout)
@@ -334,6 +352,19 @@ pub fn up_recorded(robot: &str, rec: &std::path::Path, secs: &str, extra: &[&str
     let out = up.output();
     assert!(out.status.success(), "{}", stderr(&out));
     std::fs::read(rec).expect("the recording written")
+}
+
+/// [`up_recorded`] without flags into `name` in a temporary directory of its own; returns the
+/// directory (removed when dropped), the recording's path and the recording.
+pub fn recorded_in_temp(
+    robot: &str,
+    name: &str,
+    secs: &str,
+) -> (tempfile::TempDir, PathBuf, Vec<u8>) {
+    let dir = tempfile::tempdir().unwrap();
+    let rec = dir.path().join(name);
+    let bytes = up_recorded(robot, &rec, secs, &[]);
+    (dir, rec, bytes)
 }
 
 /// Rewrites the recording `src` as a recording of schema version 1 would hold it (the shape
