@@ -320,9 +320,9 @@ fn component_endpoint(up: u32, subcommand: &str, proto: &str) -> String {
 /// Holds (SIGSTOP) `up`'s selected predictor, `ar2`, as soon as it starts, and returns its
 /// pid. The planner announces itself only once its selected predictor is alive, and the
 /// simulator steps only once the planner is: held before its token, the predictor holds the
-/// run's start (for less than the planner's 10 s start-up wait) while the components'
-/// listeners are open, so that an attacker there is in place from the first step on a loaded
-/// machine too.
+/// run's start (for less than the planner's 10 s start-up wait) while the observer and the
+/// attackers connect (to up's listener or to the components' own, which are open by then), so
+/// that they are in place from the first step on a loaded machine too.
 fn hold_selected_predictor(up: u32) -> u32 {
     let until = Instant::now() + Duration::from_secs(30);
     loop {
@@ -390,13 +390,16 @@ fn run(attacker: Attacker, certs: &Path, dir: &Path) -> (serde_json::Value, Arc<
         };
         common::TestSession::with_config(cfg, at).unwrap_or_else(|e| panic!("{name} at {at}: {e}"))
     };
-    // At the components' own listeners, which open only as the run starts: the run is held
-    // until the attackers are in place there (see `hold_selected_predictor`).
-    let held = matches!(
+    // The run is held until the observer and the attackers are in place (see
+    // `hold_selected_predictor`): at the components' own listeners, which open only as the run
+    // starts, and at up's too, since a lockstep run of 100 steps takes about a second and on a
+    // loaded machine was over before the observer had seen a disturbance (the attack then sent
+    // nothing, and the insecure switch was never asked).
+    let at_components = matches!(
         attacker,
         Attacker::ViewerAtComponents | Attacker::InsecureAtComponents
-    )
-    .then(|| hold_selected_predictor(up.0.id()));
+    );
+    let held = (attacker != Attacker::Nobody).then(|| hold_selected_predictor(up.0.id()));
     let sessions = (attacker != Attacker::Nobody).then(|| {
         wait_listening(&endpoint, Duration::from_secs(30));
         let observer = client("viewer", &endpoint);
@@ -404,16 +407,16 @@ fn run(attacker: Attacker, certs: &Path, dir: &Path) -> (serde_json::Value, Arc<
             Attacker::OtherPredictor => "predictor-rogue",
             _ => "viewer",
         };
-        let (at_sim, at_planner) = match held {
-            Some(_) => (
+        let (at_sim, at_planner) = match at_components {
+            true => (
                 component_endpoint(up.0.id(), "vehicle-sim", proto),
                 component_endpoint(up.0.id(), "planner", proto),
             ),
-            None => (endpoint.clone(), endpoint.clone()),
+            false => (endpoint.clone(), endpoint.clone()),
         };
         let hostile = client(attacker_cert, &at_sim);
         let hostile_planner = client(attacker_cert, &at_planner);
-        if held.is_some() {
+        if at_components {
             // The first moment of each link: a burst of puts as soon as the session is open.
             // Were a new link's access control not yet in force, they would reach the
             // component, which counts each (a payload without a header) as dropped.
