@@ -246,18 +246,13 @@ mod tests {
 
     #[test]
     fn the_defaults_are_every_role_and_the_default_predictor_once() {
-        assert_eq!(
-            base_names(),
-            [
-                "vehicle-sim",
-                "planner",
-                "recorder",
-                "router",
-                "operator",
-                "viewer"
-            ]
-        );
+        // The roles' names and order are pinned where the roles are (protocol's acl tests).
         let names = default_names("ar2", &["topside".into(), "ar2".into()]).unwrap();
+        assert_eq!(
+            names[..6],
+            base_names()[..],
+            "every role first, in the rules' order"
+        );
         assert_eq!(
             names[6..],
             ["predictor-ar2".to_string(), "predictor-topside".into()]
