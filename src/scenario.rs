@@ -38,8 +38,10 @@ pub enum ConfigError {
 }
 
 mod sections;
+mod task;
 
 pub use sections::*;
+pub use task::TaskSection;
 
 /// A whole scenario.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -67,6 +69,9 @@ pub struct Scenario {
     /// `[runtime]`.
     #[serde(default)]
     pub runtime: RuntimeSection,
+    /// `[task]` (optional: a hold without it).
+    #[serde(default)]
+    pub task: TaskSection,
 }
 
 fn merge(base: &mut toml::Value, over: toml::Value) {
@@ -132,7 +137,8 @@ impl Scenario {
         self.check_timing(&bad)?;
         self.check_arm(&bad)?;
         self.check_models(&bad)?;
-        self.check_runtime_and_noise(&bad)
+        self.check_runtime_and_noise(&bad)?;
+        self.check_task(&bad)
     }
 
     /// `[timing]`.

@@ -147,4 +147,11 @@ impl Arm {
         }
         (t, jac)
     }
+
+    /// Yoshikawa's manipulability `sqrt(det(J J^T))` of the geometric Jacobian, which for a
+    /// 6R arm is `|det J|` (m^3 / rad^3 for this arm's mix of linear and angular rows): zero
+    /// at a singularity.
+    pub fn manipulability(&self, q_rad: &[f64; JOINTS]) -> f64 {
+        self.forward_and_jacobian(q_rad).1.determinant().abs()
+    }
 }

@@ -222,3 +222,90 @@ impl ErrorModel {
         }
     }
 }
+
+/// One axis of the end-effector frame {E}: the tool's axis (a water jet's direction).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum ToolAxis {
+    /// {E}'s x axis.
+    X,
+    /// {E}'s y axis (the reference arm's forward axis at its nominal configuration).
+    Y,
+    /// {E}'s z axis.
+    Z,
+}
+
+impl ToolAxis {
+    /// Every axis.
+    pub const ALL: [ToolAxis; 3] = [ToolAxis::X, ToolAxis::Y, ToolAxis::Z];
+
+    /// Its spelling in a configuration (`x`, `y`, `z`).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::X => "x",
+            Self::Y => "y",
+            Self::Z => "z",
+        }
+    }
+
+    /// The axis's column of {E}'s rotation: index 0, 1 or 2.
+    pub fn index(self) -> usize {
+        match self {
+            Self::X => 0,
+            Self::Y => 1,
+            Self::Z => 2,
+        }
+    }
+
+    /// The axis's direction in {I} for an end-effector rotation.
+    pub fn direction(self, ee_rotation: &Matrix3<f64>) -> Vector3<f64> {
+        ee_rotation.column(self.index()).into()
+    }
+}
+
+impl std::str::FromStr for ToolAxis {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Self::ALL
+            .into_iter()
+            .find(|a| a.as_str() == s)
+            .ok_or_else(|| format!("'{s}' is not an axis of the end-effector frame: use x, y or z"))
+    }
+}
+
+/// The error of a tool whose rotation about its own axis is free (a water jet): `[p - p_d;
+/// u_d x u]`, with `u` the tool axis in {I} and `u_d` the reference axis (a unit vector in
+/// {I}). The attitude part is perpendicular to both axes, of length the sine of the angle
+/// between them: two degrees of freedom, the rotation about the tool axis costs nothing.
+pub fn tool_axis_error(
+    ee: &Transform,
+    target_position: &Vector3<f64>,
+    target_axis: &Vector3<f64>,
+    axis: ToolAxis,
+) -> Vector6<f64> {
+    let dp = ee.translation - target_position;
+    let c = target_axis.cross(&axis.direction(&ee.rotation));
+    Vector6::new(dp.x, dp.y, dp.z, c.x, c.y, c.z)
+}
+
+impl ErrorModel {
+    /// The error model of [`tool_axis_error`] at state `s`: the position rows as in
+    /// [`ErrorModel::new`], the attitude rows `d(u_d x u)/dt = -[u_d]x [u]x omega_I`, exact.
+    pub fn tool_axis(
+        s: &EeState,
+        target_position: &Vector3<f64>,
+        target_axis: &Vector3<f64>,
+        axis: ToolAxis,
+    ) -> Self {
+        let error = tool_axis_error(&s.ee, target_position, target_axis, axis);
+        let u = axis.direction(&s.ee.rotation);
+        let att = -(skew(target_axis) * skew(&u));
+        let mut m = Matrix6::identity();
+        m.fixed_view_mut::<3, 3>(3, 3).copy_from(&att);
+        // Rows 3-5 of the spatial maps are omega_I; the attitude block of m maps it.
+        Self {
+            error,
+            a_q: m * s.jac_q,
+            a_nu: m * s.jac_nu,
+        }
+    }
+}

@@ -16,7 +16,8 @@ pub mod so3;
 pub use arm::{Arm, DhRow, Transform, JOINTS};
 pub use auvms::{
     angle_error_rad, eta_from_transform, eta_rate, integrate_body_velocity, pose_error,
-    transform_from_eta, Auvms, BodyVelocity, EeState, ErrorModel, Eta, Mount,
+    tool_axis_error, transform_from_eta, Auvms, BodyVelocity, EeState, ErrorModel, Eta, Mount,
+    ToolAxis,
 };
 
 /// Errors of the kinematics crate.

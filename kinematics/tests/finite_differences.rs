@@ -156,6 +156,51 @@ proptest! {
     }
 
     #[test]
+    fn tool_axis_error_model_matches_finite_differences(q in joints(), veh in vehicle(), dq in joints(), axis in 0usize..3) {
+        let sys = kinematics::fixtures::reference_system();
+        let axis = kinematics::ToolAxis::ALL[axis];
+        let mut q_target = q;
+        for i in 0..6 { q_target[i] += 0.05 * dq[i] / 3.1; }
+        let target = sys.ee_transform(&veh, &q_target);
+        let p_d = target.translation;
+        let u_d = axis.direction(&target.rotation);
+        let err = |t: &Transform| kinematics::tool_axis_error(t, &p_d, &u_d, axis);
+        let s = sys.ee_state(&veh, &q);
+        let m = kinematics::ErrorModel::tool_axis(&s, &p_d, &u_d, axis);
+        prop_assert!((m.error - err(&s.ee)).norm() < 1e-15);
+        // The attitude error is perpendicular to the reference axis: two degrees of freedom.
+        prop_assert!(m.error.fixed_rows::<3>(3).dot(&u_d).abs() < 1e-12);
+        let mut fd_q = Matrix6::zeros();
+        let mut fd_nu = Matrix6::zeros();
+        for j in 0..6 {
+            let (mut qp, mut qm) = (q, q);
+            qp[j] += H;
+            qm[j] -= H;
+            let d = (err(&sys.ee_transform(&veh, &qp)) - err(&sys.ee_transform(&veh, &qm))) / (2.0 * H);
+            fd_q.set_column(j, &d);
+            let mut nu = Vector6::zeros();
+            nu[j] = 1.0;
+            let d = (err(&sys.ee_transform(&integrate_body_velocity(&veh, &nu, H), &q))
+                - err(&sys.ee_transform(&integrate_body_velocity(&veh, &nu, -H), &q))) / (2.0 * H);
+            fd_nu.set_column(j, &d);
+        }
+        assert_close(&m.a_q, &fd_q, 1e-6, "A_q (tool axis)");
+        assert_close(&m.a_nu, &fd_nu, 1e-6, "A_nu (tool axis)");
+    }
+
+    #[test]
+    fn a_rotation_about_the_tool_axis_is_no_error(q in joints(), veh in vehicle(), angle in -3.0f64..3.0, axis in 0usize..3) {
+        let sys = kinematics::fixtures::reference_system();
+        let axis = kinematics::ToolAxis::ALL[axis];
+        let ee = sys.ee_transform(&veh, &q);
+        let mut w = Vector3::zeros();
+        w[axis.index()] = angle;
+        let turned = Transform { rotation: ee.rotation * exp_so3(&w), translation: ee.translation };
+        let e = kinematics::tool_axis_error(&turned, &ee.translation, &axis.direction(&ee.rotation), axis);
+        prop_assert!(e.norm() < 1e-12, "{}", e);
+    }
+
+    #[test]
     fn eta_rate_matches_integration(veh in vehicle(), nu in proptest::array::uniform6(-1.0f64..1.0)) {
         let nu = Vector6::from(nu);
         let eta = eta_from_transform(&veh);

@@ -21,6 +21,7 @@ pub mod node;
 pub mod qp;
 pub mod recovery;
 pub mod supervisor;
+pub mod task;
 
 pub use active_set::{ActiveSetSettings, ActiveSetSolver};
 pub use clarabel_backend::{ClarabelSettings, ClarabelSolver};

@@ -237,6 +237,10 @@ pub struct Mpc {
     c_sum: Vec<Vector6<f64>>,
     qdot_prev: [f64; JOINTS],
     counters: PlanCounters,
+    /// The joint-centring weight per joint (0: off), per squared offset in rad.
+    centring: [f64; JOINTS],
+    /// The manipulability push of this step: weight times the gradient (0: off).
+    push: [f64; JOINTS],
 }
 
 impl std::fmt::Debug for Mpc {
@@ -279,6 +283,8 @@ impl Mpc {
             c_sum: vec![Vector6::zeros(); cfg.horizon + 1],
             qdot_prev: [0.0; JOINTS],
             counters: PlanCounters::default(),
+            centring: [0.0; JOINTS],
+            push: [0.0; JOINTS],
             qp,
             cfg,
         })
@@ -309,13 +315,42 @@ impl Mpc {
         self.qdot_prev = *qdot_rad_s;
     }
 
+    /// Adds (weight > 0) or removes (0) the joint-centring cost: `weight` times the squared
+    /// offset of each predicted joint from the nominal configuration (`q_nominal_rad`), in
+    /// half-ranges of its limits, summed over the horizon. It spends what the task leaves free
+    /// (the rotation about a jet's axis) on staying near the configuration the arm was chosen
+    /// to work in, inside the joint limits and away from its singularities (the middle of the
+    /// range is no such point: the reference arm's wrist is singular at q5 = 0).
+    pub fn set_joint_centring(&mut self, weight: f64) {
+        let cfg = &self.cfg;
+        self.centring = std::array::from_fn(|i| {
+            let half = 0.5 * (cfg.q_max_rad[i] - cfg.q_min_rad[i]);
+            if weight > 0.0 && half > 0.0 {
+                weight / (half * half)
+            } else {
+                0.0
+            }
+        });
+    }
+
+    /// Sets (or, with zeros, removes) the manipulability reward of the next steps: `weight`
+    /// times the arm's manipulability at each predicted configuration of the horizon,
+    /// linearised with its gradient at the measured joints (`gradient`, per rad).
+    pub fn set_manipulability_push(&mut self, weight: f64, gradient: &[f64; JOINTS]) {
+        self.push = std::array::from_fn(|i| weight * gradient[i]);
+    }
+
     /// Builds the QP of one step into `self.qp`. `forecast` holds N rows of 6 (body velocity
-    /// of steps k..k+N-1).
+    /// of steps k..k+N-1). `preview` is empty for a still target, or holds N offsets: row
+    /// `j - 1` is how far the reference of step k + j has moved from that of step k, in the
+    /// error's own coordinates, so that step j of the horizon is costed against its own
+    /// reference.
     pub fn build_qp(
         &mut self,
         q_rad: &[f64; JOINTS],
         model: &ErrorModel,
         forecast: &[f64],
+        preview: &[Vector6<f64>],
     ) -> Result<(), PlannerError> {
         let cfg = &self.cfg;
         let horizon = cfg.horizon;
@@ -348,11 +383,20 @@ impl Mpc {
         let gtw: Matrix6<f64> = g.transpose() * Matrix6::from_diagonal(&w);
         let h: Matrix6<f64> = gtw * g;
         // c_j = S (e_0 + dT sum_{i<j} A_nu d_i), j = 1..N; then suffix sums sum_{j>a} c_j.
+        if !(preview.is_empty() || preview.len() == horizon) {
+            return Err(PlannerError::Invalid {
+                field: "preview".into(),
+                message: format!("{} rows, the horizon needs {horizon}", preview.len()),
+            });
+        }
         let mut acc = model.error;
         for j in 1..=horizon {
             let d = Vector6::from_column_slice(&forecast[(j - 1) * JOINTS..j * JOINTS]);
             acc += model.a_nu * d * dt;
-            self.c_sum[j] = scale.component_mul(&acc);
+            self.c_sum[j] = match preview.get(j - 1) {
+                Some(moved) => scale.component_mul(&(acc - moved)),
+                None => scale.component_mul(&acc),
+            };
         }
         for j in (1..horizon).rev() {
             let next = self.c_sum[j + 1];
@@ -384,7 +428,7 @@ impl Mpc {
                     for c in 0..JOINTS {
                         let mut v = weight * h[(r, c)];
                         if r == c {
-                            v += acc_w * dtd;
+                            v += acc_w * dtd + weight * self.centring[r];
                         }
                         self.qp.p[row + c] = v;
                     }
@@ -393,6 +437,26 @@ impl Mpc {
         }
         for i in 0..JOINTS {
             self.qp.q[i] -= acc_w * self.qdot_prev[i];
+        }
+        if self.centring.iter().any(|&w| w > 0.0) {
+            // Predicted joints q_j = q_k + dT sum_{i<j} qdot_i, j = 1..N, against the nominal.
+            for a in 0..horizon {
+                let steps_after = (horizon - a) as f64;
+                for i in 0..JOINTS {
+                    let centre = cfg.q_nominal_rad[i];
+                    self.qp.q[a * JOINTS + i] +=
+                        self.centring[i] * steps_after * (q_rad[i] - centre) * dt;
+                }
+            }
+        }
+        if self.push.iter().any(|&g| g != 0.0) {
+            // - w sum_{j=1..N} grad . (q_j - q_k): each qdot_a moves N - a predicted steps.
+            for a in 0..horizon {
+                let steps_after = (horizon - a) as f64;
+                for i in 0..JOINTS {
+                    self.qp.q[a * JOINTS + i] -= self.push[i] * steps_after * dt;
+                }
+            }
         }
         for j in 0..horizon {
             for i in 0..JOINTS {
@@ -415,7 +479,18 @@ impl Mpc {
         model: &ErrorModel,
         forecast: &[f64],
     ) -> Result<PlanOutcome, PlannerError> {
-        self.build_qp(q_rad, model, forecast)?;
+        self.step_tracking(q_rad, model, forecast, &[])
+    }
+
+    /// [`Mpc::step`] against a moving reference: `preview` as in [`Mpc::build_qp`].
+    pub fn step_tracking(
+        &mut self,
+        q_rad: &[f64; JOINTS],
+        model: &ErrorModel,
+        forecast: &[f64],
+        preview: &[Vector6<f64>],
+    ) -> Result<PlanOutcome, PlannerError> {
+        self.build_qp(q_rad, model, forecast, preview)?;
         let start = Instant::now();
         let (source, primary_status, iterations) = self.solve_built();
         let solve_time_us = start.elapsed().as_secs_f64() * 1e6;

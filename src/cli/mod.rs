@@ -64,6 +64,15 @@ pub struct ScenarioArgs {
     /// for runs of minutes) [default: off].
     #[arg(long = "station-keeping", value_name = "TAU_SECS")]
     pub station_keeping: Option<f64>,
+    /// The task: `hold` (the end effector's nominal pose) or `pile-raster` (clean a patch of
+    /// a pile: the scenario's `[task]`, checked for reach and speed before the run)
+    /// [default: task.kind of the scenario, hold].
+    #[arg(long, value_name = "KIND", value_parser = parse_task_kind)]
+    pub task: Option<::planner::task::TaskKind>,
+}
+
+fn parse_task_kind(s: &str) -> Result<::planner::task::TaskKind, String> {
+    s.parse()
 }
 
 impl ScenarioArgs {
@@ -89,8 +98,18 @@ impl ScenarioArgs {
         if let Some(v) = self.forgetting {
             s.predictor.forgetting = v;
         }
+        if let Some(v) = self.task {
+            s.task.kind = v;
+        }
         s.validate("command line")
             .map_err(|e| anyhow::anyhow!("{e} (check the flags)"))?;
+        // A task out of reach or too fast is refused before anything runs.
+        s.pile_task().map_err(|e| {
+            anyhow::anyhow!(
+                "{e} (the task of {})",
+                crate::scenario::source_name(self.config.as_deref())
+            )
+        })?;
         Ok(s)
     }
 
@@ -127,6 +146,7 @@ impl ScenarioArgs {
             "--station-keeping",
             self.station_keeping.map(|x| x.to_string()),
         );
+        push("--task", self.task.map(|x| x.as_str().to_string()));
         v
     }
 }

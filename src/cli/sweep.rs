@@ -82,7 +82,15 @@ pub fn run(a: SweepArgs) -> anyhow::Result<()> {
         elapsed,
         jobs
     );
-    print!("{}", sweep::markdown_table(&metrics));
+    if metrics.iter().any(|m| m.task.is_some()) {
+        println!(
+            "task {}: every figure over the path only (after the approach, before the end is held)\n",
+            scn.task.kind.as_str()
+        );
+        print!("{}", sweep::task_table(&metrics));
+    } else {
+        print!("{}", sweep::markdown_table(&metrics));
+    }
     let fallbacks: u64 = results.iter().map(|r| r.counters.fallbacks).sum();
     let safe_stops: u64 = results.iter().map(|r| r.counters.safe_stops).sum();
     println!(

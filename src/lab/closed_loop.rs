@@ -82,6 +82,19 @@ pub struct RunMetrics {
     /// evaluation with `none` and `oracle`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub oracle_gain_share: Option<f64>,
+    /// The task's metrics over its path (a `pile-raster` task only).
+    #[serde(flatten, skip_serializing_if = "Option::is_none")]
+    pub task: Option<planner::task::TaskMetrics>,
+}
+
+impl RunMetrics {
+    /// The error a run is ranked by: the task's tracking error over its path when it ran a
+    /// task, else the mean position error against the held target, mm.
+    pub fn headline_mm(&self) -> f64 {
+        self.task
+            .as_ref()
+            .map_or(self.pos_mean_mm, |t| t.track_pos_mean_mm)
+    }
 }
 
 /// One row of a run's time series (`--csv-dir`).
@@ -153,7 +166,7 @@ pub fn add_oracle_gain_shares(metrics: &mut [RunMetrics]) {
     let find = |ms: &[RunMetrics], n: usize, p: &str| {
         ms.iter()
             .find(|m| m.horizon == n && m.predictor == p)
-            .map(|m| m.pos_mean_mm)
+            .map(RunMetrics::headline_mm)
     };
     let base: Vec<(Option<f64>, Option<f64>)> = metrics
         .iter()
@@ -167,7 +180,7 @@ pub fn add_oracle_gain_shares(metrics: &mut [RunMetrics]) {
     for (m, (none, oracle)) in metrics.iter_mut().zip(base) {
         if let (Some(z), Some(o)) = (none, oracle) {
             if z - o > 0.0 {
-                m.oracle_gain_share = Some((z - m.pos_mean_mm) / (z - o));
+                m.oracle_gain_share = Some((z - m.headline_mm()) / (z - o));
             }
         }
     }
@@ -232,6 +245,21 @@ pub fn run_inspected(
     let mut controller = scn
         .controller(spec.horizon, target)
         .map_err(|e| setup(&e))?;
+    let task = scn.pile_task().map_err(|e| setup(&e))?.map(|(t, _)| t);
+    let mut task_score = match &task {
+        Some(t) => {
+            controller.set_task(t.clone()).map_err(|e| setup(&e))?;
+            Some(planner::task::TaskScore::new(
+                &t.geometry,
+                t.cleaning,
+                scn.timing.dt_secs,
+                scn.arm.q_min_rad,
+                scn.arm.q_max_rad,
+            ))
+        }
+        None => None,
+    };
+    let system = scn.system().map_err(|e| setup(&e))?;
     let limits = scn.limits();
     let dt = scn.timing.dt_secs;
     let n = spec.horizon;
@@ -268,8 +296,8 @@ pub fn run_inspected(
             }
             None => oracle_forecast(&disturbance[k..], &sim.station_keeping(), &mut forecast),
         }
-        let outcome =
-            (controller.plan(&state.q_rad, &state.vehicle, &forecast)).map_err(|e| setup(&e))?;
+        let outcome = (controller.plan(k as u64, &state.q_rad, &state.vehicle, &forecast))
+            .map_err(|e| setup(&e))?;
         step_us.push(started.elapsed().as_secs_f64() * 1e6);
         solve_us.push(outcome.solve_time_us);
         inspect(controller.mpc(), &outcome);
@@ -281,6 +309,10 @@ pub fn run_inspected(
         // Metrics on the true pose at t_k.
         let ee = sim.ee();
         let (pos, ang) = metrics.record(k, &ee, &target);
+        if let (Some(score), Some(r)) = (task_score.as_mut(), controller.reference()) {
+            let q = sim.joints();
+            score.record(&r.at(k as u64), &ee, q, system.arm.manipulability(q));
+        }
         let report = sim.step(&outcome.qdot_rad_s, &Vector6::from(*nu_k));
         let nu_total: [f64; 6] = report.nu_total.into();
         if let Some(rows) = series.as_mut() {
@@ -319,6 +351,7 @@ pub fn run_inspected(
             limit_violations: violations,
             guard_trips: guard.trips(),
             oracle_gain_share: None,
+            task: task_score.as_ref().map(planner::task::TaskScore::finish),
         },
         counters: controller.counters(),
         series,

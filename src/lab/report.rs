@@ -93,6 +93,7 @@ impl Session {
                 limit_violations: summary.as_ref().map_or(0, |s| s.limit_violations as usize),
                 guard_trips: statuses.last().map_or(0, |s| s.guard_trips),
                 oracle_gain_share: None,
+                task: None,
             },
             missed_ticks: summary.as_ref().map_or_else(
                 || truths.iter().filter(|t| t.missed_tick).count() as u64,

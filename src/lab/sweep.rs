@@ -98,6 +98,43 @@ pub fn markdown_table(metrics: &[RunMetrics]) -> String {
     t.to_string()
 }
 
+/// The table of a task's runs (`sweep --task pile-raster`): every task metric of
+/// ARCHITECTURE.md, over the path only.
+pub fn task_table(metrics: &[RunMetrics]) -> String {
+    let mut t = Table::new([
+        "N",
+        "predictor",
+        "track mean mm",
+        "track p95 mm",
+        "stand-off err mean mm",
+        "tool angle err mean deg",
+        "coverage %",
+        "path s",
+        "min joint margin rad",
+        "min manipulability",
+        "share of perfect-forecast gain %",
+        "limit violations",
+    ]);
+    for m in metrics {
+        let Some(k) = &m.task else { continue };
+        t.row([
+            m.horizon.to_string(),
+            m.predictor.clone(),
+            format!("{:.3}", k.track_pos_mean_mm),
+            format!("{:.3}", k.track_pos_p95_mm),
+            format!("{:.3}", k.standoff_err_mean_mm),
+            format!("{:.3}", k.tool_angle_err_mean_deg),
+            format!("{:.2}", k.coverage_pct),
+            format!("{:.2}", k.task_time_s),
+            format!("{:.3}", k.min_joint_margin_rad),
+            format!("{:.4}", k.min_manipulability),
+            opt(m.oracle_gain_share.map(|x| 100.0 * x), 1),
+            m.limit_violations.to_string(),
+        ]);
+    }
+    t.to_string()
+}
+
 /// The header of a run's CSV time series (documented in the README).
 pub const SERIES_HEADER: &str = "t_secs,pos_error_mm,ang_error_deg,ee_x_m,ee_y_m,ee_z_m,\
 forecast_u,forecast_v,forecast_w,forecast_p,forecast_q,forecast_r,\

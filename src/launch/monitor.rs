@@ -290,6 +290,7 @@ impl Monitor {
                 limit_violations: sm.limit_violations as usize,
                 guard_trips: c.guard_trips,
                 oracle_gain_share: None,
+                task: None,
             },
             missed_ticks: sm.missed_ticks,
             fallback_ticks: c.fallback,

@@ -372,7 +372,7 @@ fn the_plan_source_says_recovering_while_the_recovery_law_plans() {
     let vehicle = kinematics::transform_from_eta(&nalgebra::Vector6::zeros());
     let forecast = vec![0.0; 18];
     // At the +pi limits: recovering at once, named so on the wire.
-    let o = c.plan(&[PI; 6], &vehicle, &forecast).expect("plans");
+    let o = c.plan(0, &[PI; 6], &vehicle, &forecast).expect("plans");
     assert_eq!(o.source, PlanSource::Recovering);
     assert_eq!(o.source.as_str(), "recovering");
     assert_eq!(o.primary_status, planner::QpStatus::NotRun);
@@ -382,7 +382,9 @@ fn the_plan_source_says_recovering_while_the_recovery_law_plans() {
     assert_eq!(c.counters().steps, 1);
     // At the nominal configuration the MPC plans.
     let mut c = scn.controller(3, target).expect("controller");
-    let o = c.plan(&scn.arm.q0_rad, &vehicle, &forecast).expect("plans");
+    let o = c
+        .plan(0, &scn.arm.q0_rad, &vehicle, &forecast)
+        .expect("plans");
     assert_eq!(o.source, PlanSource::ActiveSet);
     assert_eq!(c.counters().recovering, 0);
 }

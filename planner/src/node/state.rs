@@ -127,7 +127,7 @@ impl NodeState {
         let started = Instant::now();
         let controller = self.controller.as_mut()?;
         let was_recovering = controller.is_recovering();
-        let outcome = match controller.plan(&state.q_rad, &vehicle, &self.forecast_buf) {
+        let outcome = match controller.plan(k, &state.q_rad, &vehicle, &self.forecast_buf) {
             Ok(o) => o,
             Err(e) => {
                 tracing::error!(step = k, "planning failed: {e}");
