@@ -19,6 +19,7 @@ mod launcher;
 mod licenses;
 mod limits;
 mod live_view;
+mod pile_task;
 mod playback;
 mod predict_rls;
 mod recording;
