@@ -76,6 +76,8 @@ pub struct Session {
     pub forecasts: Vec<(String, Forecast)>,
     /// `sim/summary`, if the run ended.
     pub summary: Option<SimSummary>,
+    /// `task/reference`, one per step of a running task.
+    pub task_references: Vec<protocol::TaskReference>,
 }
 
 impl Session {
@@ -88,6 +90,7 @@ impl Session {
         let mut states = Vec::new();
         let mut forecasts: Vec<(String, Forecast)> = Vec::new();
         let mut summary: Option<SimSummary> = None;
+        let mut task_references = Vec::new();
         for m in &rec.messages {
             if m.schema.is_none() {
                 continue; // raw channels: payloads that did not decode
@@ -117,6 +120,11 @@ impl Session {
                     }
                 }
                 Topic::SimSummary => summary = decode_recorded::<SimSummary>(&m.data).ok(),
+                Topic::TaskReference => {
+                    if let Ok(x) = decode_recorded::<protocol::TaskReference>(&m.data) {
+                        task_references.push((x.header.k, x));
+                    }
+                }
                 Topic::Forecast(id) => {
                     if let Ok(x) = decode_recorded::<Forecast>(&m.data) {
                         forecasts.push((id.to_string(), x));
@@ -139,6 +147,7 @@ impl Session {
             states: by_step(states),
             forecasts,
             summary,
+            task_references: by_step(task_references),
         })
     }
 }

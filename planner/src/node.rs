@@ -45,6 +45,8 @@ pub struct PlannerNodeOptions {
     pub score_every: u64,
     /// How long to wait for the selected predictor before announcing the planner.
     pub startup_timeout: Duration,
+    /// The task to run once its start step comes (`None`: hold the target).
+    pub task: Option<crate::task::PileTask>,
 }
 
 /// What the planner did over its run.
@@ -214,6 +216,7 @@ pub async fn run(
         cmd: control_publisher(session, keys.arm_command()).await?,
         status: data_publisher(session, keys.planner_status()).await?,
         source: data_publisher(session, keys.planner_forecast_source()).await?,
+        task: data_publisher(session, keys.task_reference()).await?,
     });
     let (startup_deadline, token_key) = (
         Instant::now() + opts.startup_timeout,

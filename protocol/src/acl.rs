@@ -196,6 +196,7 @@ pub fn speakers(topic: &Topic<'_>) -> (Who, &'static [Who], Kind) {
         Topic::SimTruth => (VehicleSim, &[], Data),
         Topic::SimSummary => (VehicleSim, &[], Data),
         Topic::RecorderStatus => (Recorder, &[], Data),
+        Topic::TaskReference => (Planner, &[], Data),
         Topic::Log { component: c, .. } => (component(c).map_or(Nobody, |s| s.speaker), &[], Data),
         Topic::Alive { component: c, .. } => match component(c) {
             Some(s) => (s.speaker, s.watchers, Token),

@@ -57,6 +57,9 @@ pub enum Topic<'a> {
     /// `recorder/status`: the recorder's status (written, dropped, write failures, a full
     /// disk), once a second and at once on a failure.
     RecorderStatus,
+    /// `task/reference`: the reference of a running task at a step, with the horizon's and
+    /// the task's geometry (planner -> monitors, recordings).
+    TaskReference,
     /// `frames`: the frames a recording derives from each state (in files only).
     Frames,
     /// `log/<component>/<id>`: the log lines of one process.
@@ -125,6 +128,7 @@ topic_kinds!(
     SimTruth,
     SimSummary,
     RecorderStatus,
+    TaskReference,
     Frames,
     Log,
     Scene,
@@ -156,6 +160,7 @@ impl TopicKind {
             Self::SimTruth => one(Topic::SimTruth),
             Self::SimSummary => one(Topic::SimSummary),
             Self::RecorderStatus => one(Topic::RecorderStatus),
+            Self::TaskReference => one(Topic::TaskReference),
             Self::Frames => one(Topic::Frames),
             Self::Log => per_component(|component| Topic::Log { component, id: ANY }),
             Self::Scene => one(Topic::Scene),
@@ -193,6 +198,7 @@ impl<'a> Topic<'a> {
             Self::SimTruth => TopicKind::SimTruth,
             Self::SimSummary => TopicKind::SimSummary,
             Self::RecorderStatus => TopicKind::RecorderStatus,
+            Self::TaskReference => TopicKind::TaskReference,
             Self::Frames => TopicKind::Frames,
             Self::Log { .. } => TopicKind::Log,
             Self::Scene => TopicKind::Scene,
@@ -253,6 +259,7 @@ impl<'a> Topic<'a> {
             Self::SimTruth => "sim/truth".into(),
             Self::SimSummary => "sim/summary".into(),
             Self::RecorderStatus => "recorder/status".into(),
+            Self::TaskReference => "task/reference".into(),
             Self::Frames => "frames".into(),
             Self::Log { component, id } => format!("log/{component}/{id}"),
             Self::Scene => "scene".into(),
@@ -281,6 +288,7 @@ impl<'a> Topic<'a> {
             "sim/truth" => Self::SimTruth,
             "sim/summary" => Self::SimSummary,
             "recorder/status" => Self::RecorderStatus,
+            "task/reference" => Self::TaskReference,
             "frames" => Self::Frames,
             "scene" => Self::Scene,
             "target-pose" => Self::TargetPose,
@@ -340,6 +348,7 @@ impl<'a> Topic<'a> {
             Self::SimTruth => crate::SimTruth::NAME,
             Self::SimSummary => crate::SimSummary::NAME,
             Self::RecorderStatus => crate::RecorderStatus::NAME,
+            Self::TaskReference => crate::TaskReference::NAME,
             Self::Log { .. } => crate::LogLine::NAME,
             Self::PlannerSwitch
             | Self::Frames
@@ -433,6 +442,11 @@ impl Keys {
     /// [`Topic::PlannerForecastSource`].
     pub fn planner_forecast_source(&self) -> String {
         self.key(Topic::PlannerForecastSource)
+    }
+
+    /// [`Topic::TaskReference`].
+    pub fn task_reference(&self) -> String {
+        self.key(Topic::TaskReference)
     }
 
     /// [`Topic::PlannerSwitch`].

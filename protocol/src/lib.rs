@@ -16,6 +16,7 @@ mod log;
 mod messages;
 mod recorder_status;
 pub mod schema;
+mod task;
 mod upgrade;
 mod validate;
 pub mod wire;
@@ -27,6 +28,7 @@ pub use log::{LogLine, LOG_LEVELS, MAX_LOG_MESSAGE_BYTES, MAX_LOG_NAME_BYTES};
 pub use messages::*;
 pub use recorder_status::{RecorderStatus, MAX_RECORDER_ERROR_BYTES};
 pub use schema::viewer_rule_violations;
+pub use task::{TaskGeometry, TaskReference, ToolPose, MAX_PREVIEW, TASK_PHASES};
 pub use upgrade::{decode_recorded, upgrade_payload, OLDEST_READABLE_SCHEMA_VERSION};
 pub use validate::{
     Announced, Binding, DropCounter, DropKind, SeqTracker, SeqVerdict, MAX_TRACKED_SOURCES,
@@ -168,6 +170,7 @@ message_types!(
     SwitchReply,
     RecorderStatus,
     LogLine,
+    TaskReference,
 );
 
 /// Encodes a message as JSON.

@@ -71,6 +71,7 @@ pub fn run(a: PlannerArgs) -> anyhow::Result<()> {
         score_window: rt.score_window,
         score_every: rt.score_every_steps,
         startup_timeout: Duration::from_secs_f64(a.startup_timeout.max(0.0)),
+        task: scn.pile_task()?.map(|(task, _)| task),
     };
     let id = opts.id.clone();
     run_component(

@@ -93,7 +93,7 @@ impl Session {
                 limit_violations: summary.as_ref().map_or(0, |s| s.limit_violations as usize),
                 guard_trips: statuses.last().map_or(0, |s| s.guard_trips),
                 oracle_gain_share: None,
-                task: None,
+                task: self.task_metrics(),
             },
             missed_ticks: summary.as_ref().map_or_else(
                 || truths.iter().filter(|t| t.missed_tick).count() as u64,
@@ -103,6 +103,29 @@ impl Session {
             forecast_rmse,
             complete,
         }
+    }
+}
+
+impl Session {
+    /// The task's metrics from the recorded references, truths and joints, as `up` computes
+    /// them live (None without a task in the recorded scenario).
+    pub fn task_metrics(&self) -> Option<planner::task::TaskMetrics> {
+        let mut join = self.scenario.task_join().ok()??;
+        let states: BTreeMap<u64, _> = self.states.iter().map(|s| (s.header.k, s)).collect();
+        let truths: BTreeMap<u64, _> = self.truths.iter().map(|t| (t.header.k, t)).collect();
+        // Step by step, as they were published (the join holds a bounded window).
+        for r in &self.task_references {
+            let k = r.header.k;
+            if let Some(s) = states.get(&k) {
+                join.joints(k, s.q_rad);
+            }
+            if let Some(t) = truths.get(&k) {
+                let ee = kinematics::Transform::from_arrays(&t.ee_position_m, &t.ee_rotation);
+                join.truth(k, ee);
+            }
+            join.reference(k, planner::task::wire::reference_of(r));
+        }
+        Some(join.finish())
     }
 }
 

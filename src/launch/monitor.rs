@@ -38,6 +38,8 @@ pub struct Monitor {
     /// The stall detector, fed the tokens and outputs received.
     stalls: StallWatch,
     keys: Keys,
+    /// The task's metrics (a `pile-raster` task only).
+    task: Option<planner::task::TaskJoin>,
 }
 
 impl Monitor {
@@ -61,6 +63,14 @@ impl Monitor {
             recording: RecorderWatch::default(),
             stalls: StallWatch::new(rules, opts.predictors[0].id()),
             keys: keys.clone(),
+            task: opts.task.clone(),
+        }
+    }
+
+    /// The planner's reference of a step of the task.
+    pub fn task_reference(&mut self, bytes: &[u8]) {
+        if let (Some(join), Ok(m)) = (self.task.as_mut(), decode::<protocol::TaskReference>(bytes)) {
+            join.reference(m.header.k, planner::task::wire::reference_of(&m));
         }
     }
 
@@ -73,6 +83,9 @@ impl Monitor {
     /// A simulator's state.
     pub fn state(&mut self, bytes: &[u8], bar: &ProgressBar) {
         if let Ok(st) = decode::<VehicleState>(bytes) {
+            if let Some(join) = self.task.as_mut() {
+                join.joints(st.header.k, st.q_rad);
+            }
             self.output(Output::State { k: st.header.k }, bar);
         }
     }
@@ -203,6 +216,10 @@ impl Monitor {
         if let Ok(t) = decode::<SimTruth>(bytes) {
             bar.set_position(t.header.k + 1);
             self.missed += u64::from(t.missed_tick);
+            if let Some(join) = self.task.as_mut() {
+                let ee = kinematics::Transform::from_arrays(&t.ee_position_m, &t.ee_rotation);
+                join.truth(t.header.k, ee);
+            }
             self.last_truth = Some(t);
         }
     }
@@ -290,7 +307,7 @@ impl Monitor {
                 limit_violations: sm.limit_violations as usize,
                 guard_trips: c.guard_trips,
                 oracle_gain_share: None,
-                task: None,
+                task: self.task.as_ref().map(planner::task::TaskJoin::finish),
             },
             missed_ticks: sm.missed_ticks,
             fallback_ticks: c.fallback,

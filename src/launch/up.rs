@@ -42,6 +42,7 @@ struct Inbound {
     summaries: Subscriber,
     scores: Subscriber,
     recorders: Subscriber,
+    tasks: Subscriber,
     /// For the stall detector: what the simulator and the predictors publish each step, and
     /// who is alive.
     states: Subscriber,
@@ -57,6 +58,7 @@ impl Inbound {
             summaries: subscribe(session, keys.sim_summary()).await?,
             scores: subscribe(session, keys.forecast_score_all()).await?,
             recorders: subscribe(session, keys.recorder_status()).await?,
+            tasks: subscribe(session, keys.task_reference()).await?,
             states: subscribe(session, keys.vehicle_state()).await?,
             forecasts: subscribe(session, keys.forecast_all()).await?,
             tokens: (session
@@ -171,6 +173,7 @@ async fn watch(
             },
             s = inb.statuses.recv_async() => if let Ok(s) = s { mon.planner_status(&bytes(&s), bar) },
             s = inb.truths.recv_async() => if let Ok(s) = s { mon.truth(&bytes(&s), bar) },
+            s = inb.tasks.recv_async() => if let Ok(s) = s { mon.task_reference(&bytes(&s)) },
             s = inb.scores.recv_async() => if let Ok(s) = s { mon.score(&bytes(&s)) },
             s = inb.recorders.recv_async() => if let Ok(s) = s { mon.recorder(&bytes(&s), bar) },
             s = inb.summaries.recv_async() => if let Ok(s) = s {

@@ -223,4 +223,20 @@ impl Scenario {
             .map_err(invalid)?;
         Ok(Some((task, found)))
     }
+
+    /// The task's metrics over the messages of a run (None for `hold`): `up`'s monitor and
+    /// `report` feed it each step's reference, true end-effector pose and joints.
+    pub fn task_join(&self) -> Result<Option<planner::task::TaskJoin>, ConfigError> {
+        let Some((task, _)) = self.pile_task()? else {
+            return Ok(None);
+        };
+        let score = planner::task::TaskScore::new(
+            &task.geometry,
+            task.cleaning,
+            self.timing.dt_secs,
+            self.arm.q_min_rad,
+            self.arm.q_max_rad,
+        );
+        Ok(Some(planner::task::TaskJoin::new(score, self.system()?.arm)))
+    }
 }

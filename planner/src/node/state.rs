@@ -33,6 +33,7 @@ pub(super) struct Outputs {
     pub cmd: Publisher<'static>,
     pub status: Publisher<'static>,
     pub source: Publisher<'static>,
+    pub task: Publisher<'static>,
 }
 
 pub(super) struct NodeState {
@@ -88,7 +89,10 @@ impl NodeState {
     }
 
     /// Plans the pending state if its forecast is there (or will not come).
-    fn try_plan(&mut self, src: &Source) -> Option<(ArmCommand, PlannerStatus)> {
+    fn try_plan(
+        &mut self,
+        src: &Source,
+    ) -> Option<(ArmCommand, PlannerStatus, Option<protocol::TaskReference>)> {
         let (state, arrived) = self.pending.as_ref()?;
         self.controller.as_ref()?;
         let k = state.header.k;
@@ -189,15 +193,28 @@ impl NodeState {
             dropped: drops,
         };
         self.last_command = Some(cmd.clone());
-        Some((cmd, status))
+        let controller = self.controller.as_ref()?;
+        let reference = match (controller.reference(), controller.task()) {
+            (Some(r), Some(t)) => Some(crate::task::wire::reference_message(
+                src.header(k, stamp),
+                r,
+                t,
+                self.opts.mpc.horizon,
+            )),
+            _ => None,
+        };
+        Some((cmd, status, reference))
     }
 
     /// Plans if it can and publishes the command, the status and a changed source.
     pub fn plan_and_publish(&mut self, out: &Outputs) {
-        let Some((cmd, status)) = self.try_plan(&out.src) else {
+        let Some((cmd, status, reference)) = self.try_plan(&out.src) else {
             return;
         };
         publish(&out.cmd, &cmd);
+        if let Some(r) = &reference {
+            publish(&out.task, r);
+        }
         let k = cmd.header.k;
         if k > 0 && k % self.opts.score_every.max(1) == 0 {
             // Scores describe a defined tick: computed here, published by the async loop.
@@ -340,7 +357,14 @@ impl NodeState {
         if self.controller.is_none() {
             let target = Transform::from_arrays(&t.position_m, &t.rotation);
             match Controller::new(self.opts.system.clone(), self.opts.mpc.clone(), target) {
-                Ok(c) => self.controller = Some(c),
+                Ok(mut c) => {
+                    if let Some(task) = self.opts.task.clone() {
+                        if let Err(e) = c.set_task(task) {
+                            tracing::error!("cannot run the task: {e}");
+                        }
+                    }
+                    self.controller = Some(c);
+                }
                 Err(e) => tracing::error!("cannot build the controller: {e}"),
             }
             self.plan_and_publish(out);

@@ -206,6 +206,11 @@ impl TaskScore {
         self.last = Some(sample);
     }
 
+    /// A step is missing: the next step starts no segment from the last.
+    pub fn gap(&mut self) {
+        self.last = None;
+    }
+
     /// The coverage map so far.
     pub fn grid(&self) -> &CoverageGrid {
         &self.grid

@@ -8,11 +8,14 @@
 //! A height on the patch is measured up from the patch's centre.
 
 mod feasible;
+mod join;
 mod metrics;
 mod path;
 mod reference;
+pub mod wire;
 
 pub use feasible::{check_reach, ArmLimits, Feasibility, SPEED_SHARE};
+pub use join::{TaskJoin, MAX_PENDING};
 pub use metrics::{CoverageGrid, TaskMetrics, TaskScore, CELL_M};
 pub use path::{Piece, RasterPath};
 pub use reference::{Phase, RefPose, Reference};

@@ -32,6 +32,7 @@ fn options(clock: ClockKind) -> PlannerNodeOptions {
         score_window: 200,
         score_every: 20,
         startup_timeout: Duration::from_secs(5),
+        task: None,
     }
 }
 

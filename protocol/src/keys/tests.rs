@@ -17,6 +17,7 @@ fn one_of_each() -> Vec<Topic<'static>> {
         Topic::SimTruth,
         Topic::SimSummary,
         Topic::RecorderStatus,
+        Topic::TaskReference,
         Topic::Frames,
         Topic::Log {
             component: "planner",

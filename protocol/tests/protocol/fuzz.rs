@@ -165,6 +165,7 @@ fn a_hundred_thousand_mutated_inputs_per_message_type_never_panic_and_every_refu
             "SwitchReply" => fuzz::<SwitchReply>(&seed, &mut rng),
             "RecorderStatus" => fuzz::<RecorderStatus>(&seed, &mut rng),
             "LogLine" => fuzz::<LogLine>(&seed, &mut rng),
+            "TaskReference" => fuzz::<TaskReference>(&seed, &mut rng),
             other => panic!("a message type without a fuzz case: {other}"),
         };
         // The mutations reach both sides: some inputs still decode, most are refused.

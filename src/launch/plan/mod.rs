@@ -107,6 +107,8 @@ pub struct UpOptions {
     /// Serve the session live over the Foxglove WebSocket protocol on this address (the live
     /// view starts before the components, like the recorder).
     pub foxglove: Option<SocketAddr>,
+    /// The task's metrics, fed by what the run publishes (a `pile-raster` task only).
+    pub task: Option<planner::task::TaskJoin>,
 }
 
 /// One child of a session.
@@ -280,6 +282,7 @@ pub(crate) fn example(clock: ClockKind) -> UpOptions {
         live: false,
         record: None,
         foxglove: None,
+        task: None,
     }
 }
 
