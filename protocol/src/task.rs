@@ -95,7 +95,10 @@ impl Validate for TaskReference {
     fn validate(&self) -> Result<(), DecodeError> {
         let invalid = |m: String| Err(DecodeError::Invalid(m));
         if !TASK_PHASES.contains(&self.phase.as_str()) {
-            return invalid(format!("task phase '{:.32}' is not one of {TASK_PHASES:?}", self.phase));
+            return invalid(format!(
+                "task phase '{:.32}' is not one of {TASK_PHASES:?}",
+                self.phase
+            ));
         }
         if self.preview.len() > MAX_PREVIEW {
             return invalid(format!(

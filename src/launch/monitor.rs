@@ -69,7 +69,8 @@ impl Monitor {
 
     /// The planner's reference of a step of the task.
     pub fn task_reference(&mut self, bytes: &[u8]) {
-        if let (Some(join), Ok(m)) = (self.task.as_mut(), decode::<protocol::TaskReference>(bytes)) {
+        if let (Some(join), Ok(m)) = (self.task.as_mut(), decode::<protocol::TaskReference>(bytes))
+        {
             join.reference(m.header.k, planner::task::wire::reference_of(&m));
         }
     }

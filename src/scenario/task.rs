@@ -237,6 +237,9 @@ impl Scenario {
             self.arm.q_min_rad,
             self.arm.q_max_rad,
         );
-        Ok(Some(planner::task::TaskJoin::new(score, self.system()?.arm)))
+        Ok(Some(planner::task::TaskJoin::new(
+            score,
+            self.system()?.arm,
+        )))
     }
 }

@@ -170,3 +170,139 @@ fn a_patch_out_of_reach_a_standoff_inside_the_pile_and_a_path_too_fast_are_refus
     ]);
     common::assert_fails_saying(&out, &["out of the arm's reach", "far.toml"]);
 }
+
+/// The task's metrics recomputed from a recording by code of its own (Python, the `mcap`
+/// package's reader): the geometry from the `task/reference` messages, the tool from
+/// `sim/truth`, the definitions of ARCHITECTURE.md.
+const RECOMPUTE: &str = r#"
+import json, math, sys
+from mcap.reader import make_reader
+refs, truths = {}, {}
+with open(sys.argv[1], "rb") as f:
+    for schema, channel, message in make_reader(f).iter_messages():
+        if channel.topic.endswith("/task/reference"):
+            m = json.loads(message.data); refs[m["header"]["k"]] = m
+        elif channel.topic.endswith("/sim/truth"):
+            m = json.loads(message.data); truths[m["header"]["k"]] = m
+g = next(iter(refs.values()))["geometry"]
+ax, ay = g["pile_axis_m"]; R = g["pile_radius_m"]; az_c = math.radians(g["patch_azimuth_deg"])
+zc = g["patch_centre_z_m"]; W = R * math.radians(g["patch_arc_deg"]); H = g["patch_height_m"]
+col = "xyz".index(g["tool_axis"]); jet = g["jet_radius_m"]
+def unrolled(p):
+    d = math.atan2(p[1] - ay, p[0] - ax) - az_c
+    d = math.atan2(math.sin(d), math.cos(d))
+    return (R * d, zc - p[2])
+def hit(p, u):
+    ox, oy = p[0] - ax, p[1] - ay
+    a = u[0] ** 2 + u[1] ** 2; b = 2 * (ox * u[0] + oy * u[1]); c = ox * ox + oy * oy - R * R
+    disc = b * b - 4 * a * c
+    if a < 1e-12 or disc < 0: return None
+    t = (-b - math.sqrt(disc)) / (2 * a)
+    return unrolled([p[i] + t * u[i] for i in range(3)]) if t >= 0 else None
+track, standoff, angle, samples = [], [], [], []
+for k in sorted(refs):
+    r = refs[k]
+    if r["phase"] != "path" or k not in truths: continue
+    t = truths[k]; p = t["ee_position_m"]; rot = t["ee_rotation"]
+    u = [rot[col], rot[3 + col], rot[6 + col]]
+    track.append(1000 * math.dist(p, r["now"]["position_m"]))
+    err = 1000 * (math.hypot(p[0] - ax, p[1] - ay) - R - g["standoff_m"])
+    standoff.append(abs(err))
+    cosang = sum(a * b for a, b in zip(u, r["now"]["axis"])) / math.hypot(*u) / math.hypot(*r["now"]["axis"])
+    ang = math.degrees(math.acos(max(-1.0, min(1.0, cosang))))
+    angle.append(ang)
+    good = abs(err) <= 1000 * g["standoff_tol_m"] and ang <= g["angle_tol_deg"]
+    samples.append((k, good, hit(p, u)))
+cell = 0.005
+cells = []
+for i in range(math.ceil(H / cell)):
+    for j in range(math.ceil(W / cell)):
+        s, h = -W / 2 + (j + 0.5) * cell, -H / 2 + (i + 0.5) * cell
+        if abs(s) <= W / 2 and abs(h) <= H / 2: cells.append((s, h))
+clean = [False] * len(cells)
+def dseg(q, a, b):
+    dx, dy = b[0] - a[0], b[1] - a[1]; l2 = dx * dx + dy * dy
+    t = 0 if l2 == 0 else max(0, min(1, ((q[0] - a[0]) * dx + (q[1] - a[1]) * dy) / l2))
+    return math.hypot(q[0] - a[0] - t * dx, q[1] - a[1] - t * dy)
+for (k0, g0, h0), (k1, g1, h1) in zip(samples, samples[1:]):
+    if k1 != k0 + 1 or not (g0 and g1) or h0 is None or h1 is None: continue
+    for n, q in enumerate(cells):
+        if not clean[n] and dseg(q, h0, h1) <= jet: clean[n] = True
+print(json.dumps({
+    "path_steps": len(track),
+    "track_pos_mean_mm": sum(track) / len(track),
+    "standoff_err_mean_mm": sum(standoff) / len(standoff),
+    "tool_angle_err_mean_deg": sum(angle) / len(angle),
+    "coverage_pct": 100.0 * sum(clean) / len(cells),
+}))
+"#;
+
+#[test]
+fn a_lockstep_up_of_the_task_is_the_sweep_and_its_recording_gives_the_same_metrics() {
+    let _one = common::serial();
+    let dir = tempfile::tempdir().unwrap();
+    let rec = dir.path().join("pile.mcap");
+    let up_json = dir.path().join("up.json");
+    let out = common::Up::new("pile")
+        .lockstep()
+        .duration(40)
+        .record(&rec)
+        .json(&up_json)
+        .args(&["--task", "pile-raster", "--predictor", "rls16"])
+        .output();
+    assert!(out.status.success(), "{}", common::stderr(&out));
+    let up: serde_json::Value = serde_json::from_slice(&std::fs::read(&up_json).unwrap()).unwrap();
+    // The in-process loop on the same scenario: the same figures to the last digit.
+    let mut scn = pile("");
+    scn.timing.duration_secs = 40.0;
+    let sweep = serde_json::to_value(run(&scn, None, PredictorSpec::Rls(16))).unwrap();
+    let fields = [
+        "path_steps",
+        "track_pos_mean_mm",
+        "track_pos_p95_mm",
+        "standoff_err_mean_mm",
+        "tool_angle_err_mean_deg",
+        "coverage_pct",
+        "task_time_s",
+        "min_joint_margin_rad",
+        "min_manipulability",
+    ];
+    for f in fields {
+        assert_eq!(up[f], sweep[f], "{f}: up {} vs sweep {}", up[f], sweep[f]);
+    }
+    // report reads them back from the recording.
+    let report = common::auvms_json(
+        &["report", rec.to_str().unwrap()],
+        &dir.path().join("r.json"),
+    );
+    for f in fields {
+        assert_eq!(
+            report[f], up[f],
+            "{f}: report {} vs up {}",
+            report[f], up[f]
+        );
+    }
+    // An independent recomputation from the recorded messages.
+    if !common::python_has("mcap", "pip install mcap") {
+        return;
+    }
+    let again = common::python_json(RECOMPUTE, &[rec.to_str().unwrap()]);
+    println!("recomputed {again}\nup {up}");
+    assert_eq!(again["path_steps"], up["path_steps"]);
+    for f in [
+        "track_pos_mean_mm",
+        "standoff_err_mean_mm",
+        "tool_angle_err_mean_deg",
+    ] {
+        let (a, b) = (again[f].as_f64().unwrap(), up[f].as_f64().unwrap());
+        assert!(
+            (a - b).abs() <= (0.01 * b).max(0.01),
+            "{f}: recomputed {a} vs {b}"
+        );
+    }
+    let (a, b) = (
+        again["coverage_pct"].as_f64().unwrap(),
+        up["coverage_pct"].as_f64().unwrap(),
+    );
+    assert!((a - b).abs() <= 0.1, "coverage: recomputed {a} % vs {b} %");
+}

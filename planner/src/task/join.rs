@@ -77,8 +77,7 @@ impl TaskJoin {
                         self.score.gap();
                     }
                     if let Some(r) = self.refs.remove(&k) {
-                        self.score
-                            .record(&r, &ee, &q, self.arm.manipulability(&q));
+                        self.score.record(&r, &ee, &q, self.arm.manipulability(&q));
                     }
                     self.next = k + 1;
                     self.ees.retain(|&s, _| s > k);
