@@ -67,6 +67,10 @@ pub fn run(a: ReportArgs) -> anyhow::Result<()> {
         m.limit_violations.to_string(),
     ]);
     print!("{t}");
+    if m.task.is_some() {
+        println!("\ntask (over the path only; the errors above are against the held target):\n");
+        print!("{}", crate::lab::sweep::task_table(std::slice::from_ref(m)));
+    }
     println!("\nforecast RMSE per horizon step (mean over the six axes):\n");
     let steps = (1..=m.horizon).map(|h| format!("step {h}"));
     let mut t = Table::new(std::iter::once("predictor".to_string()).chain(steps));

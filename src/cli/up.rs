@@ -275,6 +275,16 @@ fn print_outcome(
         }
     );
     print!("{}", table(m));
+    if m.metrics.task.is_some() {
+        println!(
+            "\ntask {} (over the path only; the errors above are against the held target):\n",
+            ::planner::task::TaskKind::PileRaster.as_str()
+        );
+        print!(
+            "{}",
+            crate::lab::sweep::task_table(std::slice::from_ref(&m.metrics))
+        );
+    }
     if is_secure {
         println!(
             "secure tether: TLS with mutual authentication; {} connections refused",
