@@ -28,6 +28,7 @@ enum Command {
     Planner(planner::PlannerArgs),
     Ps(ps::PsArgs),
     Switch(switch::SwitchArgs),
+    Task(task::TaskArgs),
     /// Print the JSON Schema of every message type (for clients in other languages).
     Schema,
     Record(record::RecordArgs),
@@ -106,6 +107,7 @@ fn main() -> ExitCode {
         Command::Planner(a) => cli::planner::run(a),
         Command::Ps(a) => ps::run(a),
         Command::Switch(a) => switch::run(a),
+        Command::Task(a) => task::run(a),
         Command::Schema => schema::run(),
         Command::Certs(a) => certs::run(a),
         Command::Acl(a) => acl::run(a),

@@ -31,6 +31,8 @@ pub struct Controller {
     task: Option<RunningTask>,
     preview: Vec<Vector6<f64>>,
     preview_on: bool,
+    /// The end effector's pose measured at the last step planned.
+    last_ee: Option<Transform>,
 }
 
 impl Controller {
@@ -47,6 +49,7 @@ impl Controller {
             task: None,
             preview: Vec::new(),
             preview_on: true,
+            last_ee: None,
         })
     }
 
@@ -66,6 +69,15 @@ impl Controller {
             reference: None,
         });
         Ok(())
+    }
+
+    /// Stops the task: the end effector holds the pose measured at the last step planned
+    /// (the target until then, if none was), with the full attitude.
+    pub fn stop_task(&mut self) {
+        if let Some(ee) = self.last_ee {
+            self.target = ee;
+        }
+        self.clear_task();
     }
 
     /// Takes the task away: the controller holds its target again.
@@ -161,6 +173,7 @@ impl Controller {
             });
         }
         let ee_state = self.system.ee_state(vehicle, q_rad);
+        self.last_ee = Some(ee_state.ee);
         let model = self.error_model(k, &ee_state);
         let position_error_mm = model.error.fixed_rows::<3>(0).norm() * MM_PER_M;
         let attitude = model.error.fixed_rows::<3>(3).norm();

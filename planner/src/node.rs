@@ -45,8 +45,11 @@ pub struct PlannerNodeOptions {
     pub score_every: u64,
     /// How long to wait for the selected predictor before announcing the planner.
     pub startup_timeout: Duration,
-    /// The task to run once its start step comes (`None`: hold the target).
-    pub task: Option<crate::task::PileTask>,
+    /// The scenario's task, which `planner/task` starts (its start step is replaced by the
+    /// request's), or why there is none.
+    pub task: Result<crate::task::PileTask, String>,
+    /// Whether the task runs from the start (its own start step), rather than on request.
+    pub task_at_start: bool,
 }
 
 /// What the planner did over its run.
@@ -271,6 +274,12 @@ pub async fn run(
         .await
         .map_err(|e| anyhow::anyhow!("queryable {}: {e}", keys.planner_switch()))?;
     let mut switch_rate = RateLimit::new(SWITCH_BURST, SWITCH_PER_SEC);
+    // The task's queryable, bounded and rate-limited the same way.
+    let task_q = (session.declare_queryable(keys.planner_task()))
+        .with(RingChannel::new(SWITCH_QUEUE))
+        .await
+        .map_err(|e| anyhow::anyhow!("queryable {}: {e}", keys.planner_task()))?;
+    let mut task_rate = RateLimit::new(SWITCH_BURST, SWITCH_PER_SEC);
     let mut scores = Scores {
         session,
         keys,
@@ -308,6 +317,20 @@ pub async fn run(
                 let Ok(reply) = st.lock().map(|mut p| switch_reply(&mut p, &out.src, &req)) else { break };
                 if let Err(e) = q.reply(q.key_expr().clone(), encode(&reply)).await {
                     tracing::warn!("switch reply failed: {e}");
+                }
+            }
+            q = task_q.recv_async() => {
+                let Ok(q) = q else { break };
+                if !task_rate.allow(Instant::now()) {
+                    let why = format!("more than {SWITCH_PER_SEC} task requests a second");
+                    let Ok(mut p) = st.lock() else { break };
+                    p.drop_message(DropKind::RateLimited, q.key_expr().as_str(), &why);
+                    continue;
+                }
+                let req = q.payload().map(|b| b.to_bytes().to_vec()).unwrap_or_default();
+                let Ok(reply) = st.lock().map(|mut p| p.task_reply(&out.src, &req)) else { break };
+                if let Err(e) = q.reply(q.key_expr().clone(), encode(&reply)).await {
+                    tracing::warn!("task reply failed: {e}");
                 }
             }
             _ = tick.tick() => {}

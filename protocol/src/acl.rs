@@ -192,6 +192,7 @@ pub fn speakers(topic: &Topic<'_>) -> (Who, &'static [Who], Kind) {
         Topic::PlannerStatus => (Planner, &[], Data),
         Topic::PlannerForecastSource => (Planner, &[], Data),
         Topic::PlannerSwitch => (Planner, &[Operator], Queryable),
+        Topic::PlannerTask => (Planner, &[Operator], Queryable),
         Topic::ForecastScore(_) => (Planner, &[], Data),
         Topic::SimTruth => (VehicleSim, &[], Data),
         Topic::SimSummary => (VehicleSim, &[], Data),

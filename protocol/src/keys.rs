@@ -48,6 +48,9 @@ pub enum Topic<'a> {
     PlannerForecastSource,
     /// `planner/switch`: the planner's queryable for switching predictors.
     PlannerSwitch,
+    /// `planner/task`: the planner's queryable for starting, stopping and asking after the
+    /// task (`TaskRequest` -> `TaskReply`).
+    PlannerTask,
     /// `forecast-score/<id>`: the shadow score of one forecast stream.
     ForecastScore(&'a str),
     /// `sim/truth`: ground truth of the simulation, one per step.
@@ -124,6 +127,7 @@ topic_kinds!(
     PlannerStatus,
     PlannerForecastSource,
     PlannerSwitch,
+    PlannerTask,
     ForecastScore,
     SimTruth,
     SimSummary,
@@ -156,6 +160,7 @@ impl TopicKind {
             Self::PlannerStatus => one(Topic::PlannerStatus),
             Self::PlannerForecastSource => one(Topic::PlannerForecastSource),
             Self::PlannerSwitch => one(Topic::PlannerSwitch),
+            Self::PlannerTask => one(Topic::PlannerTask),
             Self::ForecastScore => one(Topic::ForecastScore(ANY)),
             Self::SimTruth => one(Topic::SimTruth),
             Self::SimSummary => one(Topic::SimSummary),
@@ -194,6 +199,7 @@ impl<'a> Topic<'a> {
             Self::PlannerStatus => TopicKind::PlannerStatus,
             Self::PlannerForecastSource => TopicKind::PlannerForecastSource,
             Self::PlannerSwitch => TopicKind::PlannerSwitch,
+            Self::PlannerTask => TopicKind::PlannerTask,
             Self::ForecastScore(_) => TopicKind::ForecastScore,
             Self::SimTruth => TopicKind::SimTruth,
             Self::SimSummary => TopicKind::SimSummary,
@@ -255,6 +261,7 @@ impl<'a> Topic<'a> {
             Self::PlannerStatus => "planner/status".into(),
             Self::PlannerForecastSource => "planner/forecast-source".into(),
             Self::PlannerSwitch => "planner/switch".into(),
+            Self::PlannerTask => "planner/task".into(),
             Self::ForecastScore(id) => format!("forecast-score/{id}"),
             Self::SimTruth => "sim/truth".into(),
             Self::SimSummary => "sim/summary".into(),
@@ -285,6 +292,7 @@ impl<'a> Topic<'a> {
             "planner/status" => Self::PlannerStatus,
             "planner/forecast-source" => Self::PlannerForecastSource,
             "planner/switch" => Self::PlannerSwitch,
+            "planner/task" => Self::PlannerTask,
             "sim/truth" => Self::SimTruth,
             "sim/summary" => Self::SimSummary,
             "recorder/status" => Self::RecorderStatus,
@@ -351,6 +359,7 @@ impl<'a> Topic<'a> {
             Self::TaskReference => crate::TaskReference::NAME,
             Self::Log { .. } => crate::LogLine::NAME,
             Self::PlannerSwitch
+            | Self::PlannerTask
             | Self::Frames
             | Self::Scene
             | Self::TargetPose
@@ -442,6 +451,11 @@ impl Keys {
     /// [`Topic::PlannerForecastSource`].
     pub fn planner_forecast_source(&self) -> String {
         self.key(Topic::PlannerForecastSource)
+    }
+
+    /// [`Topic::PlannerTask`].
+    pub fn planner_task(&self) -> String {
+        self.key(Topic::PlannerTask)
     }
 
     /// [`Topic::TaskReference`].

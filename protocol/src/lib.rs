@@ -28,7 +28,10 @@ pub use log::{LogLine, LOG_LEVELS, MAX_LOG_MESSAGE_BYTES, MAX_LOG_NAME_BYTES};
 pub use messages::*;
 pub use recorder_status::{RecorderStatus, MAX_RECORDER_ERROR_BYTES};
 pub use schema::viewer_rule_violations;
-pub use task::{TaskGeometry, TaskReference, ToolPose, MAX_PREVIEW, TASK_PHASES};
+pub use task::{
+    TaskGeometry, TaskReference, TaskReply, TaskRequest, ToolPose, MAX_PREVIEW,
+    MAX_TASK_MESSAGE_BYTES, TASK_ACTIONS, TASK_PHASES,
+};
 pub use upgrade::{decode_recorded, upgrade_payload, OLDEST_READABLE_SCHEMA_VERSION};
 pub use validate::{
     Announced, Binding, DropCounter, DropKind, SeqTracker, SeqVerdict, MAX_TRACKED_SOURCES,
@@ -171,6 +174,8 @@ message_types!(
     RecorderStatus,
     LogLine,
     TaskReference,
+    TaskRequest,
+    TaskReply,
 );
 
 /// Encodes a message as JSON.

@@ -139,3 +139,79 @@ impl Validate for TaskReference {
         )
     }
 }
+
+/// What an operator asks of the planner's task (`planner/task`).
+pub const TASK_ACTIONS: [&str; 3] = ["start", "stop", "status"];
+
+/// The longest [`TaskReply::message`] accepted, bytes.
+pub const MAX_TASK_MESSAGE_BYTES: usize = 4096;
+
+/// A request to the planner's task queryable (`planner/task`): start the scenario's task
+/// from the next step, stop it (the tool holds where it is), or say how it stands.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct TaskRequest {
+    /// Header.
+    pub header: Header,
+    /// `start`, `stop` or `status`.
+    pub action: String,
+}
+
+impl Validate for TaskRequest {
+    fn validate(&self) -> Result<(), DecodeError> {
+        if TASK_ACTIONS.contains(&self.action.as_str()) {
+            Ok(())
+        } else {
+            Err(DecodeError::Invalid(format!(
+                "task action '{:.16}' is not one of {TASK_ACTIONS:?}",
+                self.action
+            )))
+        }
+    }
+}
+
+/// The planner's answer to a task request.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct TaskReply {
+    /// Header.
+    pub header: Header,
+    /// Whether the request was carried out.
+    pub ok: bool,
+    /// What happened, or why not.
+    pub message: String,
+    /// The task after the request: `hold` or `pile-raster`.
+    pub task: String,
+    /// The running task's phase (`approach`, `path`, `done`; none while it waits for its
+    /// start step, or under `hold`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub phase: Option<String>,
+    /// How far along the path the reference is, m.
+    pub path_m: f64,
+    /// The path's length, m (0 under `hold`).
+    pub path_length_m: f64,
+}
+
+impl Validate for TaskReply {
+    fn validate(&self) -> Result<(), DecodeError> {
+        if self.message.len() > MAX_TASK_MESSAGE_BYTES {
+            return Err(DecodeError::Invalid(format!(
+                "task reply message over {MAX_TASK_MESSAGE_BYTES} bytes"
+            )));
+        }
+        if !["hold", "pile-raster"].contains(&self.task.as_str()) {
+            return Err(DecodeError::Invalid(format!(
+                "task '{:.16}' is not hold or pile-raster",
+                self.task
+            )));
+        }
+        if let Some(p) = &self.phase {
+            if !TASK_PHASES.contains(&p.as_str()) {
+                return Err(DecodeError::Invalid(format!(
+                    "task phase '{p:.16}' is unknown"
+                )));
+            }
+        }
+        finite("path_m", [self.path_m, self.path_length_m])
+    }
+}

@@ -18,6 +18,7 @@ pub mod report;
 pub mod schema;
 pub mod sweep;
 pub mod switch;
+pub mod task;
 pub mod up;
 pub mod vehicle_sim;
 pub mod view;

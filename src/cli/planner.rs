@@ -71,7 +71,11 @@ pub fn run(a: PlannerArgs) -> anyhow::Result<()> {
         score_window: rt.score_window,
         score_every: rt.score_every_steps,
         startup_timeout: Duration::from_secs_f64(a.startup_timeout.max(0.0)),
-        task: scn.pile_task()?.map(|(task, _)| task),
+        task: scn
+            .task_definition()
+            .map(|(task, _)| task)
+            .map_err(|e| e.to_string()),
+        task_at_start: scn.task.kind == ::planner::task::TaskKind::PileRaster,
     };
     let id = opts.id.clone();
     run_component(

@@ -126,7 +126,7 @@ pub fn run(a: UpArgs) -> anyhow::Result<()> {
             (a.record.clone()).unwrap_or_else(|| recorder::node::record::default_path(&net.robot))
         }),
         foxglove: a.foxglove,
-        task: scn.task_join()?,
+        task: scn.task_join_any(),
     };
     // Before the session's threads and the children start: they inherit it.
     if let Err(e) = node_kit::priority::set_process_nice(a.nice) {

@@ -110,7 +110,10 @@ impl Session {
     /// The task's metrics from the recorded references, truths and joints, as `up` computes
     /// them live (None without a task in the recorded scenario).
     pub fn task_metrics(&self) -> Option<planner::task::TaskMetrics> {
-        let mut join = self.scenario.task_join().ok()??;
+        if self.task_references.is_empty() {
+            return None;
+        }
+        let mut join = self.scenario.task_join_any()?;
         let states: BTreeMap<u64, _> = self.states.iter().map(|s| (s.header.k, s)).collect();
         let truths: BTreeMap<u64, _> = self.truths.iter().map(|t| (t.header.k, t)).collect();
         // Step by step, as they were published (the join holds a bounded window).

@@ -308,7 +308,9 @@ impl Monitor {
                 limit_violations: sm.limit_violations as usize,
                 guard_trips: c.guard_trips,
                 oracle_gain_share: None,
-                task: self.task.as_ref().map(planner::task::TaskJoin::finish),
+                task: (self.task.as_ref())
+                    .filter(|j| j.references() > 0)
+                    .map(planner::task::TaskJoin::finish),
             },
             missed_ticks: sm.missed_ticks,
             fallback_ticks: c.fallback,

@@ -161,6 +161,12 @@ impl Scenario {
         if self.task.kind == TaskKind::Hold {
             return Ok(None);
         }
+        self.task_definition().map(Some)
+    }
+
+    /// The `[task]` section's pile-cleaning task whatever `task.kind` says (what `auvms task
+    /// start` starts on a running system), placed and checked as [`Scenario::pile_task`].
+    pub fn task_definition(&self) -> Result<(PileTask, Feasibility), ConfigError> {
         let invalid = |e: planner::PlannerError| {
             let (field, message) = match e {
                 planner::PlannerError::Invalid { field, message } => (field, message),
@@ -221,7 +227,7 @@ impl Scenario {
         };
         let found = planner::task::check_reach(&system, &vehicle, &self.arm.q0_rad, &task, &limits)
             .map_err(invalid)?;
-        Ok(Some((task, found)))
+        Ok((task, found))
     }
 
     /// The task's metrics over the messages of a run (None for `hold`): `up`'s monitor and
@@ -230,6 +236,17 @@ impl Scenario {
         let Some((task, _)) = self.pile_task()? else {
             return Ok(None);
         };
+        self.join_of(&task).map(Some)
+    }
+
+    /// [`Scenario::task_join`] of the `[task]` section whatever `task.kind` says (a task
+    /// started on request), or None if it is not a task the arm can run.
+    pub fn task_join_any(&self) -> Option<planner::task::TaskJoin> {
+        let (task, _) = self.task_definition().ok()?;
+        self.join_of(&task).ok()
+    }
+
+    fn join_of(&self, task: &PileTask) -> Result<planner::task::TaskJoin, ConfigError> {
         let score = planner::task::TaskScore::new(
             &task.geometry,
             task.cleaning,
@@ -237,9 +254,6 @@ impl Scenario {
             self.arm.q_min_rad,
             self.arm.q_max_rad,
         );
-        Ok(Some(planner::task::TaskJoin::new(
-            score,
-            self.system()?.arm,
-        )))
+        Ok(planner::task::TaskJoin::new(score, self.system()?.arm))
     }
 }

@@ -306,3 +306,48 @@ fn a_lockstep_up_of_the_task_is_the_sweep_and_its_recording_gives_the_same_metri
     );
     assert!((a - b).abs() <= 0.1, "coverage: recomputed {a} % vs {b} %");
 }
+
+/// `auvms task` on a running (realtime) `up` of the hold task: asked after, started, seen on
+/// its path, stopped, and refused what makes no sense; `up --json` then has the task's
+/// metrics of the part it ran.
+#[test]
+fn an_operator_starts_and_stops_the_task_on_a_running_system() {
+    let _one = common::serial();
+    let dir = tempfile::tempdir().unwrap();
+    let json = dir.path().join("up.json");
+    let up = common::Up::new("tsk").duration(14).no_record().json(&json);
+    let child = up.spawn();
+    let net = ["--connect", up.endpoint(), "--robot", up.robot()];
+    let task = |action: &str| common::auvms(&[&["task", action][..], &net].concat());
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(10);
+    loop {
+        let out = task("status");
+        if out.status.success() {
+            common::assert_succeeds_saying(&out, &["task hold"]);
+            break;
+        }
+        assert!(
+            std::time::Instant::now() < deadline,
+            "no planner answered: {}",
+            common::stderr(&out)
+        );
+        std::thread::sleep(std::time::Duration::from_millis(200));
+    }
+    common::assert_succeeds_saying(&task("start"), &["pile-raster starts at step"]);
+    common::assert_fails_saying(&task("start"), &["a task is running"]);
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(8);
+    while !common::stdout(&task("status")).contains("phase path") {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "the task never reached its path"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(200));
+    }
+    common::assert_succeeds_saying(&task("stop"), &["the tool holds where it is", "task hold"]);
+    common::assert_fails_saying(&task("stop"), &["no task is running"]);
+    let out = child.finish(std::time::Duration::from_secs(30));
+    assert!(out.status.success(), "{}", common::stderr(&out));
+    let m = common::read_json(&json);
+    assert!(m["path_steps"].as_u64().unwrap() > 0, "{m}");
+    assert_eq!(m["missed_ticks"], 0, "{m}");
+}

@@ -275,6 +275,65 @@ impl NodeState {
     }
 
     /// Counts a drop decided before decoding (an oversized payload, a rate limit).
+    /// Answers one task request (`planner/task`): start the scenario's task from the next
+    /// step, stop it, or say how it stands.
+    pub fn task_reply(&mut self, src: &Source, request: &[u8]) -> protocol::TaskReply {
+        let next_step = self.last_command.as_ref().map_or(0, |c| c.header.k + 1);
+        let (ok, message) = match protocol::decode::<protocol::TaskRequest>(request) {
+            Err(e) => (false, format!("bad request: {e}")),
+            Ok(r) => match (r.action.as_str(), self.controller.as_mut()) {
+                ("status", _) => (true, "status".to_string()),
+                (_, None) => (
+                    false,
+                    "the planner has no target yet: try again".to_string(),
+                ),
+                ("start", Some(c)) => match (&self.opts.task, c.reference()) {
+                    (_, Some(r)) if r.at(next_step).phase != crate::task::Phase::Done => (
+                        false,
+                        "a task is running: stop it first (auvms task stop)".to_string(),
+                    ),
+                    (Err(why), _) => (false, format!("no task to start: {why}")),
+                    (Ok(task), _) => {
+                        let mut task = task.clone();
+                        task.start_step = next_step;
+                        match c.set_task(task) {
+                            Ok(()) => {
+                                tracing::info!(step = next_step, "task started by request");
+                                (true, format!("pile-raster starts at step {next_step}"))
+                            }
+                            Err(e) => (false, e.to_string()),
+                        }
+                    }
+                },
+                ("stop", Some(c)) => {
+                    if c.task().is_some() {
+                        c.stop_task();
+                        tracing::info!(step = next_step, "task stopped by request");
+                        (true, "stopped: the tool holds where it is".to_string())
+                    } else {
+                        (false, "no task is running".to_string())
+                    }
+                }
+                (other, _) => (false, format!("unknown action {other}")),
+            },
+        };
+        let c = self.controller.as_ref();
+        let reference = c.and_then(Controller::reference);
+        let now = reference.map(|r| r.at(next_step.saturating_sub(1)));
+        protocol::TaskReply {
+            header: src.header(0, node_kit::epoch_ns()),
+            ok,
+            message,
+            task: match c.and_then(Controller::task) {
+                Some(_) => "pile-raster".into(),
+                None => "hold".into(),
+            },
+            phase: now.map(|r| r.phase.as_str().to_string()),
+            path_m: now.map_or(0.0, |r| r.path_m),
+            path_length_m: reference.map_or(0.0, |r| r.path().length_m()),
+        }
+    }
+
     pub fn drop_message(&mut self, kind: DropKind, key: &str, why: &dyn std::fmt::Display) {
         self.inbox.drop(kind, key, why);
     }
@@ -358,7 +417,7 @@ impl NodeState {
             let target = Transform::from_arrays(&t.position_m, &t.rotation);
             match Controller::new(self.opts.system.clone(), self.opts.mpc.clone(), target) {
                 Ok(mut c) => {
-                    if let Some(task) = self.opts.task.clone() {
+                    if let (true, Ok(task)) = (self.opts.task_at_start, self.opts.task.clone()) {
                         if let Err(e) = c.set_task(task) {
                             tracing::error!("cannot run the task: {e}");
                         }

@@ -22,6 +22,7 @@ pub struct TaskJoin {
     qs: BTreeMap<u64, [f64; JOINTS]>,
     /// The next step to score: an older one arriving late is dropped.
     next: u64,
+    received: u64,
 }
 
 fn insert_bounded<T>(map: &mut BTreeMap<u64, T>, k: u64, v: T) {
@@ -41,11 +42,18 @@ impl TaskJoin {
             ees: BTreeMap::new(),
             qs: BTreeMap::new(),
             next: 0,
+            received: 0,
         }
+    }
+
+    /// References received so far.
+    pub fn references(&self) -> u64 {
+        self.received
     }
 
     /// The reference of step k.
     pub fn reference(&mut self, k: u64, r: RefPose) {
+        self.received += 1;
         if k >= self.next {
             insert_bounded(&mut self.refs, k, r);
             self.advance();

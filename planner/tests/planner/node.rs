@@ -32,7 +32,8 @@ fn options(clock: ClockKind) -> PlannerNodeOptions {
         score_window: 200,
         score_every: 20,
         startup_timeout: Duration::from_secs(5),
-        task: None,
+        task: Err("none in this test".into()),
+        task_at_start: false,
     }
 }
 

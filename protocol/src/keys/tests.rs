@@ -13,6 +13,7 @@ fn one_of_each() -> Vec<Topic<'static>> {
         Topic::PlannerStatus,
         Topic::PlannerForecastSource,
         Topic::PlannerSwitch,
+        Topic::PlannerTask,
         Topic::ForecastScore("x"),
         Topic::SimTruth,
         Topic::SimSummary,

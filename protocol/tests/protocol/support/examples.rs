@@ -168,6 +168,19 @@ pub fn examples() -> Vec<(&'static str, Value)> {
             selected: "ar3".into(),
         }),
         j(&task_reference()),
+        j(&TaskRequest {
+            header: header(0),
+            action: "start".into(),
+        }),
+        j(&TaskReply {
+            header: header(0),
+            ok: true,
+            message: "started".into(),
+            task: "pile-raster".into(),
+            phase: Some("approach".into()),
+            path_m: 0.0,
+            path_length_m: 1.338,
+        }),
     ]
 }
 
