@@ -80,6 +80,7 @@ struct RobotView {
     /// The stream ids seen (at most [`MAX_FORECAST_STREAMS`]).
     streams: std::collections::BTreeSet<String>,
     scene_sent_ns: Option<u64>,
+    task_scene_sent_ns: Option<u64>,
 }
 
 /// Derives Foxglove's views from the wire messages (see the module's rustdoc).
@@ -199,6 +200,24 @@ impl Deriver {
             Topic::Forecast(id) => {
                 if let Ok(f) = protocol::decode::<Forecast>(payload) {
                     self.derive_forecast(robot, id, f, out);
+                }
+            }
+            Topic::TaskReference => {
+                let Ok(r) = protocol::decode::<protocol::TaskReference>(payload) else {
+                    return;
+                };
+                let Some(view) = self.robot(robot) else {
+                    return;
+                };
+                let stamp = r.header.stamp_ns;
+                let resend = match view.task_scene_sent_ns {
+                    None => true,
+                    Some(sent) => stamp < sent || stamp - sent >= SCENE_RESEND_NS,
+                };
+                if resend {
+                    view.task_scene_sent_ns = Some(stamp);
+                    let scene = crate::task_scene::task_scene(&r, stamp);
+                    push(out, at(Topic::Scene), foxglove::SCENE_UPDATE, &scene, stamp);
                 }
             }
             Topic::Log { component, id } => {

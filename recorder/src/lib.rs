@@ -28,6 +28,7 @@ mod play;
 mod read;
 mod recover;
 pub mod scene;
+pub mod task_scene;
 mod time_base;
 pub use derive::{DeriveStats, Derived, Deriver};
 pub use frames::frames_of;

@@ -270,6 +270,19 @@ fn a_lockstep_up_of_the_task_is_the_sweep_and_its_recording_gives_the_same_metri
     for f in fields {
         assert_eq!(up[f], sweep[f], "{f}: up {} vs sweep {}", up[f], sweep[f]);
     }
+    // The recording's scene shows the pile, the patch, the lanes and the jet.
+    let bytes = std::fs::read(&rec).unwrap();
+    let task_scene = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(|m| m.unwrap())
+        .filter(|m| m.channel.topic.ends_with("/scene"))
+        .any(|m| {
+            let text = String::from_utf8_lossy(&m.data);
+            ["task-pile", "task-patch", "task-lanes", "task-jet"]
+                .iter()
+                .all(|id| text.contains(&format!("\"{id}\"")))
+        });
+    assert!(task_scene, "no scene update with the task's entities");
     // report reads them back from the recording.
     let report = common::auvms_json(
         &["report", rec.to_str().unwrap()],
