@@ -243,19 +243,20 @@ fn a_lockstep_up_of_the_task_is_the_sweep_and_its_recording_gives_the_same_metri
     let dir = tempfile::tempdir().unwrap();
     let rec = dir.path().join("pile.mcap");
     let up_json = dir.path().join("up.json");
-    let out = common::Up::new("pile")
+    // The task layout's robot and predictor are up's defaults (spir, ar2).
+    let out = common::Up::new("spir")
         .lockstep()
         .duration(40)
         .record(&rec)
         .json(&up_json)
-        .args(&["--task", "pile-raster", "--predictor", "rls16"])
+        .args(&["--task", "pile-raster"])
         .output();
     assert!(out.status.success(), "{}", common::stderr(&out));
     let up: serde_json::Value = serde_json::from_slice(&std::fs::read(&up_json).unwrap()).unwrap();
     // The in-process loop on the same scenario: the same figures to the last digit.
     let mut scn = pile("");
     scn.timing.duration_secs = 40.0;
-    let sweep = serde_json::to_value(run(&scn, None, PredictorSpec::Rls(16))).unwrap();
+    let sweep = serde_json::to_value(run(&scn, None, PredictorSpec::Ar(2))).unwrap();
     let fields = [
         "path_steps",
         "track_pos_mean_mm",
@@ -283,6 +284,25 @@ fn a_lockstep_up_of_the_task_is_the_sweep_and_its_recording_gives_the_same_metri
                 .all(|id| text.contains(&format!("\"{id}\"")))
         });
     assert!(task_scene, "no scene update with the task's entities");
+    // Every topic of the task's layout is a channel of the recording.
+    let layout: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(
+            common::workspace_root().join("configs/foxglove/auvms-task-layout.json"),
+        )
+        .unwrap(),
+    )
+    .unwrap();
+    let summary = mcap::Summary::read(&bytes).unwrap().expect("a summary");
+    let channels: std::collections::BTreeSet<String> =
+        summary.channels.values().map(|c| c.topic.clone()).collect();
+    let named = crate::scene::layout_topics(&layout);
+    assert!(named.contains("auvms/spir/task/reference"), "{named:?}");
+    for t in named {
+        assert!(
+            channels.contains(&t),
+            "the task layout names {t}, not a channel: {channels:?}"
+        );
+    }
     // report reads them back from the recording.
     let report = common::auvms_json(
         &["report", rec.to_str().unwrap()],

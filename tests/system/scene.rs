@@ -40,7 +40,7 @@ fn path_topic(path: &str) -> String {
 }
 
 /// Every topic the layout names: the 3D panel's topics, the plots' paths, the Log panel's.
-fn layout_topics(layout: &serde_json::Value) -> BTreeSet<String> {
+pub(crate) fn layout_topics(layout: &serde_json::Value) -> BTreeSet<String> {
     let mut topics = BTreeSet::new();
     let panels = layout["configById"].as_object().expect("configById");
     for (id, config) in panels {
