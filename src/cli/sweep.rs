@@ -109,6 +109,9 @@ pub fn run(a: SweepArgs) -> anyhow::Result<()> {
             if let Some(rows) = &r.series {
                 sweep::write_series(&dir.join(sweep::series_file_name(&r.spec)), rows)?;
             }
+            if let Some(detail) = &r.task_detail {
+                sweep::write_task_files(dir, &r.spec, scn.timing.dt_secs, detail)?;
+            }
         }
         println!("wrote {} time series into {}", results.len(), dir.display());
     }

@@ -129,6 +129,8 @@ pub struct RunResult {
     pub counters: PlanCounters,
     /// The time series, when asked for.
     pub series: Option<Vec<SeriesRow>>,
+    /// A task's steps on its path and its coverage map, with the time series.
+    pub task_detail: Option<(Vec<planner::task::TaskStep>, planner::task::CoverageGrid)>,
 }
 
 /// Errors of a run.
@@ -311,7 +313,13 @@ pub fn run_inspected(
         let (pos, ang) = metrics.record(k, &ee, &target);
         if let (Some(score), Some(r)) = (task_score.as_mut(), controller.reference()) {
             let q = sim.joints();
-            score.record(&r.at(k as u64), &ee, q, system.arm.manipulability(q));
+            score.record(
+                k as u64,
+                &r.at(k as u64),
+                &ee,
+                q,
+                system.arm.manipulability(q),
+            );
         }
         let report = sim.step(&outcome.qdot_rad_s, &Vector6::from(*nu_k));
         let nu_total: [f64; 6] = report.nu_total.into();
@@ -354,6 +362,10 @@ pub fn run_inspected(
             task: task_score.as_ref().map(planner::task::TaskScore::finish),
         },
         counters: controller.counters(),
+        task_detail: task_score
+            .as_ref()
+            .filter(|_| series.is_some())
+            .map(|s| (s.steps().to_vec(), s.grid().clone())),
         series,
     })
 }

@@ -9,3 +9,4 @@ pub mod plot;
 pub mod predict;
 pub mod report;
 pub mod sweep;
+pub mod task_plot;

@@ -15,7 +15,7 @@ const FONT_CANDIDATES: [&str; 3] = [
     "/usr/share/fonts/TTF/DejaVuSans.ttf",
 ];
 
-fn ensure_font() -> anyhow::Result<()> {
+pub(crate) fn ensure_font() -> anyhow::Result<()> {
     static FONT: OnceLock<Result<(), String>> = OnceLock::new();
     FONT.get_or_init(|| {
         let env = std::env::var("AUVMS_FONT").ok();
@@ -82,9 +82,9 @@ impl RunSeries {
     }
 }
 
-type Line<'a> = (String, &'a [f64], &'a [f64], RGBColor);
+pub(crate) type Line<'a> = (String, &'a [f64], &'a [f64], RGBColor);
 
-const COLORS: [RGBColor; 5] = [
+pub(crate) const COLORS: [RGBColor; 5] = [
     RGBColor(31, 119, 180),
     RGBColor(214, 39, 40),
     RGBColor(44, 160, 44),
@@ -324,10 +324,10 @@ pub fn plot_dir(csv_dir: &Path, out: &Path) -> anyhow::Result<Vec<PathBuf>> {
 }
 
 /// One panel of a figure: title, y label, lines.
-type Panel<'a> = (String, String, Vec<Line<'a>>);
+pub(crate) type Panel<'a> = (String, String, Vec<Line<'a>>);
 
 /// Draws `panels` stacked vertically into the PNG `path`.
-fn figure(path: &Path, size: (u32, u32), panels: &[Panel<'_>]) -> anyhow::Result<()> {
+pub(crate) fn figure(path: &Path, size: (u32, u32), panels: &[Panel<'_>]) -> anyhow::Result<()> {
     let root = BitMapBackend::new(path, size).into_drawing_area();
     root.fill(&WHITE).map_err(|e| anyhow::anyhow!("{e}"))?;
     let areas = root.split_evenly((panels.len(), 1));

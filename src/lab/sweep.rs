@@ -147,6 +147,49 @@ pub fn series_file_name(spec: &RunSpec) -> String {
     format!("N{}-{}.csv", spec.horizon, spec.label())
 }
 
+/// Writes a task run's steps on its path (`<run>.task.csv`: t_secs, track_err_mm,
+/// standoff_err_mm, tool_angle_err_deg) and its coverage map (`<run>.coverage.csv`: the
+/// unrolled cell centre arc_m and height_m, cleaned 0 or 1, the stand-off error in mm of what
+/// cleaned it) beside its series in `dir`.
+pub fn write_task_files(
+    dir: &Path,
+    spec: &RunSpec,
+    dt_secs: f64,
+    (steps, grid): &(Vec<planner::task::TaskStep>, planner::task::CoverageGrid),
+) -> anyhow::Result<()> {
+    let stem = series_file_name(spec);
+    let stem = stem.trim_end_matches(".csv");
+    let create = |name: String| -> anyhow::Result<std::io::BufWriter<std::fs::File>> {
+        let path = dir.join(name);
+        let f = std::fs::File::create(&path)
+            .with_context(|| format!("cannot create {}", path.display()))?;
+        Ok(std::io::BufWriter::new(f))
+    };
+    let mut w = create(format!("{stem}.task.csv"))?;
+    writeln!(w, "t_secs,track_err_mm,standoff_err_mm,tool_angle_err_deg")?;
+    for s in steps {
+        writeln!(
+            w,
+            "{},{},{},{}",
+            s.k as f64 * dt_secs,
+            s.track_mm,
+            s.standoff_err_mm,
+            s.angle_deg
+        )?;
+    }
+    w.flush()?;
+    let mut w = create(format!("{stem}.coverage.csv"))?;
+    writeln!(w, "arc_m,height_m,cleaned,standoff_err_mm")?;
+    for ((s, h), cleaned) in grid.cells() {
+        match cleaned {
+            Some(e) => writeln!(w, "{s},{h},1,{e}")?,
+            None => writeln!(w, "{s},{h},0,0")?,
+        }
+    }
+    w.flush()?;
+    Ok(())
+}
+
 /// Writes one run's series as CSV.
 pub fn write_series(path: &Path, rows: &[SeriesRow]) -> anyhow::Result<()> {
     let file =

@@ -384,3 +384,57 @@ fn an_operator_starts_and_stops_the_task_on_a_running_system() {
     assert!(m["path_steps"].as_u64().unwrap() > 0, "{m}");
     assert_eq!(m["missed_ticks"], 0, "{m}");
 }
+
+/// `sweep --task pile-raster --csv-dir` writes each run's path steps and coverage map, and
+/// `plot` draws the coverage maps and the tracking error from them.
+#[test]
+fn plot_draws_the_coverage_map_and_the_tracking_error_of_each_predictor() {
+    let _any = common::parallel();
+    let dir = tempfile::tempdir().unwrap();
+    let (csv, png, json) = (
+        dir.path().join("csv"),
+        dir.path().join("png"),
+        dir.path().join("s.json"),
+    );
+    let s = |p: &Path| p.to_str().unwrap().to_string();
+    let swept = common::auvms_json(
+        &[
+            "sweep",
+            "--task",
+            "pile-raster",
+            "--horizons",
+            "3",
+            "--predictors",
+            "none,rls16",
+            "--csv-dir",
+            &s(&csv),
+        ],
+        &json,
+    );
+    // The map's cells and the steps agree with the run's own metrics.
+    for (i, label) in ["none", "rls16"].iter().enumerate() {
+        let map = std::fs::read_to_string(csv.join(format!("N3-{label}.coverage.csv"))).unwrap();
+        let rows: Vec<&str> = map.lines().skip(1).collect();
+        let cleaned = rows
+            .iter()
+            .filter(|r| r.split(',').nth(2) == Some("1"))
+            .count();
+        let pct = 100.0 * cleaned as f64 / rows.len() as f64;
+        assert!(
+            (pct - swept[i]["coverage_pct"].as_f64().unwrap()).abs() < 1e-9,
+            "{label}"
+        );
+        let steps = std::fs::read_to_string(csv.join(format!("N3-{label}.task.csv"))).unwrap();
+        assert_eq!(
+            steps.lines().count() as u64 - 1,
+            swept[i]["path_steps"].as_u64().unwrap()
+        );
+    }
+    let out = common::auvms(&["plot", "--csv-dir", &s(&csv), "--out", &s(&png)]);
+    common::assert_succeeds_saying(&out, &["task_coverage.png", "task_tracking.png"]);
+    for f in ["task_coverage.png", "task_tracking.png"] {
+        let bytes = std::fs::read(png.join(f)).unwrap();
+        assert_eq!(&bytes[1..4], b"PNG", "{f}");
+        assert!(bytes.len() > 20_000, "{f}: {} bytes", bytes.len());
+    }
+}

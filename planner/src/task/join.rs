@@ -85,7 +85,8 @@ impl TaskJoin {
                         self.score.gap();
                     }
                     if let Some(r) = self.refs.remove(&k) {
-                        self.score.record(&r, &ee, &q, self.arm.manipulability(&q));
+                        self.score
+                            .record(k, &r, &ee, &q, self.arm.manipulability(&q));
                     }
                     self.next = k + 1;
                     self.ees.retain(|&s, _| s > k);

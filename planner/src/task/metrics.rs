@@ -110,6 +110,19 @@ pub struct TaskMetrics {
     pub min_manipulability: f64,
 }
 
+/// One step of the path, as scored.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct TaskStep {
+    /// The control step.
+    pub k: u64,
+    /// The tool point's distance from its reference, mm.
+    pub track_mm: f64,
+    /// The stand-off error, mm (positive: too far from the surface).
+    pub standoff_err_mm: f64,
+    /// The tool axis's angle from its reference, deg.
+    pub angle_deg: f64,
+}
+
 /// One step's sample at the tool: whether it may clean, and where it hits the surface.
 #[derive(Debug, Clone, Copy)]
 struct ToolSample {
@@ -128,6 +141,7 @@ pub struct TaskScore {
     q_max_rad: [f64; JOINTS],
     grid: CoverageGrid,
     track_mm: Vec<f64>,
+    steps: Vec<TaskStep>,
     standoff_sum_mm: f64,
     angle_sum_deg: f64,
     min_margin_rad: f64,
@@ -152,6 +166,7 @@ impl TaskScore {
             q_min_rad,
             q_max_rad,
             track_mm: Vec::new(),
+            steps: Vec::new(),
             standoff_sum_mm: 0.0,
             angle_sum_deg: 0.0,
             min_margin_rad: f64::INFINITY,
@@ -164,6 +179,7 @@ impl TaskScore {
     /// manipulability there. Steps off the path are ignored.
     pub fn record(
         &mut self,
+        k: u64,
         reference: &RefPose,
         ee: &Transform,
         q_rad: &[f64; JOINTS],
@@ -181,6 +197,12 @@ impl TaskScore {
         let angle_deg = u.angle(&reference.axis).to_degrees();
         self.standoff_sum_mm += standoff_err_mm.abs();
         self.angle_sum_deg += angle_deg;
+        self.steps.push(TaskStep {
+            k,
+            track_mm: self.track_mm.last().copied().unwrap_or(0.0),
+            standoff_err_mm,
+            angle_deg,
+        });
         for i in 0..JOINTS {
             let margin = (q_rad[i] - self.q_min_rad[i]).min(self.q_max_rad[i] - q_rad[i]);
             self.min_margin_rad = self.min_margin_rad.min(margin);
@@ -209,6 +231,11 @@ impl TaskScore {
     /// A step is missing: the next step starts no segment from the last.
     pub fn gap(&mut self) {
         self.last = None;
+    }
+
+    /// The path's steps scored so far, in order.
+    pub fn steps(&self) -> &[TaskStep] {
+        &self.steps
     }
 
     /// The coverage map so far.

@@ -16,7 +16,7 @@ pub mod wire;
 
 pub use feasible::{check_reach, ArmLimits, Feasibility, SPEED_SHARE};
 pub use join::{TaskJoin, MAX_PENDING};
-pub use metrics::{CoverageGrid, TaskMetrics, TaskScore, CELL_M};
+pub use metrics::{CoverageGrid, TaskMetrics, TaskScore, TaskStep, CELL_M};
 pub use path::{Piece, RasterPath};
 pub use reference::{Phase, RefPose, Reference};
 

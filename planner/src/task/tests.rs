@@ -171,7 +171,7 @@ fn a_perfect_tool_covers_the_whole_patch_and_one_missing_lane_leaves_a_gap() {
             }
             let mut truth = r.at(k);
             truth.rotation = pose.rotation;
-            s.record(&r.at(k), &truth.transform(), &Q0, 1.0);
+            s.record(k, &r.at(k), &truth.transform(), &Q0, 1.0);
         }
         s.finish()
     };
@@ -214,6 +214,7 @@ fn in_calm_water_the_controller_tracks_the_path_within_a_millimetre() {
             let o = c.plan(k, &q, &still, &forecast).unwrap();
             if let Some(r) = c.reference() {
                 score.record(
+                    k,
                     &r.at(k),
                     &sys.ee_transform(&still, &q),
                     &q,
