@@ -213,8 +213,14 @@ impl ErrorModel {
         let error = pose_error(&s.ee, target);
         let e_r = Vector3::new(error[3], error[4], error[5]);
         let att = left_jacobian_inverse(&e_r) * target.rotation.transpose();
+        Self::mapped(s, error, &att)
+    }
+
+    /// The model of `error` whose position rows are the spatial maps' linear rows and whose
+    /// attitude rows are `att` times their angular rows (omega_I).
+    fn mapped(s: &EeState, error: Vector6<f64>, att: &Matrix3<f64>) -> Self {
         let mut m = Matrix6::identity();
-        m.fixed_view_mut::<3, 3>(3, 3).copy_from(&att);
+        m.fixed_view_mut::<3, 3>(3, 3).copy_from(att);
         Self {
             error,
             a_q: m * s.jac_q,
@@ -298,14 +304,6 @@ impl ErrorModel {
     ) -> Self {
         let error = tool_axis_error(&s.ee, target_position, target_axis, axis);
         let u = axis.direction(&s.ee.rotation);
-        let att = -(skew(target_axis) * skew(&u));
-        let mut m = Matrix6::identity();
-        m.fixed_view_mut::<3, 3>(3, 3).copy_from(&att);
-        // Rows 3-5 of the spatial maps are omega_I; the attitude block of m maps it.
-        Self {
-            error,
-            a_q: m * s.jac_q,
-            a_nu: m * s.jac_nu,
-        }
+        Self::mapped(s, error, &-(skew(target_axis) * skew(&u)))
     }
 }

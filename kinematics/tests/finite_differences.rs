@@ -30,6 +30,32 @@ fn assert_close(a: &Matrix6<f64>, b: &Matrix6<f64>, tol: f64, what: &str) {
     assert!(err < tol, "{what}: max abs difference {err:e}\n{a}\n{b}");
 }
 
+/// Central differences of an error of the end-effector pose: per joint rate, and per body
+/// velocity component (the vehicle moved by exact integration).
+fn error_rates_fd(
+    sys: &kinematics::Auvms,
+    veh: &Transform,
+    q: &[f64; 6],
+    err: impl Fn(&Transform) -> Vector6<f64>,
+) -> (Matrix6<f64>, Matrix6<f64>) {
+    let mut fd_q = Matrix6::zeros();
+    let mut fd_nu = Matrix6::zeros();
+    for j in 0..6 {
+        let (mut qp, mut qm) = (*q, *q);
+        qp[j] += H;
+        qm[j] -= H;
+        let d = (err(&sys.ee_transform(veh, &qp)) - err(&sys.ee_transform(veh, &qm))) / (2.0 * H);
+        fd_q.set_column(j, &d);
+        let mut nu = Vector6::zeros();
+        nu[j] = 1.0;
+        let d = (err(&sys.ee_transform(&integrate_body_velocity(veh, &nu, H), q))
+            - err(&sys.ee_transform(&integrate_body_velocity(veh, &nu, -H), q)))
+            / (2.0 * H);
+        fd_nu.set_column(j, &d);
+    }
+    (fd_q, fd_nu)
+}
+
 prop_compose! {
     fn joints()(q in proptest::array::uniform6(-3.1f64..3.1)) -> [f64; 6] { q }
 }
@@ -136,21 +162,7 @@ proptest! {
         let target = sys.ee_transform(&veh, &q_target);
         let s = sys.ee_state(&veh, &q);
         let m = kinematics::ErrorModel::new(&s, &target);
-        let mut fd_q = Matrix6::zeros();
-        let mut fd_nu = Matrix6::zeros();
-        for j in 0..6 {
-            let (mut qp, mut qm) = (q, q);
-            qp[j] += H;
-            qm[j] -= H;
-            let d = (pose_error(&sys.ee_transform(&veh, &qp), &target)
-                - pose_error(&sys.ee_transform(&veh, &qm), &target)) / (2.0 * H);
-            fd_q.set_column(j, &d);
-            let mut nu = Vector6::zeros();
-            nu[j] = 1.0;
-            let d = (pose_error(&sys.ee_transform(&integrate_body_velocity(&veh, &nu, H), &q), &target)
-                - pose_error(&sys.ee_transform(&integrate_body_velocity(&veh, &nu, -H), &q), &target)) / (2.0 * H);
-            fd_nu.set_column(j, &d);
-        }
+        let (fd_q, fd_nu) = error_rates_fd(&sys, &veh, &q, |t| pose_error(t, &target));
         assert_close(&m.a_q, &fd_q, 1e-6, "A_q");
         assert_close(&m.a_nu, &fd_nu, 1e-6, "A_nu");
     }
@@ -170,20 +182,7 @@ proptest! {
         prop_assert!((m.error - err(&s.ee)).norm() < 1e-15);
         // The attitude error is perpendicular to the reference axis: two degrees of freedom.
         prop_assert!(m.error.fixed_rows::<3>(3).dot(&u_d).abs() < 1e-12);
-        let mut fd_q = Matrix6::zeros();
-        let mut fd_nu = Matrix6::zeros();
-        for j in 0..6 {
-            let (mut qp, mut qm) = (q, q);
-            qp[j] += H;
-            qm[j] -= H;
-            let d = (err(&sys.ee_transform(&veh, &qp)) - err(&sys.ee_transform(&veh, &qm))) / (2.0 * H);
-            fd_q.set_column(j, &d);
-            let mut nu = Vector6::zeros();
-            nu[j] = 1.0;
-            let d = (err(&sys.ee_transform(&integrate_body_velocity(&veh, &nu, H), &q))
-                - err(&sys.ee_transform(&integrate_body_velocity(&veh, &nu, -H), &q))) / (2.0 * H);
-            fd_nu.set_column(j, &d);
-        }
+        let (fd_q, fd_nu) = error_rates_fd(&sys, &veh, &q, err);
         assert_close(&m.a_q, &fd_q, 1e-6, "A_q (tool axis)");
         assert_close(&m.a_nu, &fd_nu, 1e-6, "A_nu (tool axis)");
     }

@@ -9,6 +9,8 @@
 
 pub mod acl;
 mod component;
+#[cfg(any(test, feature = "test-fixtures"))]
+pub mod fixtures;
 mod forecast_use;
 pub mod foxglove;
 pub mod keys;

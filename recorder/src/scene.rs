@@ -54,6 +54,11 @@ const TOOL: Color = Color {
     a: 1.0,
 };
 
+/// A colour from its red, green, blue and alpha, 0..1.
+pub const fn rgba(r: f64, g: f64, b: f64, a: f64) -> Color {
+    Color { r, g, b, a }
+}
+
 fn size(x: f64, y: f64, z: f64) -> foxglove::Vector3 {
     foxglove::Vector3 { x, y, z }
 }

@@ -11,37 +11,17 @@ use protocol::foxglove::{self, Color, CylinderPrimitive, Pose, SceneEntity, Scen
 use protocol::TaskReference;
 
 use crate::frames::vector_of;
-use crate::scene::segment;
+use crate::scene::{rgba, segment};
 
 /// Chords per arc drawn.
 const CHORDS: usize = 12;
 /// The diameter of the drawn lines, m.
 const LINE_M: f64 = 0.004;
 
-const PILE: Color = Color {
-    r: 0.45,
-    g: 0.45,
-    b: 0.4,
-    a: 0.5,
-};
-const PATCH: Color = Color {
-    r: 0.1,
-    g: 0.8,
-    b: 0.3,
-    a: 1.0,
-};
-const LANE: Color = Color {
-    r: 0.2,
-    g: 0.5,
-    b: 0.95,
-    a: 1.0,
-};
-const JET: Color = Color {
-    r: 0.9,
-    g: 0.2,
-    b: 0.2,
-    a: 1.0,
-};
+const PILE: Color = rgba(0.45, 0.45, 0.4, 0.5);
+const PATCH: Color = rgba(0.1, 0.8, 0.3, 1.0);
+const LANE: Color = rgba(0.2, 0.5, 0.95, 1.0);
+const JET: Color = rgba(0.9, 0.2, 0.2, 1.0);
 
 fn coloured(c: Option<CylinderPrimitive>, color: Color) -> Option<CylinderPrimitive> {
     c.map(|c| CylinderPrimitive { color, ..c })
@@ -137,61 +117,20 @@ pub fn task_scene(m: &TaskReference, stamp_ns: u64) -> SceneUpdate {
 mod tests {
     #![allow(clippy::unwrap_used)]
     use super::*;
-    use protocol::{Header, TaskGeometry, ToolPose, SCHEMA_VERSION};
-
-    fn reference() -> TaskReference {
-        let pose = ToolPose {
-            position_m: [0.6, 0.0, 0.8],
-            axis: [1.0, 0.0, 0.0],
-        };
-        TaskReference {
-            header: Header {
-                schema: SCHEMA_VERSION,
-                k: 20,
-                stamp_ns: 1_000_000_000,
-                source: "planner".into(),
-                incarnation: 1,
-                seq: 1,
-            },
-            phase: "approach".into(),
-            path_m: 0.0,
-            now: pose.clone(),
-            rotation: [[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]],
-            preview: vec![pose],
-            geometry: TaskGeometry {
-                kind: "pile-raster".into(),
-                pile_axis_m: [1.05, 0.0],
-                pile_radius_m: 0.35,
-                patch_azimuth_deg: 180.0,
-                patch_centre_z_m: 0.8,
-                patch_arc_deg: 30.0,
-                patch_height_m: 0.2,
-                standoff_m: 0.1,
-                tool_axis: "y".into(),
-                lane_spacing_m: 0.04,
-                speed_m_s: 0.05,
-                jet_radius_m: 0.025,
-                standoff_tol_m: 0.01,
-                angle_tol_deg: 5.0,
-                free_rotation: true,
-            },
-        }
-    }
-
     #[test]
     fn the_scene_holds_the_pile_the_patch_the_lanes_and_the_jet() {
-        let s = task_scene(&reference(), 1);
+        let s = task_scene(&protocol::fixtures::task_reference(), 1);
         let ids: Vec<&str> = s.entities.iter().map(|e| e.id.as_str()).collect();
         assert_eq!(ids, ["task-pile", "task-patch", "task-lanes", "task-jet"]);
         let pile = &s.entities[0].cylinders[0];
-        assert_eq!((pile.pose.position.x, pile.pose.position.z), (1.05, 0.8));
+        assert_eq!((pile.pose.position.x, pile.pose.position.z), (1.35, 0.4));
         assert_eq!(pile.size.x, 0.7);
         // Two arcs and two edges; five lanes of chords on the stand-off surface.
         assert_eq!(s.entities[1].cylinders.len(), 2 * CHORDS + 2);
         assert_eq!(s.entities[2].cylinders.len(), 5 * CHORDS);
         for c in &s.entities[2].cylinders {
             let p = &c.pose.position;
-            let r = (p.x - 1.05).hypot(p.y);
+            let r = (p.x - 1.35).hypot(p.y - 0.1);
             // A chord's midpoint lies just inside the arc of radius 0.45.
             let half_chord_rad = std::f64::consts::PI / 6.0 / CHORDS as f64 / 2.0;
             assert!(r < 0.45 && r > 0.45 * half_chord_rad.cos() - 1e-9, "{r}");

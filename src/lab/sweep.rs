@@ -228,12 +228,14 @@ pub struct Ranked {
     /// The run's figures (the fields of `sweep --json`).
     #[serde(flatten)]
     pub metrics: RunMetrics,
-    /// `pos_mean_mm / pos_mean_mm(none)` at the same horizon, when `none` was run.
+    /// `pos_mean_mm / pos_mean_mm(none)` at the same horizon (a task's tracking error's),
+    /// when `none` was run.
     pub vs_none: Option<f64>,
 }
 
-/// Ranks runs by mean position error within each horizon (ties: the smaller angle error,
-/// then the name); horizons in increasing order; `oracle`, the perfect-forecast floor, is
+/// Ranks runs by mean position error within each horizon (a task's runs: by their tracking
+/// error over the path, [`RunMetrics::headline_mm`]; ties: the smaller angle error, then the
+/// name); horizons in increasing order; `oracle`, the perfect-forecast floor, is
 /// not ranked and comes last.
 pub fn rank(metrics: &[RunMetrics]) -> Vec<Ranked> {
     let mut horizons: Vec<usize> = metrics.iter().map(|m| m.horizon).collect();
@@ -245,19 +247,19 @@ pub fn rank(metrics: &[RunMetrics]) -> Vec<Ranked> {
         at.sort_by(|a, b| {
             (a.predictor == "oracle")
                 .cmp(&(b.predictor == "oracle"))
-                .then(a.pos_mean_mm.total_cmp(&b.pos_mean_mm))
+                .then(a.headline_mm().total_cmp(&b.headline_mm()))
                 .then(a.ang_mean_deg.total_cmp(&b.ang_mean_deg))
                 .then(a.predictor.cmp(&b.predictor))
         });
         let none = at
             .iter()
             .find(|m| m.predictor == "none")
-            .map(|m| m.pos_mean_mm);
+            .map(|m| m.headline_mm());
         for (i, m) in at.into_iter().enumerate() {
             out.push(Ranked {
                 rank: (m.predictor != "oracle").then_some(i + 1),
                 metrics: m.clone(),
-                vs_none: none.map(|z| m.pos_mean_mm / z),
+                vs_none: none.map(|z| m.headline_mm() / z),
             });
         }
     }

@@ -5,18 +5,22 @@ use std::time::Duration;
 
 use anyhow::bail;
 use node_kit::{epoch_ns, Source};
-use protocol::{decode, encode, Keys, Message, SwitchReply, SwitchRequest, TaskReply, TaskRequest};
+use protocol::{
+    decode, encode, Header, Keys, Message, SwitchReply, SwitchRequest, TaskReply, TaskRequest,
+};
 
-/// Sends `req` to the planner's queryable `key` and decodes its first answer within `wait`.
-async fn ask<Rep: Message>(
+/// Sends the request `make` builds (from the header of a source named `source`) to the
+/// planner's queryable `key` and decodes its first answer within `wait`.
+async fn ask<Req: Message, Rep: Message>(
     session: &zenoh::Session,
-    key: String,
-    req: Vec<u8>,
+    (key, source): (String, &str),
+    make: impl FnOnce(Header) -> Req,
     wait: Duration,
 ) -> anyhow::Result<Rep> {
+    let req = make(Source::new(source)?.header(0, epoch_ns()));
     let replies = session
         .get(&key)
-        .payload(req)
+        .payload(encode(&req))
         .timeout(wait)
         .await
         .map_err(|e| anyhow::anyhow!("query {key}: {e}"))?;
@@ -46,12 +50,12 @@ pub async fn switch(
     wait: Duration,
 ) -> anyhow::Result<SwitchReply> {
     protocol::validate_chunk("--predictor", predictor_id).map_err(anyhow::Error::msg)?;
-    let src = Source::new("switch")?;
-    let req = SwitchRequest {
-        header: src.header(0, epoch_ns()),
-        predictor_id: predictor_id.to_string(),
+    let predictor_id = predictor_id.to_string();
+    let make = |header| SwitchRequest {
+        header,
+        predictor_id,
     };
-    ask(session, keys.planner_switch(), encode(&req), wait).await
+    ask(session, (keys.planner_switch(), "switch"), make, wait).await
 }
 
 /// `auvms task`: asks the planner to start, stop or say how its task stands.
@@ -61,10 +65,7 @@ pub async fn task(
     action: &str,
     wait: Duration,
 ) -> anyhow::Result<TaskReply> {
-    let src = Source::new("task")?;
-    let req = TaskRequest {
-        header: src.header(0, epoch_ns()),
-        action: action.to_string(),
-    };
-    ask(session, keys.planner_task(), encode(&req), wait).await
+    let action = action.to_string();
+    let make = |header| TaskRequest { header, action };
+    ask(session, (keys.planner_task(), "task"), make, wait).await
 }

@@ -241,18 +241,16 @@ print(json.dumps({
 fn a_lockstep_up_of_the_task_is_the_sweep_and_its_recording_gives_the_same_metrics() {
     let _one = common::serial();
     let dir = tempfile::tempdir().unwrap();
-    let rec = dir.path().join("pile.mcap");
-    let up_json = dir.path().join("up.json");
+    let (rec, up_json) = (dir.path().join("pile.mcap"), dir.path().join("up.json"));
     // The task layout's robot and predictor are up's defaults (spir, ar2).
-    let out = common::Up::new("spir")
-        .lockstep()
-        .duration(40)
-        .record(&rec)
-        .json(&up_json)
-        .args(&["--task", "pile-raster"])
-        .output();
-    assert!(out.status.success(), "{}", common::stderr(&out));
-    let up: serde_json::Value = serde_json::from_slice(&std::fs::read(&up_json).unwrap()).unwrap();
+    let json_arg = up_json.to_str().unwrap();
+    let bytes = common::up_recorded(
+        "spir",
+        &rec,
+        "40",
+        &["--task", "pile-raster", "--json", json_arg],
+    );
+    let up = common::read_json(&up_json);
     // The in-process loop on the same scenario: the same figures to the last digit.
     let mut scn = pile("");
     scn.timing.duration_secs = 40.0;
@@ -272,7 +270,6 @@ fn a_lockstep_up_of_the_task_is_the_sweep_and_its_recording_gives_the_same_metri
         assert_eq!(up[f], sweep[f], "{f}: up {} vs sweep {}", up[f], sweep[f]);
     }
     // The recording's scene shows the pile, the patch, the lanes and the jet.
-    let bytes = std::fs::read(&rec).unwrap();
     let task_scene = mcap::MessageStream::new(&bytes)
         .unwrap()
         .map(|m| m.unwrap())

@@ -167,7 +167,7 @@ pub fn examples() -> Vec<(&'static str, Value)> {
             message: "switched".into(),
             selected: "ar3".into(),
         }),
-        j(&task_reference()),
+        j(&protocol::fixtures::task_reference()),
         j(&TaskRequest {
             header: header(0),
             action: "start".into(),
@@ -182,37 +182,4 @@ pub fn examples() -> Vec<(&'static str, Value)> {
             path_length_m: 1.338,
         }),
     ]
-}
-
-/// A task reference of a pile-raster task on its path, with a horizon of 3.
-pub fn task_reference() -> TaskReference {
-    let pose = |x: f64| ToolPose {
-        position_m: [x, 0.1, 0.4],
-        axis: [1.0, 0.0, 0.0],
-    };
-    TaskReference {
-        header: header(40),
-        phase: "path".into(),
-        path_m: 0.25,
-        now: pose(0.9),
-        rotation: R,
-        preview: vec![pose(0.9025), pose(0.905), pose(0.9075)],
-        geometry: TaskGeometry {
-            kind: "pile-raster".into(),
-            pile_axis_m: [1.35, 0.1],
-            pile_radius_m: 0.35,
-            patch_azimuth_deg: 180.0,
-            patch_centre_z_m: 0.4,
-            patch_arc_deg: 30.0,
-            patch_height_m: 0.2,
-            standoff_m: 0.1,
-            tool_axis: "y".into(),
-            lane_spacing_m: 0.04,
-            speed_m_s: 0.05,
-            jet_radius_m: 0.025,
-            standoff_tol_m: 0.01,
-            angle_tol_deg: 5.0,
-            free_rotation: true,
-        },
-    }
 }
