@@ -132,14 +132,15 @@ impl Controller {
         for j in 1..=horizon {
             let ahead: RefPose = reference.at(k + j);
             let dp = ahead.position - now.position;
-            let da = if run.task.free_rotation {
-                // c = u_d x u: the reference axis's move (u_d' - u_d) x u.
-                (ahead.axis - now.axis).cross(&u)
+            // How far the reference moved, in the error's coordinates (subtracted from the
+            // predicted error of step j).
+            let moved = if run.task.free_rotation {
+                // c = u_d x u changes by (u_d' - u_d) x u when the reference axis moves.
+                u.cross(&(ahead.axis - now.axis))
             } else {
                 // log(R_d'^T R) ~ log(R_d^T R) - log(R_d^T R_d').
                 log_so3(&(now.rotation.transpose() * ahead.rotation))
             };
-            let moved = if run.task.free_rotation { -da } else { da };
             let (dp, moved) = if self.preview_on {
                 (dp, moved)
             } else {
