@@ -159,6 +159,8 @@ impl Scenario {
             ("ros2.odometry_topic", &r.odometry_topic),
             ("ros2.joint_states_topic", &r.joint_states_topic),
             ("ros2.command_topic", &r.command_topic),
+            ("ros2.pose_topic", &r.pose_topic),
+            ("ros2.velocity_topic", &r.velocity_topic),
         ] {
             ros2::names::check_topic(topic).or_else(|m| bad(field, m))?;
         }

@@ -78,6 +78,35 @@ pub enum Message {
     },
 }
 
+impl From<Message> for crate::mavlink_link::Reading {
+    fn from(m: Message) -> Self {
+        use crate::mavlink_link::Reading;
+        let f = |v: [f32; 3]| v.map(f64::from);
+        match m {
+            Message::Heartbeat { autopilot } => Reading::Heartbeat { autopilot },
+            Message::Attitude {
+                time_boot_ms,
+                rpy_rad,
+                pqr_rad_s,
+            } => Reading::Attitude {
+                time_boot_ms,
+                rpy_rad: f(rpy_rad),
+                pqr_rad_s: f(pqr_rad_s),
+            },
+            Message::LocalPositionNed {
+                time_boot_ms,
+                ned_m,
+                v_ned_m_s,
+            } => Reading::Position {
+                time_boot_ms,
+                ned_m: f(ned_m),
+                v_ned_m_s: f(v_ned_m_s),
+            },
+            Message::IntervalAck { accepted, .. } => Reading::IntervalAck { accepted },
+        }
+    }
+}
+
 /// Why a payload was not read.
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum JsonError {

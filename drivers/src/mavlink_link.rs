@@ -14,6 +14,40 @@ pub const ATTITUDE_ID: u32 = 30;
 /// The message id of LOCAL_POSITION_NED.
 pub const LOCAL_POSITION_NED_ID: u32 = 32;
 
+/// One message from the vehicle as a source reads it, whatever carried it: MAVLink itself,
+/// BlueOS's JSON, or mavros's ROS messages (which it made from the same MAVLink messages).
+#[derive(Debug, Clone, PartialEq)]
+pub enum Reading {
+    /// HEARTBEAT: whether the sender is an autopilot.
+    Heartbeat {
+        /// Its autopilot is not `MAV_AUTOPILOT_INVALID`.
+        autopilot: bool,
+    },
+    /// ATTITUDE.
+    Attitude {
+        /// The autopilot's boot time, ms.
+        time_boot_ms: u32,
+        /// Roll, pitch, yaw (ZYX Euler angles, NED), rad.
+        rpy_rad: [f64; 3],
+        /// Body rates p, q, r (FRD), rad/s.
+        pqr_rad_s: [f64; 3],
+    },
+    /// LOCAL_POSITION_NED.
+    Position {
+        /// The autopilot's boot time, ms.
+        time_boot_ms: u32,
+        /// North, east, down, m.
+        ned_m: [f64; 3],
+        /// Velocity north, east, down, m/s.
+        v_ned_m_s: [f64; 3],
+    },
+    /// COMMAND_ACK of `MAV_CMD_SET_MESSAGE_INTERVAL`.
+    IntervalAck {
+        /// `MAV_RESULT_ACCEPTED`.
+        accepted: bool,
+    },
+}
+
 /// `time_boot_ms` wraps at 2^32 ms (49.7 days).
 const BOOT_WRAP_MS: u64 = 1 << 32;
 

@@ -198,7 +198,16 @@ impl RosPublisher {
 /// Opens the ROS side's session: a client of the ROS host's router (so that it listens on
 /// nothing), or the given configuration.
 pub async fn open_ros_session(ros: &RosSide) -> anyhow::Result<zenoh::Session> {
-    let config = match &ros.zenoh_config {
+    open_ros_client(&ros.router, ros.zenoh_config.as_deref()).await
+}
+
+/// A session on a ROS host's Zenoh: a plain client of `router` (it listens on nothing), or
+/// the configuration file `zenoh_config` (the ROS host's own, e.g. with its TLS).
+pub async fn open_ros_client(
+    router: &[String],
+    zenoh_config: Option<&std::path::Path>,
+) -> anyhow::Result<zenoh::Session> {
+    let config = match zenoh_config {
         Some(path) => zenoh::Config::from_file(path).map_err(|e| {
             anyhow::anyhow!("the ROS side's Zenoh configuration {}: {e}", path.display())
         })?,
@@ -209,7 +218,7 @@ pub async fn open_ros_session(ros: &RosSide) -> anyhow::Result<zenoh::Session> {
                     .map_err(|e| anyhow::anyhow!("ROS session config {k}: {e}"))
             };
             set(&mut c, "mode", "\"client\"".into())?;
-            set(&mut c, "connect/endpoints", serde_json_array(&ros.router))?;
+            set(&mut c, "connect/endpoints", serde_json_array(router))?;
             set(&mut c, "scouting/multicast/enabled", "false".into())?;
             c
         }
@@ -218,7 +227,7 @@ pub async fn open_ros_session(ros: &RosSide) -> anyhow::Result<zenoh::Session> {
         anyhow::anyhow!(
             "cannot reach the ROS host's Zenoh router at {}: {e} (start it with `ros2 run \
              rmw_zenoh_cpp rmw_zenohd`, or set [ros2] router)",
-            ros.router.join(", ")
+            router.join(", ")
         )
     })
 }

@@ -23,7 +23,8 @@ pub struct VehicleMavlinkArgs {
     /// the vehicle's stream, e.g. a BlueOS endpoint pointed here), udpout:HOST:PORT,
     /// tcpout:HOST:PORT, tcpin:HOST:PORT or serial:PORT:BAUD; or blueos:tcp/HOST:PORT
     /// (BlueOS's mavlink-server on its Zenoh router, JSON, no MAVLink parsing; under --secure
-    /// on loopback only, e.g. blueos:tcp/127.0.0.1:7447).
+    /// on loopback only, e.g. blueos:tcp/127.0.0.1:7447); or ros2 (mavros's pose and body
+    /// velocity over rmw_zenoh, on [ros2] router and topics) or ros2:tcp/HOST:PORT.
     #[arg(long, default_value = "udpin:0.0.0.0:14770")]
     address: String,
     /// Component id.
@@ -59,6 +60,14 @@ pub fn run_vehicle_mavlink(a: VehicleMavlinkArgs) -> anyhow::Result<()> {
         own_system_id: a.own_system_id,
         startup_timeout: Duration::from_secs_f64(a.startup_timeout.max(0.0)),
         secure: a.base.net.secure.is_some(),
+        ros: drivers::node::mavlink::RosVehicle {
+            router: scn.ros2.router.clone(),
+            domain: scn.ros2.domain,
+            namespace: scn.ros2.namespace.clone(),
+            node: scn.ros2.node.clone(),
+            pose_topic: scn.ros2.pose_topic.clone(),
+            velocity_topic: scn.ros2.velocity_topic.clone(),
+        },
     };
     let id = opts.id.clone();
     run_component(

@@ -87,7 +87,8 @@ pub struct UpArgs {
     /// blueos[:tcp/HOST:PORT] (the same from BlueOS's mavlink-server on its Zenoh router,
     /// tcp/127.0.0.1:7447 by default; without --listen/--connect up then joins that router,
     /// and under --secure, which allows BlueOS on loopback only, listens on tls/127.0.0.1:7448).
-    /// ros2 (mavros) is reserved.
+    /// Or ros2: the vehicle's pose and body velocity from mavros over rmw_zenoh
+    /// (/mavros/local_position/pose and velocity_body, on [ros2] router; realtime only).
     #[arg(long, value_name = "SOURCE", default_value = "sim")]
     vehicle: plan::VehicleChoice,
     /// The arm: sim, or reach:udp:HOST:PORT / reach:serial:DEVICE (a Reach arm: `auvms

@@ -186,6 +186,12 @@ pub struct Ros2Section {
     /// With `--arm ros2`: the input of ros2_control's forward command controller
     /// (std_msgs/Float64MultiArray, one joint velocity per joint in joint order, rad/s).
     pub command_topic: String,
+    /// With `--vehicle ros2`: the vehicle's pose from mavros (geometry_msgs/PoseStamped,
+    /// `base_link` in `map`).
+    pub pose_topic: String,
+    /// With `--vehicle ros2`: the vehicle's body velocity from mavros
+    /// (geometry_msgs/TwistStamped, in `base_link`), the predictors' samples.
+    pub velocity_topic: String,
     /// The world frame (east-north-up).
     pub map_frame: String,
     /// The vehicle's frame (forward-left-up).
@@ -210,6 +216,8 @@ impl Default for Ros2Section {
             odometry_topic: "/auvms/odometry".into(),
             joint_states_topic: "/joint_states".into(),
             command_topic: "/forward_velocity_controller/commands".into(),
+            pose_topic: "/mavros/local_position/pose".into(),
+            velocity_topic: "/mavros/local_position/velocity_body".into(),
             map_frame: "map".into(),
             base_frame: "base_link".into(),
             arm_base_frame: "arm_base".into(),

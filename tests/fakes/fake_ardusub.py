@@ -30,6 +30,7 @@ import argparse
 import csv
 import json
 import math
+import struct
 import sys
 import time
 
@@ -169,10 +170,155 @@ class Blueos:
         return out
 
 
+def quaternion(R):
+    """x, y, z, w of a rotation matrix (Shepperd's method)."""
+    t = R[0][0] + R[1][1] + R[2][2]
+    if t > 0:
+        w = math.sqrt(1.0 + t) / 2
+        return [(R[2][1] - R[1][2]) / (4 * w), (R[0][2] - R[2][0]) / (4 * w), (R[1][0] - R[0][1]) / (4 * w), w]
+    i = max(range(3), key=lambda k: R[k][k])
+    j, k = (i + 1) % 3, (i + 2) % 3
+    r = math.sqrt(1.0 + R[i][i] - R[j][j] - R[k][k])
+    q = [0.0] * 4
+    q[i] = r / 2
+    q[j] = (R[j][i] + R[i][j]) / (2 * r)
+    q[k] = (R[k][i] + R[i][k]) / (2 * r)
+    q[3] = (R[k][j] - R[j][k]) / (2 * r)
+    return q
+
+
+class Mavros:
+    """The vehicle behind mavros on a ROS 2 host: what mavros publishes of ArduSub's
+    LOCAL_POSITION_NED (with the newest ATTITUDE) over rmw_zenoh, written from rmw_zenoh's
+    rules with rosbags (CDR, type hashes) and xxhash (GIDs), not auvms's code:
+    geometry_msgs/PoseStamped on /mavros/local_position/pose (`base_link` in `map`, ENU/FLU) and
+    geometry_msgs/TwistStamped on /mavros/local_position/velocity_body (FLU). mavros's rates
+    follow the autopilot's: when auvms's subscription to the velocity appears, the fake does
+    what a user does with mavros's message-interval service (both messages at the control rate).
+    With --foreign-system a second publisher (another node) sends a wrong velocity from the
+    start of play; with --garbage-every N every Nth velocity is followed by one without an
+    attachment."""
+
+    POSE = "/mavros/local_position/pose"
+    VELOCITY = "/mavros/local_position/velocity_body"
+
+    def __init__(self, endpoint, domain, interval_us, foreign, garbage_every):
+        import xxhash
+        import zenoh
+        from rosbags.typesys import Stores, get_typestore
+
+        self.ts = get_typestore(Stores.ROS2_JAZZY)
+        self.xxhash = xxhash
+        conf = zenoh.Config()
+        conf.insert_json5("mode", '"client"')
+        conf.insert_json5("connect/endpoints", json.dumps([endpoint]))
+        conf.insert_json5("scouting/multicast/enabled", "false")
+        self.z = zenoh.open(conf)
+        self.domain = domain
+        self.interval_us = interval_us
+        self.foreign = foreign
+        self.garbage_every = garbage_every
+        self.subscribed = False
+        self.asked = False
+        self.rpy = [0.0] * 3
+        self.pqr = [0.0] * 3
+        self.velocities = 0
+        self.publishers = {}
+        zid = str(self.z.zid())
+        self.tokens = [self.z.liveliness().declare_token(f"@ros2_lv/{domain}/{zid}/0/0/NN/%/%/mavros")]
+        self.pose = self._publisher(zid, "mavros", 10, self.POSE, "geometry_msgs/msg/PoseStamped")
+        self.velocity = self._publisher(zid, "mavros", 11, self.VELOCITY, "geometry_msgs/msg/TwistStamped")
+        self.other = None
+        self.watch = self.z.liveliness().declare_subscriber(f"@ros2_lv/{domain}/**", self._on_token, history=True)
+
+    def _publisher(self, zid, node, eid, topic, ros_type):
+        pkg, kind, name = ros_type.split("/")
+        dds = f"{pkg}::{kind}::dds_::{name}_"
+        h = self.ts.hash_rihs01(ros_type)
+        mangled = topic.replace("/", "%")
+        # mavros's sensor-data QoS: best effort, volatile, keep last 10.
+        token = f"@ros2_lv/{self.domain}/{zid}/0/{eid}/MP/%/%/{node}/{mangled}/{dds}/{h}/2::,10:,:,:,,"
+        self.tokens.append(self.z.liveliness().declare_token(token))
+        gid = self.xxhash.xxh3_128_intdigest(token.encode()).to_bytes(16, "little")
+        return {"key": f"{self.domain}/{topic.strip('/')}/{dds}/{h}", "gid": gid, "seq": 0, "type": ros_type}
+
+    def _on_token(self, sample):
+        k = str(sample.key_expr)
+        if "/MS/" in k and self.VELOCITY.replace("/", "%") in k:
+            self.subscribed = True
+
+    def _put(self, pub, msg, ns, attach=True):
+        pub["seq"] += 1
+        att = struct.pack("<qqB", pub["seq"], ns, 16) + pub["gid"]
+        data = bytes(self.ts.serialize_cdr(msg, pub["type"]))
+        if attach:
+            self.z.put(pub["key"], data, attachment=att)
+        else:
+            self.z.put(pub["key"], data)
+
+    def _header(self, ns):
+        T = self.ts.types
+        return T["std_msgs/msg/Header"](
+            stamp=T["builtin_interfaces/msg/Time"](sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000), frame_id="map")
+
+    def heartbeat(self):
+        pass
+
+    def attitude(self, boot_ms, rpy, pqr):
+        self.rpy, self.pqr = list(rpy), list(pqr)
+
+    def local_position(self, boot_ms, ned, v_ned):
+        T = self.ts.types
+        ns = time.time_ns()
+        R = rot(*self.rpy)
+        # base_link in map: A R F (A the NED/ENU swap, F the FRD/FLU flip).
+        A = [[0, 1, 0], [1, 0, 0], [0, 0, -1]]
+        F = [1, -1, -1]
+        AR = [[sum(A[i][k] * R[k][j] for k in range(3)) for j in range(3)] for i in range(3)]
+        M = [[AR[i][j] * F[j] for j in range(3)] for i in range(3)]
+        qx, qy, qz, qw = quaternion(M)
+        pose = T["geometry_msgs/msg/PoseStamped"](
+            header=self._header(ns),
+            pose=T["geometry_msgs/msg/Pose"](
+                position=T["geometry_msgs/msg/Point"](x=ned[1], y=ned[0], z=-ned[2]),
+                orientation=T["geometry_msgs/msg/Quaternion"](x=qx, y=qy, z=qz, w=qw)))
+        self._put(self.pose, pose, ns)
+        # The body velocity: R^T v_ned, then FLU; the rates FLU.
+        uvw = [sum(R[r][c] * v_ned[r] for r in range(3)) for c in range(3)]
+        self._put(self.velocity, self._twist(ns, uvw, self.pqr), ns)
+        self.velocities += 1
+        if self.foreign and self.other is None:
+            self.other = self._publisher(str(self.z.zid()), "mavros_other", 12, self.VELOCITY, "geometry_msgs/msg/TwistStamped")
+        if self.other is not None:
+            self._put(self.other, self._twist(ns, [1.0, 1.0, 1.0], [1.0, 1.0, 1.0]), ns)
+        if self.garbage_every and self.velocities % self.garbage_every == 0:
+            self._put(self.velocity, self._twist(ns, [2.0] * 3, [2.0] * 3), ns, attach=False)
+
+    def _twist(self, ns, uvw, pqr):
+        T = self.ts.types
+        V = T["geometry_msgs/msg/Vector3"]
+        return T["geometry_msgs/msg/TwistStamped"](
+            header=self._header(ns),
+            twist=T["geometry_msgs/msg/Twist"](linear=V(x=uvw[0], y=-uvw[1], z=-uvw[2]),
+                                               angular=V(x=pqr[0], y=-pqr[1], z=-pqr[2])))
+
+    def ack(self, accepted):
+        pass
+
+    def requests(self):
+        if self.subscribed and not self.asked:
+            self.asked = True
+            return [(mav.MAVLINK_MSG_ID_ATTITUDE, self.interval_us, 0),
+                    (mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED, self.interval_us, 0)]
+        return []
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--connect", help="pymavlink address, e.g. udpout:127.0.0.1:14770")
     ap.add_argument("--blueos", help="a BlueOS vehicle on the Zenoh router at this endpoint, e.g. tcp/127.0.0.1:7447")
+    ap.add_argument("--mavros", help="the vehicle behind mavros on a ROS 2 host's Zenoh router at this endpoint")
+    ap.add_argument("--domain", type=int, default=0, help="ROS_DOMAIN_ID (with --mavros)")
     ap.add_argument("--foreign-system", type=int, default=None)
     ap.add_argument("--garbage-every", type=int, default=0)
     ap.add_argument("--motion", required=True)
@@ -199,13 +345,18 @@ def main():
         dr, dp, dy = euler_rates(ro, pi, nu[3], nu[4], nu[5])
         poses.append([x + v[0] * dt, y + v[1] * dt, z + v[2] * dt, ro + dr * dt, pi + dp * dt, ya + dy * dt])
 
-    if a.blueos:
+    if a.mavros:
+        link = Mavros(a.mavros, a.domain, dt * 1e6, a.foreign_system is not None, a.garbage_every)
+    elif a.blueos:
         link = Blueos(a.blueos, a.system_id, a.foreign_system, a.garbage_every)
     else:
         link = Mavlink(a.connect, a.system_id)
     boot = time.monotonic()
     # LOCAL_POSITION_NED first in a cycle: the source steps on ATTITUDE with the newest position.
     intervals = {mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 1.0 / 3.0, mav.MAVLINK_MSG_ID_ATTITUDE: 0.1}
+    if a.mavros:
+        # mavros publishes on LOCAL_POSITION_NED with the newest ATTITUDE: that one first.
+        intervals = {mav.MAVLINK_MSG_ID_ATTITUDE: 0.1, mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 1.0 / 3.0}
     next_send = {k: boot for k in intervals}
     next_hb = boot
     play_start = None

@@ -23,6 +23,9 @@ enum Via {
     BlueosSecure,
     /// The same, plain, with no endpoint given: up joins BlueOS's router.
     BlueosJoined,
+    /// mavros's pose and velocity over rmw_zenoh on a ROS host's router
+    /// (`--vehicle ros2`).
+    Mavros,
 }
 
 /// The fake vehicle playing `motion`: `flag` `address` says where (`--connect` a UDP
@@ -35,6 +38,13 @@ fn fake_vehicle(flag: &str, address: &str, motion: &Path, extra: &[&str]) -> Fak
 
 fn have_pymavlink() -> bool {
     common::python_has("pymavlink", "pip install pymavlink")
+}
+
+fn have_mavros_fake() -> bool {
+    common::python_has(
+        "pymavlink, zenoh, rosbags, xxhash",
+        "pip install pymavlink eclipse-zenoh==1.10.2 rosbags xxhash",
+    ) && common::has_zenohd("the ROS host's router")
 }
 
 fn have_blueos_fake() -> bool {
@@ -107,6 +117,16 @@ fn run_against_fake(
             };
             (up.args(&["--vehicle", &vehicle]), peer, Some(router))
         }
+        Via::Mavros => {
+            // The ROS host's router, named in [ros2].
+            let (router, endpoint) = common::plain_router();
+            let peer = fake_vehicle("--mavros", &endpoint, &motion, fake);
+            let config = dir.path().join("ros.toml");
+            std::fs::write(&config, format!("[ros2]\nrouter = \"{endpoint}\"\n")).unwrap();
+            let up = Up::new(robot).args(&["--vehicle", "ros2"]);
+            let up = up.args(&["--config", config.to_str().unwrap()]);
+            (up, peer, Some(router))
+        }
     };
     let up = up
         .duration(up_secs)
@@ -132,7 +152,7 @@ fn a_mavlink_vehicle_at_the_control_rate_gives_the_figures_of_sweep_on_its_motio
     }
     let _serial = common::serial();
     let run = run_against_fake(Via::Mavlink, "mavlink-fig", "40", &["--seconds", "60"], 24);
-    let last = plays_the_motion_at_the_control_rate("mavlink-fig", &run);
+    let last = plays_the_motion_at_the_control_rate("mavlink-fig", &run, true);
     assert_eq!(last.foreign_messages, 0);
     assert_eq!(last.malformed_messages, 0);
 }
@@ -154,7 +174,7 @@ fn a_blueos_vehicle_over_zenoh_gives_the_same_figures_from_its_one_system() {
     // Under --secure: the run's own session is TLS, BlueOS's plain router is reached on
     // loopback by a second session of the vehicle source.
     let run = run_against_fake(Via::BlueosSecure, "blueos-fig", "40", &fake, 24);
-    let last = plays_the_motion_at_the_control_rate("blueos-fig", &run);
+    let last = plays_the_motion_at_the_control_rate("blueos-fig", &run, true);
     // The second system's heartbeat and wrong attitude were heard and dropped; the garbage
     // was counted; the vehicle is system 1.
     assert_eq!(last.system_id, Some(1), "{last:?}");
@@ -168,6 +188,32 @@ fn a_blueos_vehicle_over_zenoh_gives_the_same_figures_from_its_one_system() {
         "{:?}",
         run.events
     );
+}
+
+#[test]
+fn a_vehicle_behind_mavros_gives_the_same_figures_from_its_one_publisher() {
+    if !have_mavros_fake() {
+        return;
+    }
+    let _serial = common::serial();
+    let fake = [
+        "--seconds",
+        "60",
+        "--foreign-system",
+        "2",
+        "--garbage-every",
+        "40",
+    ];
+    let run = run_against_fake(Via::Mavros, "mavros-fig", "40", &fake, 24);
+    // The rates were raised on the ROS side (mavros's message-interval service, as the fake
+    // plays it): the source itself asks nothing over ROS.
+    let last = plays_the_motion_at_the_control_rate("mavros-fig", &run, false);
+    assert_eq!(last.interval_requests, 0, "{last:?}");
+    // The second publisher's velocities were heard and dropped, the samples without an
+    // attachment counted; the vehicle is the one mavros speaks for.
+    assert_eq!(last.system_id, Some(1), "{last:?}");
+    assert!(last.foreign_messages > 100, "{last:?}");
+    assert!(last.malformed_messages > 5, "{last:?}");
 }
 
 #[test]
@@ -192,10 +238,14 @@ fn a_plain_up_beside_blueos_joins_its_router() {
     assert_eq!(run.m["missed_ticks"], 0, "{}", run.m);
 }
 
-/// What both transports must do: ask for 20 Hz and get it, name the estimate so, publish the
-/// motion's own samples step after step, and score on them as `sweep` does (5 %). Returns the
-/// last `vehicle/link`.
-fn plays_the_motion_at_the_control_rate(robot: &str, run: &FakeRun) -> protocol::VehicleLink {
+/// What every transport must do: get 20 Hz (asking for it when the source `asks`), name the
+/// estimate so, publish the motion's own samples step after step, and score on them as
+/// `sweep` does (5 %). Returns the last `vehicle/link`.
+fn plays_the_motion_at_the_control_rate(
+    robot: &str,
+    run: &FakeRun,
+    asks: bool,
+) -> protocol::VehicleLink {
     let FakeRun {
         dir,
         motion,
@@ -214,7 +264,8 @@ fn plays_the_motion_at_the_control_rate(robot: &str, run: &FakeRun) -> protocol:
         (last.attitude_hz - 20.0).abs() < 2.0 && (last.position_hz - 20.0).abs() < 2.0,
         "{last:?}"
     );
-    assert!(last.interval_accepted >= 2 && last.link_up, "{last:?}");
+    assert!(last.link_up, "{last:?}");
+    assert!(!asks || last.interval_accepted >= 2, "{last:?}");
     // The steps follow the stream: held ones only while the rates were being asked for (a
     // grid locked out of the stream holds every step).
     assert!(last.held_steps <= 10, "{last:?}");

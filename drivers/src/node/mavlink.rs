@@ -19,11 +19,6 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use mavlink::dialects::common::{
-    MavAutopilot, MavCmd, MavMessage, MavModeFlag, MavResult, MavState, MavType, ATTITUDE_DATA,
-    COMMAND_ACK_DATA, COMMAND_LONG_DATA, HEARTBEAT_DATA, LOCAL_POSITION_NED_DATA,
-};
-use mavlink::{MavConnection, MavHeader};
 use node_kit::{control_publisher, data_publisher, put, Inbox, Source};
 use protocol::{
     ArmCommand, ArmJoints, Disturbance, DropKind, Keys, SimSummary, SimTruth, Target, VehicleLink,
@@ -34,18 +29,20 @@ use zenoh::pubsub::Subscriber;
 use zenoh::sample::Sample;
 
 use crate::assemble::{EeEstimate, JOINTS_STALE_PERIODS};
-use crate::blueos;
+use crate::blueos::{self, Sender};
 
 mod link;
+mod ros;
 pub use crate::mavlink_link::Staleness;
 use crate::mavlink_link::{
-    Attitude, BootClock, Fix, Position, RateMeter, StepClock, Tick, ATTITUDE_ID,
+    Attitude, BootClock, Fix, Position, RateMeter, Reading, StepClock, Tick, ATTITUDE_ID,
     LOCAL_POSITION_NED_ID,
 };
 pub use link::{
     check_address, check_blueos_endpoint, ADDRESS_PREFIXES, BLUEOS_DEFAULT_ENDPOINT, BLUEOS_PREFIX,
 };
 use link::{open_link, Arrival, Link};
+pub use ros::{RosVehicle, ROS2_PREFIX};
 
 /// Options of `auvms vehicle-mavlink`.
 #[derive(Debug, Clone)]
@@ -69,8 +66,10 @@ pub struct MavlinkOptions {
     pub own_system_id: u8,
     /// How long to wait for the vehicle's first ATTITUDE.
     pub startup_timeout: Duration,
-    /// The run is under `--secure` (BlueOS's router then only on loopback).
+    /// The run is under `--secure` (BlueOS's and ROS's routers then only on loopback).
     pub secure: bool,
+    /// mavros's topics, for `--address ros2[:<endpoint>]`.
+    pub ros: RosVehicle,
 }
 
 /// A state and a sample are small: anything larger on `arm/joints` or `arm/command` is dropped
@@ -118,15 +117,14 @@ struct Vehicle {
 
 impl Vehicle {
     /// Whether a message comes from the vehicle (binding it on its first autopilot heartbeat).
-    fn is_from_vehicle(&mut self, h: &MavHeader, msg: &MavMessage) -> bool {
-        let sys = h.system_id as u8;
-        if let (None, MavMessage::HEARTBEAT(hb)) = (self.sysid, msg) {
-            let autopilot = hb.autopilot != MavAutopilot::MAV_AUTOPILOT_INVALID;
-            if autopilot && self.pinned.is_none_or(|p| p == sys) {
-                self.sysid = Some((sys, h.component_id));
+    fn is_from_vehicle(&mut self, from: Sender, reading: &Reading) -> bool {
+        let sys = from.system_id;
+        if let (None, Reading::Heartbeat { autopilot }) = (self.sysid, reading) {
+            if *autopilot && self.pinned.is_none_or(|p| p == sys) {
+                self.sysid = Some((sys, from.component_id));
                 tracing::info!(
                     system_id = sys,
-                    component_id = h.component_id,
+                    component_id = from.component_id,
                     "vehicle found"
                 );
             }
@@ -153,7 +151,13 @@ pub async fn run(
     let (tx, mut rx) = tokio::sync::mpsc::channel::<Arrival>(QUEUE);
     let dropped = Arc::new(AtomicU64::new(0));
     let malformed = Arc::new(AtomicU64::new(0));
-    let link = open_link(&opts, tx, dropped.clone(), malformed.clone()).await?;
+    let foreign = Arc::new(AtomicU64::new(0));
+    let counters = ros::Counters {
+        dropped: dropped.clone(),
+        malformed: malformed.clone(),
+        foreign: foreign.clone(),
+    };
+    let link = open_link(&opts, tx, counters).await?;
     let sub = |e: zenoh::Error, k: &str| anyhow::anyhow!("subscribe {k}: {e}");
     let joints_sub: Inbound = (session.declare_subscriber(keys.arm_joints()).await)
         .map_err(|e| sub(e, &keys.arm_joints()))?;
@@ -220,41 +224,36 @@ pub async fn run(
         tokio::select! {
             _ = &mut shutdown => { interrupted = true; break; }
             m = rx.recv() => {
-                let Some((h, msg, at)) = m else { anyhow::bail!("the MAVLink reader stopped") };
-                if !v.is_from_vehicle(&h, &msg) {
+                let Some((from, reading, at)) = m else { anyhow::bail!("the vehicle's link stopped") };
+                if !v.is_from_vehicle(from, &reading) {
                     v.counts.foreign += 1;
                     continue;
                 }
                 let now = secs(at);
-                match msg {
-                    MavMessage::ATTITUDE(a) => {
-                        let at_secs = v.boot.map(a.time_boot_ms, now);
-                        let vals = [a.roll, a.pitch, a.yaw, a.rollspeed, a.pitchspeed, a.yawspeed].map(f64::from);
-                        if vals.iter().all(|x| x.is_finite()) {
-                            v.attitude_rate.tick(now);
-                            v.fix.attitude = Some(Attitude { rpy_rad: [vals[0], vals[1], vals[2]], pqr_rad_s: [vals[3], vals[4], vals[5]], at_secs: at_secs.min(now) });
-                            first_attitude = true;
-                            fire = clock.on_attitude(now);
-                            fired_at = at;
-                        }
+                let finite = |a: &[f64; 3], b: &[f64; 3]| a.iter().chain(b).all(|x| x.is_finite());
+                match reading {
+                    Reading::Attitude { time_boot_ms, rpy_rad, pqr_rad_s } if finite(&rpy_rad, &pqr_rad_s) => {
+                        let at_secs = v.boot.map(time_boot_ms, now);
+                        v.attitude_rate.tick(now);
+                        v.fix.attitude = Some(Attitude { rpy_rad, pqr_rad_s, at_secs: at_secs.min(now) });
+                        first_attitude = true;
+                        fire = clock.on_attitude(now);
+                        fired_at = at;
                     }
-                    MavMessage::LOCAL_POSITION_NED(p) => {
-                        let at_secs = v.boot.map(p.time_boot_ms, now);
-                        let vals = [p.x, p.y, p.z, p.vx, p.vy, p.vz].map(f64::from);
-                        if vals.iter().all(|x| x.is_finite()) {
-                            v.position_rate.tick(now);
-                            v.fix.position = Some(Position { ned_m: [vals[0], vals[1], vals[2]], v_ned_m_s: [vals[3], vals[4], vals[5]], at_secs: at_secs.min(now) });
-                        }
+                    Reading::Position { time_boot_ms, ned_m, v_ned_m_s } if finite(&ned_m, &v_ned_m_s) => {
+                        let at_secs = v.boot.map(time_boot_ms, now);
+                        v.position_rate.tick(now);
+                        v.fix.position = Some(Position { ned_m, v_ned_m_s, at_secs: at_secs.min(now) });
                     }
-                    MavMessage::COMMAND_ACK(ack) if ack.command == MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL => {
+                    Reading::IntervalAck { accepted } => {
                         if let Some(r) = v.pending.take() {
-                            if ack.result == MavResult::MAV_RESULT_ACCEPTED {
+                            if accepted {
                                 v.counts.accepted += 1;
                                 v.last_accepted = Some(Instant::now());
                                 tracing::info!(message_id = r.message_id, hz = requested_hz, "message interval accepted");
                             } else {
                                 v.counts.refused += 1;
-                                tracing::warn!(message_id = r.message_id, result = ?ack.result, "message interval refused");
+                                tracing::warn!(message_id = r.message_id, "message interval refused");
                             }
                         }
                     }
@@ -318,12 +317,23 @@ pub async fn run(
                         stale_steps: v.counts.stale_steps,
                         held_steps: v.counts.held_steps,
                         reboots: v.boot.reboots(),
-                        foreign_messages: v.counts.foreign,
+                        foreign_messages: v.counts.foreign + foreign.load(Ordering::Relaxed),
                         malformed_messages: malformed.load(Ordering::Relaxed),
                         system_id: v.sysid.map(|s| s.0),
                         link_up: v.fix.at(t, rule).is_ok(),
                     };
                     put(&link_pub, &link).await;
+                }
+                if !first_attitude && started.elapsed() > opts.startup_timeout && !link.takes_requests() {
+                    anyhow::bail!(
+                        "no velocity with a pose from mavros on {} and {} within {:?}: is mavros \
+                         running on the ROS host's router ({})? (`ros2 topic hz {}` shows its rate)",
+                        opts.ros.velocity_topic,
+                        opts.ros.pose_topic,
+                        opts.startup_timeout,
+                        ros::ros_router(&opts.address, &opts.ros).unwrap_or_default(),
+                        opts.ros.velocity_topic
+                    );
                 }
                 if !first_attitude && started.elapsed() > opts.startup_timeout {
                     anyhow::bail!(
@@ -463,8 +473,8 @@ fn housekeep(
     requested_hz: f64,
     (now, t_secs): (Instant, f64),
 ) {
-    let Some((sys, comp)) = v.sysid else {
-        return; // No request before the vehicle is known.
+    let Some((sys, comp)) = v.sysid.filter(|_| link.takes_requests()) else {
+        return; // No request before the vehicle is known, nor over a link without them.
     };
     if let Some(r) = v.pending {
         if now.duration_since(r.sent_at) < Duration::from_secs(1) {

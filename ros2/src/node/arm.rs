@@ -11,7 +11,8 @@ use zenoh::liveliness::LivelinessToken;
 use zenoh::sample::{Sample, SampleKind};
 
 use super::{BridgeCounts, BridgeOptions, Inbound, RosArm, RosPublisher};
-use crate::graph::{self, Attachment, Entity, Kind, Node, Qos};
+use crate::binding::{Binding, Change};
+use crate::graph::{self, Entity, Kind, Node, Qos};
 use crate::msgs::{Float64MultiArray, JointState, RosMessage};
 use crate::types;
 
@@ -61,11 +62,8 @@ pub(super) struct ArmSide {
     ros_tokens: Inbound,
     ros_joints: Inbound,
     _subscription_token: LivelinessToken,
-    /// The driver publishers of the joint states heard, in order: (token, GID); the first is
-    /// the bound one.
-    drivers: Vec<(String, [u8; 16])>,
-    own_zid: String,
-    want: (String, String, String),
+    /// The arm driver's joint-state publisher.
+    driver: Binding,
     k: u64,
 }
 
@@ -139,13 +137,7 @@ impl ArmSide {
             ros_tokens,
             ros_joints,
             _subscription_token: subscription_token,
-            drivers: Vec::new(),
-            own_zid: node.zid.clone(),
-            want: (
-                a.joint_states_topic.clone(),
-                types::dds_type_name(types::JOINT_STATE),
-                types::type_hash(types::JOINT_STATE)?,
-            ),
+            driver: Binding::new(&a.joint_states_topic, types::JOINT_STATE, &node.zid)?,
             k: 0,
         })
     }
@@ -202,28 +194,12 @@ impl ArmSide {
     /// heard is bound until its token goes.
     fn track_driver(&mut self, s: &Sample) {
         let key = s.key_expr().as_str();
-        if s.kind() == SampleKind::Delete {
-            let was = self.drivers.first().map(|d| d.0.clone());
-            self.drivers.retain(|d| d.0 != key);
-            if was.as_deref() == Some(key) {
-                tracing::warn!(token = key, "the ROS arm driver's publisher is gone");
+        match self.driver.token(key, s.kind() == SampleKind::Put) {
+            Change::Bound(node) => tracing::info!(%node, "the ROS arm driver's joint states"),
+            Change::Lost { next } => {
+                tracing::warn!(token = key, ?next, "the ROS arm driver's publisher is gone")
             }
-            return;
-        }
-        let Some(t) = graph::parse_token(key) else {
-            return;
-        };
-        let (topic, dds, hash) = &self.want;
-        let ours = t.kind == "MP"
-            && t.topic.as_ref() == Some(topic)
-            && t.dds_type.as_ref() == Some(dds)
-            && t.type_hash.as_ref() == Some(hash)
-            && t.zid != self.own_zid;
-        if ours && !self.drivers.iter().any(|d| d.0 == key) {
-            if self.drivers.is_empty() {
-                tracing::info!(node = %t.node, "the ROS arm driver's joint states");
-            }
-            self.drivers.push((key.to_string(), graph::gid_of(key)));
+            Change::None => {}
         }
     }
 
@@ -243,16 +219,9 @@ impl ArmSide {
                 );
             }
         };
-        let Some(bound) = self.drivers.first().map(|d| d.1) else {
-            return drop(counts, "no publisher's token announces it");
-        };
-        let Some(att) = s.attachment() else {
-            return drop(counts, "no attachment");
-        };
-        match Attachment::decode(&att.to_bytes()) {
-            Ok(a) if a.gid == bound => {}
-            Ok(_) => return drop(counts, "another publisher's"),
-            Err(e) => return drop(counts, &e.to_string()),
+        let attachment = s.attachment().map(|a| a.to_bytes());
+        if let Err(e) = self.driver.check(attachment.as_deref()) {
+            return drop(counts, &e.to_string());
         }
         if s.payload().len() > 64 * 1024 {
             return drop(counts, "too large");

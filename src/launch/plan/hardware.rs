@@ -17,7 +17,8 @@ pub enum VehicleChoice {
     /// BlueOS's MAVLink over Zenoh: the `vehicle-mavlink --address`, `blueos:<endpoint of
     /// BlueOS's Zenoh router>` (see [`VehicleChoice::blueos`]).
     Blueos(String),
-    /// A ROS 2 stack's vehicle velocity (reserved for the ROS 2 bridge).
+    /// mavros's pose and body velocity over rmw_zenoh, on `[ros2]`'s router and topics
+    /// (`vehicle-mavlink --address ros2`).
     Ros2,
 }
 
@@ -123,7 +124,8 @@ impl VehicleChoice {
     pub fn mavlink_address(&self) -> Option<&str> {
         match self {
             Self::Mavlink(a) | Self::Blueos(a) => Some(a),
-            Self::Sim | Self::Ros2 => None,
+            Self::Ros2 => Some(drivers::node::mavlink::ROS2_PREFIX),
+            Self::Sim => None,
         }
     }
 }
@@ -151,8 +153,8 @@ pub fn default_endpoints(
     }
 }
 
-/// Checks a choice of vehicle and arm against the clock and the security: what is not built
-/// yet is refused, real hardware runs in realtime only (lockstep is the simulator's alone),
+/// Checks a choice of vehicle and arm against the clock and the security: real hardware runs
+/// in realtime only (lockstep is the simulator's alone),
 /// and under `--secure` BlueOS's plain router is reached on loopback only.
 pub fn check_hardware(
     vehicle: &VehicleChoice,
@@ -160,13 +162,6 @@ pub fn check_hardware(
     clock: ClockKind,
     secure: bool,
 ) -> Result<(), String> {
-    if *vehicle == VehicleChoice::Ros2 {
-        return Err(
-            "--vehicle ros2 (the vehicle's velocity from mavros) is not built yet: use sim, \
-             mavlink:<address> or blueos"
-                .into(),
-        );
-    }
     if let Some(endpoint) = vehicle.blueos_endpoint() {
         check_blueos_endpoint(endpoint, secure)?;
     }
@@ -223,7 +218,7 @@ mod tests {
     }
 
     #[test]
-    fn real_hardware_is_realtime_and_reserved_values_are_refused() {
+    fn real_hardware_is_realtime() {
         let m = VehicleChoice::Mavlink("udpin:0.0.0.0:14770".into());
         let check =
             |v: &VehicleChoice, clock, secure| check_hardware(v, &ArmChoice::Sim, clock, secure);
@@ -231,8 +226,8 @@ mod tests {
         let e = check(&m, ClockKind::Lockstep, false).unwrap_err();
         assert!(e.contains("--clock realtime"), "{e}");
         assert!(check(&VehicleChoice::Sim, ClockKind::Lockstep, false).is_ok());
-        let e = check(&VehicleChoice::Ros2, ClockKind::Realtime, false).unwrap_err();
-        assert!(e.contains("mavros"), "{e}");
+        assert!(check(&VehicleChoice::Ros2, ClockKind::Realtime, false).is_ok());
+        assert!(check(&VehicleChoice::Ros2, ClockKind::Lockstep, false).is_err());
         let ros_arm = |clock| check_hardware(&VehicleChoice::Sim, &ArmChoice::Ros2, clock, false);
         assert!(ros_arm(ClockKind::Realtime).is_ok());
         assert!(ros_arm(ClockKind::Lockstep).is_err());

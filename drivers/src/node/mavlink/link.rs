@@ -2,7 +2,14 @@
 //! thread of its own) or BlueOS's mavlink-server on Zenoh; its addresses, and what it sends
 //! (heartbeats, message-interval requests).
 
+use mavlink::dialects::common::{
+    MavAutopilot, MavCmd, MavMessage, MavModeFlag, MavResult, MavState, MavType, COMMAND_LONG_DATA,
+    HEARTBEAT_DATA,
+};
+use mavlink::{MavConnection, MavHeader};
+
 use super::*;
+use ros::{check_ros_router, ros_router, Counters, RosLink, ROS2_PREFIX};
 
 /// The address prefixes `--vehicle mavlink:<address>` takes, as the `mavlink` crate spells
 /// them.
@@ -15,11 +22,20 @@ pub const BLUEOS_PREFIX: &str = "blueos:";
 /// BlueOS's Zenoh router, on the vehicle's computer.
 pub const BLUEOS_DEFAULT_ENDPOINT: &str = "tcp/127.0.0.1:7447";
 
-/// Checks a MAVLink address (`udpin:0.0.0.0:14770`, `serial:/dev/ttyACM0:115200`, ...) or a
-/// BlueOS one (`blueos:tcp/127.0.0.1:7447`).
+/// Checks a MAVLink address (`udpin:0.0.0.0:14770`, `serial:/dev/ttyACM0:115200`, ...), a
+/// BlueOS one (`blueos:tcp/127.0.0.1:7447`) or a ROS 2 one (`ros2`, `ros2:tcp/HOST:PORT`).
 pub fn check_address(address: &str) -> Result<(), String> {
     if let Some(endpoint) = address.strip_prefix(BLUEOS_PREFIX) {
         return check_blueos_endpoint(endpoint, false);
+    }
+    if let Some(rest) = address.strip_prefix(ROS2_PREFIX) {
+        return match rest.strip_prefix(':') {
+            _ if rest.is_empty() => Ok(()),
+            Some(endpoint) => check_ros_router(endpoint, false),
+            None => Err(format!(
+                "'{address}': give ros2 (the router of [ros2]) or ros2:tcp/HOST:PORT"
+            )),
+        };
     }
     if ADDRESS_PREFIXES.iter().any(|p| address.starts_with(p)) && address.contains(':') {
         Ok(())
@@ -35,16 +51,31 @@ pub fn check_address(address: &str) -> Result<(), String> {
 /// `secure`, only on this computer's loopback: the tether stays TLS, and BlueOS's
 /// unauthenticated bus is reached on the vehicle's own computer only.
 pub fn check_blueos_endpoint(endpoint: &str, secure: bool) -> Result<(), String> {
+    check_plain_router(
+        endpoint,
+        secure,
+        "BlueOS's router",
+        "BlueOS's",
+        BLUEOS_DEFAULT_ENDPOINT,
+    )
+}
+
+/// Checks the endpoint of another system's plain router (`what`, whose bus is `bus`'s, by
+/// default at `default`): `tcp/HOST:PORT`, and under `secure` on loopback only.
+pub(super) fn check_plain_router(
+    endpoint: &str,
+    secure: bool,
+    what: &str,
+    bus: &str,
+    default: &str,
+) -> Result<(), String> {
     let Some(addr) = endpoint.strip_prefix("tcp/") else {
         return Err(format!(
-            "'{endpoint}' is not BlueOS's router: give tcp/HOST:PORT (BlueOS listens on \
-             {BLUEOS_DEFAULT_ENDPOINT})"
+            "'{endpoint}' is not {what}: give tcp/HOST:PORT (e.g. {default})"
         ));
     };
     let Some((host, port)) = addr.rsplit_once(':') else {
-        return Err(format!(
-            "'{endpoint}': no port (e.g. {BLUEOS_DEFAULT_ENDPOINT})"
-        ));
+        return Err(format!("'{endpoint}': no port (e.g. {default})"));
     };
     port.parse::<u16>()
         .map_err(|_| format!("'{endpoint}': '{port}' is not a port"))?;
@@ -55,9 +86,9 @@ pub fn check_blueos_endpoint(endpoint: &str, secure: bool) -> Result<(), String>
             .is_ok_and(|ip| ip.is_loopback());
     if secure && !loopback {
         return Err(format!(
-            "BlueOS's router at '{endpoint}' under --secure: BlueOS's bus is plain and \
-             unauthenticated, so it is reached on this computer's loopback only \
-             ({BLUEOS_DEFAULT_ENDPOINT}); run auvms on the vehicle's computer, or without --secure"
+            "{what} at '{endpoint}' under --secure: {bus} bus is plain and unauthenticated, so \
+             it is reached on this computer's loopback only ({default}); run auvms on the \
+             vehicle's computer, or without --secure"
         ));
     }
     Ok(())
@@ -66,8 +97,8 @@ pub fn check_blueos_endpoint(endpoint: &str, secure: bool) -> Result<(), String>
 /// Our component id: MAV_COMP_ID_ONBOARD_COMPUTER.
 const OWN_COMPONENT_ID: u8 = 191;
 
-/// A message from the vehicle, stamped when it arrived.
-pub(super) type Arrival = (MavHeader, MavMessage, Instant);
+/// A message from the vehicle (its sender and what it says), stamped when it arrived.
+pub(super) type Arrival = (Sender, Reading, Instant);
 
 /// How the source talks to the autopilot.
 pub(super) enum Link {
@@ -80,9 +111,16 @@ pub(super) enum Link {
         _session: zenoh::Session,
         _subscribers: Vec<Subscriber<()>>,
     },
+    /// mavros over rmw_zenoh: its rates are set on the ROS side (no requests).
+    Ros2 { _link: RosLink },
 }
 
 impl Link {
+    /// Whether the source asks the vehicle for its rates over this link.
+    pub(super) fn takes_requests(&self) -> bool {
+        !matches!(self, Self::Ros2 { .. })
+    }
+
     pub(super) fn heartbeat(&self, own_system_id: u8) {
         // mavlink-server has a heartbeat of its own on BlueOS's bus.
         if let Self::Mavlink(conn) = self {
@@ -113,6 +151,7 @@ impl Link {
                     tracing::warn!("cannot send the message interval request: {e}");
                 }
             }
+            Self::Ros2 { .. } => {}
             Self::Blueos { requests, .. } => {
                 let own = blueos::Sender {
                     system_id: own_system_id,
@@ -137,9 +176,16 @@ impl Link {
 pub(super) async fn open_link(
     opts: &MavlinkOptions,
     tx: tokio::sync::mpsc::Sender<Arrival>,
-    dropped: Arc<AtomicU64>,
-    malformed: Arc<AtomicU64>,
+    counters: Counters,
 ) -> anyhow::Result<Link> {
+    if let Some(endpoint) = ros_router(&opts.address, &opts.ros) {
+        check_ros_router(endpoint, opts.secure).map_err(anyhow::Error::msg)?;
+        let link = ros::open(endpoint, &opts.ros, tx, counters).await?;
+        return Ok(Link::Ros2 { _link: link });
+    }
+    let Counters {
+        dropped, malformed, ..
+    } = counters;
     let Some(endpoint) = opts.address.strip_prefix(BLUEOS_PREFIX) else {
         let conn: Arc<mavlink::Connection<MavMessage>> = Arc::new(
             mavlink::connect::<MavMessage>(&opts.address)
@@ -183,12 +229,7 @@ pub(super) async fn open_link(
                 let bytes = sample.payload().to_bytes();
                 match blueos::parse(key, &bytes) {
                     Ok(Some((from, m))) => {
-                        let h = MavHeader {
-                            system_id: from.system_id.into(),
-                            component_id: from.component_id,
-                            sequence: 0,
-                        };
-                        if tx.try_send((h, to_mavlink(m), at)).is_err() {
+                        if tx.try_send((from, m.into(), at)).is_err() {
                             dropped.fetch_add(1, Ordering::Relaxed);
                         }
                     }
@@ -226,58 +267,30 @@ pub(super) async fn open_link(
     })
 }
 
-/// A message read from BlueOS as the MAVLink message it carried (the fields the source reads).
-fn to_mavlink(m: blueos::Message) -> MavMessage {
-    match m {
-        blueos::Message::Heartbeat { autopilot } => MavMessage::HEARTBEAT(HEARTBEAT_DATA {
-            custom_mode: 0,
-            mavtype: MavType::MAV_TYPE_GENERIC,
-            autopilot: if autopilot {
-                MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA
-            } else {
-                MavAutopilot::MAV_AUTOPILOT_INVALID
-            },
-            base_mode: MavModeFlag::empty(),
-            system_status: MavState::MAV_STATE_ACTIVE,
-            mavlink_version: 3,
-        }),
-        blueos::Message::Attitude {
-            time_boot_ms,
-            rpy_rad,
-            pqr_rad_s,
-        } => MavMessage::ATTITUDE(ATTITUDE_DATA {
-            time_boot_ms,
-            roll: rpy_rad[0],
-            pitch: rpy_rad[1],
-            yaw: rpy_rad[2],
-            rollspeed: pqr_rad_s[0],
-            pitchspeed: pqr_rad_s[1],
-            yawspeed: pqr_rad_s[2],
-        }),
-        blueos::Message::LocalPositionNed {
-            time_boot_ms,
-            ned_m,
-            v_ned_m_s,
-        } => MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
-            time_boot_ms,
-            x: ned_m[0],
-            y: ned_m[1],
-            z: ned_m[2],
-            vx: v_ned_m_s[0],
-            vy: v_ned_m_s[1],
-            vz: v_ned_m_s[2],
-        }),
-        blueos::Message::IntervalAck { accepted, .. } => {
-            MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
-                command: MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
-                result: if accepted {
-                    MavResult::MAV_RESULT_ACCEPTED
-                } else {
-                    MavResult::MAV_RESULT_DENIED
-                },
-            })
+/// What the source reads of a MAVLink message (`None`: a message it does not read).
+fn reading_of(m: &MavMessage) -> Option<Reading> {
+    let f = |v: [f32; 3]| v.map(f64::from);
+    Some(match m {
+        MavMessage::HEARTBEAT(hb) => Reading::Heartbeat {
+            autopilot: hb.autopilot != MavAutopilot::MAV_AUTOPILOT_INVALID,
+        },
+        MavMessage::ATTITUDE(a) => Reading::Attitude {
+            time_boot_ms: a.time_boot_ms,
+            rpy_rad: f([a.roll, a.pitch, a.yaw]),
+            pqr_rad_s: f([a.rollspeed, a.pitchspeed, a.yawspeed]),
+        },
+        MavMessage::LOCAL_POSITION_NED(p) => Reading::Position {
+            time_boot_ms: p.time_boot_ms,
+            ned_m: f([p.x, p.y, p.z]),
+            v_ned_m_s: f([p.vx, p.vy, p.vz]),
+        },
+        MavMessage::COMMAND_ACK(ack) if ack.command == MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL => {
+            Reading::IntervalAck {
+                accepted: ack.result == MavResult::MAV_RESULT_ACCEPTED,
+            }
         }
-    }
+        _ => return None,
+    })
 }
 
 /// The reader thread: every message, stamped when it arrived, into the queue (a full queue
@@ -291,13 +304,23 @@ fn read_loop(
     let mut last_error: Option<Instant> = None;
     loop {
         match conn.recv() {
-            Ok((h, m)) => match tx.try_send((h, m, Instant::now())) {
-                Ok(()) => {}
-                Err(tokio::sync::mpsc::error::TrySendError::Full(_)) => {
-                    dropped.fetch_add(1, Ordering::Relaxed);
+            Ok((h, m)) => {
+                let Some(reading) = reading_of(&m) else {
+                    continue;
+                };
+                let from = Sender {
+                    // MAVLink's system ids are 8 bits (the crate's header holds them wider).
+                    system_id: h.system_id as u8,
+                    component_id: h.component_id,
+                };
+                match tx.try_send((from, reading, Instant::now())) {
+                    Ok(()) => {}
+                    Err(tokio::sync::mpsc::error::TrySendError::Full(_)) => {
+                        dropped.fetch_add(1, Ordering::Relaxed);
+                    }
+                    Err(tokio::sync::mpsc::error::TrySendError::Closed(_)) => return,
                 }
-                Err(tokio::sync::mpsc::error::TrySendError::Closed(_)) => return,
-            },
+            }
             Err(e) => {
                 if last_error.is_none_or(|t| t.elapsed() >= Duration::from_secs(1)) {
                     last_error = Some(Instant::now());
