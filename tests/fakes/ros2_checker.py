@@ -4,7 +4,9 @@
 eclipse-zenoh for the session, rosbags for CDR and the type hashes (REP 2016), xxhash for the
 GIDs.
 
-It joins a Zenoh router as rmw_zenoh's router would be joined (a client), watches every
+It joins a Zenoh router as rmw_zenoh's router would be joined (a client), or with --listen is
+that router itself (on whichever Zenoh this Python has: the tests run it on 1.6.2, the version
+ROS 2 Jazzy and Kilted ship in rmw_zenoh), watches every
 liveliness token under `@ros2_lv/<domain>/**` and every sample under `<domain>/**`, and prints
 one JSON line per event on standard output:
 
@@ -27,6 +29,7 @@ it says `stopped` with the time since the last change of command (`after_last_mo
 """
 
 import argparse
+import importlib.metadata
 import json
 import struct
 import sys
@@ -53,6 +56,10 @@ errors = 0
 # token comes, an error after PENDING_SECS.
 pending = {}
 PENDING_SECS = 2.0
+# The latched transforms of /tf_static (child -> transform), merged into /tf's chain as tf2's
+# buffer merges them; and when they were first seen live.
+statics = {}
+static_seen = None
 
 
 def say(**event):
@@ -180,6 +187,36 @@ def chain_to(transforms, root, leaf):
     return p
 
 
+def transforms_of(m):
+    return [{"parent": t.header.frame_id, "child": t.child_frame_id, "stamp_ns": stamp_ns(t.header),
+             "t": [t.transform.translation.x, t.transform.translation.y, t.transform.translation.z],
+             "q": [t.transform.rotation.x, t.transform.rotation.y, t.transform.rotation.z, t.transform.rotation.w]}
+            for t in m.transforms]
+
+
+def late_static(z, domain, topic):
+    """Joins /tf_static late, as a transient-local subscription of rmw_zenoh does (an advanced
+    subscriber asking for the history of late publishers), and says what the cache replied."""
+    import zenoh.ext
+
+    ros_type = "tf2_msgs/msg/TFMessage"
+    pkg, kind, name = ros_type.split("/")
+    key = f"{domain}/{topic.strip('/')}/{pkg}::{kind}::dds_::{name}_/{TS.hash_rihs01(ros_type)}"
+
+    def got(sample):
+        att = sample.attachment
+        att = bytes(att.to_bytes()) if att is not None else b""
+        try:
+            m = TS.deserialize_cdr(bytes(sample.payload.to_bytes()), ros_type)
+        except Exception as e:  # noqa: BLE001
+            error("late_static", why=f"does not decode: {e}")
+            return
+        say(event="late_static", attachment_len=len(att), transforms=transforms_of(m))
+
+    return zenoh.ext.declare_advanced_subscriber(
+        z, key, got, history=zenoh.ext.HistoryConfig(detect_late_publishers=True, max_samples=1))
+
+
 def stamp_ns(h):
     return h.stamp.sec * 1_000_000_000 + h.stamp.nanosec
 
@@ -220,12 +257,18 @@ def on_sample(sample):
     if pub["type"] == "sensor_msgs/msg/JointState":
         ev.update(stamp_ns=stamp_ns(m.header), name=list(m.name), position=[float(x) for x in m.position])
     elif pub["type"] == "tf2_msgs/msg/TFMessage":
-        tfs = [{"parent": t.header.frame_id, "child": t.child_frame_id, "stamp_ns": stamp_ns(t.header),
-                "t": [t.transform.translation.x, t.transform.translation.y, t.transform.translation.z],
-                "q": [t.transform.rotation.x, t.transform.rotation.y, t.transform.rotation.z, t.transform.rotation.w]}
-               for t in m.transforms]
-        ev.update(stamp_ns=tfs[0]["stamp_ns"] if tfs else None, transforms=tfs,
-                  ee_in_map=chain_to(tfs, "map", "end_effector"))
+        tfs = transforms_of(m)
+        global static_seen
+        if pub["qos"]["durability"] == 1:
+            with lock:
+                statics.update({t["child"]: t for t in tfs})
+                static_seen = static_seen or time.monotonic()
+            ev.update(stamp_ns=None, transforms=tfs)
+        else:
+            with lock:
+                known = list(statics.values())
+            ev.update(stamp_ns=tfs[0]["stamp_ns"] if tfs else None, transforms=tfs,
+                      ee_in_map=chain_to(tfs + known, "map", "end_effector"))
     elif pub["type"] == "nav_msgs/msg/Odometry":
         p = m.pose.pose
         ev.update(stamp_ns=stamp_ns(m.header), frame=m.header.frame_id, child=m.child_frame_id,
@@ -344,17 +387,28 @@ def expire():
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--router", required=True, help="the Zenoh router, e.g. tcp/127.0.0.1:7447")
+    ap.add_argument("--router", help="the Zenoh router to join as a client, e.g. tcp/127.0.0.1:7447")
+    ap.add_argument("--listen", help="be the ROS host's router instead (as rmw_zenohd is, on this "
+                                     "Python's Zenoh), listening here, e.g. tcp/127.0.0.1:7447")
     ap.add_argument("--domain", type=int, default=0)
     ap.add_argument("--seconds", type=float, default=60.0)
     ap.add_argument("--play-arm", action="store_true")
     ap.add_argument("--q0", default="0,0,0,0,0,0")
     ap.add_argument("--command-topic", default="/forward_velocity_controller/commands")
     ap.add_argument("--joints-topic", default="/joint_states")
+    ap.add_argument("--late-static", default="/tf_static",
+                    help="a second second after the first live message on this topic, join it late "
+                         "as a transient-local subscription (`late_static` events); '' for never")
     a = ap.parse_args()
     conf = zenoh.Config()
-    conf.insert_json5("mode", '"client"')
-    conf.insert_json5("connect/endpoints", json.dumps([a.router]))
+    if a.listen:
+        conf.insert_json5("mode", '"router"')
+        conf.insert_json5("listen/endpoints", json.dumps([a.listen]))
+    elif a.router:
+        conf.insert_json5("mode", '"client"')
+        conf.insert_json5("connect/endpoints", json.dumps([a.router]))
+    else:
+        ap.error("give --router or --listen")
     conf.insert_json5("scouting/multicast/enabled", "false")
     z = zenoh.open(conf)
     _tok = z.liveliness().declare_subscriber(f"@ros2_lv/{a.domain}/**", on_token, history=True)
@@ -363,13 +417,18 @@ def main():
     arm = None
     if a.play_arm:
         arm = FakeArm(z, a.domain, [float(x) for x in a.q0.split(",")], a.command_topic, a.joints_topic)
-    say(event="ready")
+    say(event="ready", zenoh=importlib.metadata.version("eclipse-zenoh"))
+    late = None
     try:
         if arm is not None:
             arm.run(end)
         while time.monotonic() < end:
             time.sleep(0.05)
             expire()
+            with lock:
+                seen = static_seen
+            if late is None and a.late_static and seen is not None and time.monotonic() - seen > 1.0:
+                late = late_static(z, a.domain, a.late_static)
     except KeyboardInterrupt:
         pass
     say(event="summary", counts=counts, errors=errors)

@@ -14,11 +14,64 @@ use std::time::Duration;
 
 use crate::common::{self, fake::FakePeer, recorded, up::Up};
 
-fn have_checker() -> bool {
-    common::python_has(
-        "zenoh, rosbags, xxhash",
-        "pip install eclipse-zenoh==1.10.2 rosbags xxhash",
-    ) && common::has_zenohd("the ROS host's router")
+/// The ROS host's router in a run.
+#[derive(Clone, Copy)]
+enum RosHost {
+    /// zenohd, on auvms's own Zenoh; the checker its client.
+    Zenohd,
+    /// The checker itself, on the Zenoh that ROS 2 Jazzy and Kilted ship
+    /// ([`common::ROS_HOST_ZENOH`]), as rmw_zenohd would be.
+    RosZenoh,
+}
+
+/// A ROS host: its router and the checker on it (`None`: a prerequisite is missing, said).
+struct Host {
+    _zenohd: Option<common::Proc>,
+    router: String,
+    checker: FakePeer,
+}
+
+fn ros_host(host: RosHost, checker_args: &[&str]) -> Option<Host> {
+    let python = "pip install eclipse-zenoh==1.10.2 rosbags xxhash";
+    if !common::python_has("zenoh, rosbags, xxhash", python) {
+        return None;
+    }
+    let (zenohd, router, args, path) = match host {
+        RosHost::Zenohd => {
+            if !common::has_zenohd("the ROS host's router") {
+                return None;
+            }
+            let (z, router) = common::plain_router();
+            (
+                Some(z),
+                router.clone(),
+                vec!["--router".into(), router],
+                None,
+            )
+        }
+        RosHost::RosZenoh => {
+            let path = common::ros_host_zenoh()?;
+            let router = format!("tcp/127.0.0.1:{}", common::free_port());
+            (
+                None,
+                router.clone(),
+                vec!["--listen".into(), router],
+                Some(path),
+            )
+        }
+    };
+    let mut all: Vec<&str> = args.iter().map(String::as_str).collect();
+    all.extend_from_slice(checker_args);
+    let checker = FakePeer::start_with_path("ros2_checker.py", &all, path.as_deref());
+    let ready = checker.wait_event("ready", Duration::from_secs(30));
+    if let RosHost::RosZenoh = host {
+        assert_eq!(ready["zenoh"], common::ROS_HOST_ZENOH, "{ready}");
+    }
+    Some(Host {
+        _zenohd: zenohd,
+        router,
+        checker,
+    })
 }
 
 fn f64s(v: &serde_json::Value) -> Vec<f64> {
@@ -40,16 +93,27 @@ fn close(a: &[f64], b: &[f64], tol: f64) -> bool {
 
 #[test]
 fn up_ros2_is_a_ros_node_whose_messages_are_the_runs_own() {
-    if !have_checker() {
-        return;
-    }
+    is_a_ros_node_whose_messages_are_the_runs_own(RosHost::Zenohd);
+}
+
+#[test]
+fn up_ros2_is_the_same_ros_node_on_a_router_of_the_zenoh_ros_ships() {
+    is_a_ros_node_whose_messages_are_the_runs_own(RosHost::RosZenoh);
+}
+
+fn is_a_ros_node_whose_messages_are_the_runs_own(host: RosHost) {
     let _serial = common::serial();
+    let Some(Host {
+        _zenohd,
+        router,
+        checker,
+    }) = ros_host(host, &["--seconds", "60"])
+    else {
+        return;
+    };
     let dir = tempfile::tempdir().unwrap();
-    let (_zenohd, router) = common::plain_router();
     let config = dir.path().join("ros.toml");
     std::fs::write(&config, format!("[ros2]\nrouter = \"{router}\"\n")).unwrap();
-    let checker = FakePeer::start("ros2_checker.py", &["--router", &router, "--seconds", "60"]);
-    checker.wait_event("ready", Duration::from_secs(30));
     let rec = dir.path().join("run.mcap");
     let robot = "ros2-fig";
     // Under --secure: the bridge holds its own certificate on the run's TLS tether, and its
@@ -80,10 +144,12 @@ fn up_ros2_is_a_ros_node_whose_messages_are_the_runs_own() {
         (&node["node"], &node["namespace"], &node["enclave"]),
         (&"auvms".into(), &"/".into(), &"/".into())
     );
-    for (topic, ty, depth, reliability) in [
-        ("/tf", "tf2_msgs/msg/TFMessage", 100, 1),
-        ("/auvms/odometry", "nav_msgs/msg/Odometry", 10, 1),
-        ("/joint_states", "sensor_msgs/msg/JointState", 10, 1),
+    // (topic, type, depth, reliability, durability: 2 volatile, 1 transient local)
+    for (topic, ty, depth, reliability, durability) in [
+        ("/tf", "tf2_msgs/msg/TFMessage", 100, 1, 2),
+        ("/tf_static", "tf2_msgs/msg/TFMessage", 1, 1, 1),
+        ("/auvms/odometry", "nav_msgs/msg/Odometry", 10, 1, 2),
+        ("/joint_states", "sensor_msgs/msg/JointState", 10, 1, 2),
     ] {
         let p = tokens
             .iter()
@@ -92,7 +158,7 @@ fn up_ros2_is_a_ros_node_whose_messages_are_the_runs_own() {
         assert_eq!(p["type"], ty);
         assert_eq!(p["qos"]["depth"], depth, "{p}");
         assert_eq!(p["qos"]["reliability"], reliability, "{p}");
-        assert_eq!(p["qos"]["durability"], 2, "volatile: {p}");
+        assert_eq!(p["qos"]["durability"], durability, "{p}");
         assert_eq!(
             (&p["zid"], &p["nid"]),
             (&node["zid"], &node["nid"]),
@@ -111,8 +177,36 @@ fn up_ros2_is_a_ros_node_whose_messages_are_the_runs_own() {
         truths.iter().map(|t| (t.header.k, t)).collect();
     let msgs: Vec<_> = events.iter().filter(|e| e["event"] == "msg").collect();
     let mut checked: HashMap<&str, usize> = HashMap::new();
+    // The fixed transforms, latched: the mount (in base_link, FLU) and the end effector on
+    // link6, once live, and again from the publisher's cache to a subscription that joined
+    // a second later (transient local, as rmw_zenoh's history query).
+    let system = auvms::scenario::Scenario::reference().system().unwrap();
+    let fixed = ros2::frames::in_base_link(&system.mount.body_to_base);
+    let is_fixed = |tfs: &serde_json::Value| {
+        let tfs = tfs.as_array().expect("transforms");
+        tfs.len() == 2
+            && tfs[0]["parent"] == "base_link"
+            && tfs[0]["child"] == "arm_base"
+            && close(&f64s(&tfs[0]["t"]), fixed.translation.as_slice(), 1e-12)
+            && tfs[1]["parent"] == "link6"
+            && tfs[1]["child"] == "end_effector"
+            && f64s(&tfs[1]["t"]) == [0.0; 3]
+    };
+    let late: Vec<_> = events
+        .iter()
+        .filter(|e| e["event"] == "late_static")
+        .collect();
+    assert!(
+        late.len() == 1 && late[0]["attachment_len"] == 33 && is_fixed(&late[0]["transforms"]),
+        "{late:?}"
+    );
     for e in &msgs {
         let topic = e["topic"].as_str().unwrap();
+        if topic == "/tf_static" {
+            assert!(is_fixed(&e["transforms"]), "{e}");
+            *checked.entry(topic).or_default() += 1;
+            continue;
+        }
         let stamp = e["stamp_ns"].as_u64().unwrap();
         let s = by_stamp
             .get(&stamp)
@@ -150,6 +244,7 @@ fn up_ros2_is_a_ros_node_whose_messages_are_the_runs_own() {
         }
         *checked.entry(topic).or_default() += 1;
     }
+    assert_eq!(checked.get("/tf_static"), Some(&1), "/tf_static once");
     for topic in ["/tf", "/auvms/odometry", "/joint_states"] {
         let n = checked.get(topic).copied().unwrap_or(0);
         assert!(n >= 100, "{n} messages on {topic} in 6 s at 20 Hz");
@@ -161,27 +256,28 @@ const Q0: &str = "0.0,-1.2,1.6,-0.4,1.5708,0.0";
 
 #[test]
 fn up_arm_ros2_drives_a_forward_command_controller_and_stops_it_with_the_planner() {
-    if !have_checker() {
-        return;
-    }
+    drives_a_forward_command_controller_and_stops_it_with_the_planner(RosHost::Zenohd);
+}
+
+#[test]
+fn up_arm_ros2_drives_the_same_controller_on_a_router_of_the_zenoh_ros_ships() {
+    drives_a_forward_command_controller_and_stops_it_with_the_planner(RosHost::RosZenoh);
+}
+
+fn drives_a_forward_command_controller_and_stops_it_with_the_planner(host: RosHost) {
     let _serial = common::serial();
+    let args = ["--seconds", "60", "--play-arm", "--q0", Q0];
+    let Some(Host {
+        _zenohd,
+        router,
+        checker: arm,
+    }) = ros_host(host, &args)
+    else {
+        return;
+    };
     let dir = tempfile::tempdir().unwrap();
-    let (_zenohd, router) = common::plain_router();
     let config = dir.path().join("ros.toml");
     std::fs::write(&config, format!("[ros2]\nrouter = \"{router}\"\n")).unwrap();
-    let arm = FakePeer::start(
-        "ros2_checker.py",
-        &[
-            "--router",
-            &router,
-            "--seconds",
-            "60",
-            "--play-arm",
-            "--q0",
-            Q0,
-        ],
-    );
-    arm.wait_event("ready", Duration::from_secs(30));
     let rec = dir.path().join("run.mcap");
     let robot = "ros2-arm";
     let up = Up::new(robot)

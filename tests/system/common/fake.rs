@@ -17,7 +17,20 @@ pub struct FakePeer {
 impl FakePeer {
     /// `python3 tests/fakes/<script> <args>`.
     pub fn start(script: &str, args: &[&str]) -> Self {
-        let mut child = Command::new("python3")
+        Self::start_with_path(script, args, None)
+    }
+
+    /// The same with `python_path` first on Python's path (another version of a package).
+    pub fn start_with_path(
+        script: &str,
+        args: &[&str],
+        python_path: Option<&std::path::Path>,
+    ) -> Self {
+        let mut cmd = Command::new("python3");
+        if let Some(p) = python_path {
+            cmd.env("PYTHONPATH", p);
+        }
+        let mut child = cmd
             .arg(workspace_root().join("tests/fakes").join(script))
             .args(args)
             .stdin(Stdio::null())

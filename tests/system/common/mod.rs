@@ -102,6 +102,39 @@ pub fn python_has(modules: &str, install: &str) -> bool {
     ok
 }
 
+/// The Zenoh that ROS 2 Jazzy and Kilted ship in rmw_zenoh.
+pub const ROS_HOST_ZENOH: &str = "1.6.2";
+
+/// Where `.ci/run` installs the Python package of [`ROS_HOST_ZENOH`] (put first on
+/// PYTHONPATH), if it is there; when it is not, skips with the reason printed, except under
+/// CI=true, where it fails.
+pub fn ros_host_zenoh() -> Option<std::path::PathBuf> {
+    let dir = workspace_root().join(format!("target/ros-zenoh-{ROS_HOST_ZENOH}"));
+    let version = Command::new("python3")
+        .env("PYTHONPATH", &dir)
+        .args([
+            "-c",
+            "import importlib.metadata as m, zenoh; print(m.version('eclipse-zenoh'))",
+        ])
+        .output()
+        .ok()
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string());
+    if version.as_deref() == Some(ROS_HOST_ZENOH) {
+        return Some(dir);
+    }
+    let install = format!(
+        "python3 -m pip install --target {} --no-deps eclipse-zenoh=={ROS_HOST_ZENOH}",
+        dir.display()
+    );
+    assert!(
+        !in_ci(),
+        "CI=true and eclipse-zenoh {ROS_HOST_ZENOH} is not in {} (.ci/run installs it: {install})",
+        dir.display()
+    );
+    println!("SKIP: eclipse-zenoh {ROS_HOST_ZENOH} is not there ({install})");
+    None
+}
+
 /// Whether zenohd (the Zenoh router) is on PATH; when it is not, `what` skips with the reason
 /// printed, except under CI=true, where it fails.
 pub fn has_zenohd(what: &str) -> bool {
