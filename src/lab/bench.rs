@@ -64,6 +64,9 @@ pub fn run(
         });
     }
 
+    progress("ROS 2 bridge: one state's messages");
+    rows.push(ros_bridge_row(scn, steps)?);
+
     for (backend, label) in [
         (Backend::ActiveSet, "active-set"),
         (Backend::Clarabel, "clarabel"),
@@ -108,4 +111,57 @@ pub fn run(
         p99_us: m.step_p99_us,
     });
     Ok(rows)
+}
+
+/// The ROS 2 bridge's own work per vehicle state: its `/tf`, odometry and joint-state messages
+/// built in ROS's conventions and CDR-encoded (what it does before its three puts).
+fn ros_bridge_row(scn: &Scenario, steps: usize) -> anyhow::Result<BenchRow> {
+    use ros2::msgs::{Header, JointState, RosMessage, Time};
+    let system = scn.system()?;
+    let names = ros2::node::FrameNames::default();
+    let joint_names: Vec<String> = (1..=6).map(|i| format!("joint{i}")).collect();
+    let mut times = Vec::with_capacity(steps);
+    for k in 0..steps {
+        let mut q_rad = scn.arm.q0_rad;
+        q_rad[0] += 1e-4 * k as f64;
+        let s = protocol::VehicleState {
+            header: protocol::Header {
+                schema: protocol::SCHEMA_VERSION,
+                k: k as u64,
+                stamp_ns: k as u64 * 50_000_000,
+                source: "bench".into(),
+                incarnation: 0,
+                seq: k as u64,
+            },
+            t_secs: k as f64 * scn.timing.dt_secs,
+            q_rad,
+            vehicle_position_m: [0.01 * k as f64, 0.0, 1.0],
+            vehicle_rotation: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+            vehicle_eta: [0.0; 6],
+            arm_stopped: false,
+        };
+        let t0 = Instant::now();
+        let tf = ros2::node::transforms_of(&system, &names, &s).encode();
+        let odom = ros2::node::odometry_of(&names, &s, Some([0.1; 6])).encode();
+        let joints = JointState {
+            header: Header {
+                stamp: Time::from_ns(s.header.stamp_ns),
+                frame_id: String::new(),
+            },
+            name: joint_names.clone(),
+            position: s.q_rad.to_vec(),
+            velocity: Vec::new(),
+            effort: Vec::new(),
+        }
+        .encode();
+        times.push(t0.elapsed().as_secs_f64() * 1e6);
+        std::hint::black_box((tf, odom, joints));
+    }
+    Ok(BenchRow {
+        name: "ROS 2 bridge: /tf, odometry, joint states of one state, built and CDR-encoded"
+            .into(),
+        samples: times.len(),
+        p50_us: percentile(&mut times, 50.0),
+        p99_us: percentile(&mut times, 99.0),
+    })
 }
