@@ -38,9 +38,11 @@ pub enum ConfigError {
 }
 
 mod sections;
+mod sensing;
 mod task;
 
 pub use sections::*;
+pub use sensing::{AngularSensing, LinearSensing, SensingPreset, SensingSection, SENSING_PRESETS};
 pub use task::TaskSection;
 
 /// A whole scenario.
@@ -78,6 +80,9 @@ pub struct Scenario {
     /// `[ros2]`: the ROS 2 bridge.
     #[serde(default)]
     pub ros2: sections::Ros2Section,
+    /// `[sensing]`: what the predictors and the planner see of the body velocity.
+    #[serde(default)]
+    pub sensing: SensingSection,
 }
 
 fn merge(base: &mut toml::Value, over: toml::Value) {
@@ -145,6 +150,8 @@ impl Scenario {
         self.check_models(&bad)?;
         self.check_runtime_and_noise(&bad)?;
         self.check_ros2(&bad)?;
+        (self.sensing.model().check(self.timing.dt_secs))
+            .or_else(|e| bad("sensing", e.to_string()))?;
         self.check_task(&bad)
     }
 

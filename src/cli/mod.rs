@@ -72,6 +72,12 @@ pub struct ScenarioArgs {
     /// [default: task.kind of the scenario, hold].
     #[arg(long, value_name = "KIND", value_parser = parse_task_kind)]
     pub task: Option<::planner::task::TaskKind>,
+    /// What the predictors and the planner see of the body velocity: exact (the truth at the
+    /// control rate) or rov-dvl (a small ROV's DVL and gyro: slow, late and noisy; README,
+    /// "Sensing"); the metrics stay on the truth [default: the scenario's [sensing], exact].
+    /// `sweep` takes several, comma-separated, to compare them.
+    #[arg(long, value_name = "PRESET", value_delimiter = ',')]
+    pub sensing: Vec<crate::scenario::SensingPreset>,
 }
 
 fn parse_task_kind(s: &str) -> Result<::planner::task::TaskKind, String> {
@@ -104,6 +110,14 @@ impl ScenarioArgs {
         if let Some(v) = self.task {
             s.task.kind = v;
         }
+        match self.sensing.as_slice() {
+            [] => {}
+            [p] => s.sensing = p.section(),
+            _ => anyhow::bail!(
+                "--sensing {}: one preset here (`auvms sweep` compares several)",
+                self.sensing_flag()
+            ),
+        }
         s.validate("command line")
             .map_err(|e| anyhow::anyhow!("{e} (check the flags)"))?;
         // A task out of reach or too fast is refused before anything runs.
@@ -114,6 +128,30 @@ impl ScenarioArgs {
             )
         })?;
         Ok(s)
+    }
+
+    /// The scenario once per `--sensing` preset (`sweep`), or the one scenario without it.
+    pub fn scenarios_by_sensing(
+        &self,
+    ) -> anyhow::Result<Vec<(Option<crate::scenario::SensingPreset>, Scenario)>> {
+        if self.sensing.len() <= 1 {
+            return Ok(vec![(self.sensing.first().copied(), self.scenario()?)]);
+        }
+        self.sensing
+            .iter()
+            .map(|&p| {
+                let one = Self {
+                    sensing: vec![p],
+                    ..self.clone()
+                };
+                Ok((Some(p), one.scenario()?))
+            })
+            .collect()
+    }
+
+    fn sensing_flag(&self) -> String {
+        let names: Vec<_> = self.sensing.iter().map(|p| p.as_str()).collect();
+        names.join(",")
     }
 
     /// The scenario's whole sea, windowed to its run: one body velocity per step.
@@ -150,6 +188,10 @@ impl ScenarioArgs {
             self.station_keeping.map(|x| x.to_string()),
         );
         push("--task", self.task.map(|x| x.as_str().to_string()));
+        push(
+            "--sensing",
+            (!self.sensing.is_empty()).then(|| self.sensing_flag()),
+        );
         v
     }
 }

@@ -41,10 +41,45 @@ pub struct SweepArgs {
     csv_dir: Option<PathBuf>,
 }
 
-/// Runs `auvms sweep`.
+/// Runs `auvms sweep`: the grid once per `--sensing` preset.
 pub fn run(a: SweepArgs) -> anyhow::Result<()> {
-    let scn = a.scenario.scenario()?;
-    let mut specs = grid(&scn, &a.horizons, &a.predictors)?;
+    let runs = a.scenario.scenarios_by_sensing()?;
+    let several = runs.len() > 1;
+    let mut rows = Vec::new();
+    for (preset, scn) in &runs {
+        if let Some(p) = preset {
+            println!("sensing {p}:");
+        }
+        // Several presets: each one's time series in a directory of its own.
+        let csv_dir = match (&a.csv_dir, preset) {
+            (Some(d), Some(p)) if several => Some(d.join(p.as_str())),
+            (d, _) => d.clone(),
+        };
+        for m in sweep_one(&a, scn, csv_dir.as_deref())? {
+            let mut v = serde_json::to_value(&m)?;
+            if let (Some(p), Some(o)) = (preset, v.as_object_mut()) {
+                o.insert("sensing".into(), p.as_str().into());
+            }
+            rows.push(v);
+        }
+        if several {
+            println!();
+        }
+    }
+    if let Some(path) = &a.json {
+        write_json(path, &rows)?;
+        println!("wrote {}", path.display());
+    }
+    Ok(())
+}
+
+/// The grid on one scenario; its metrics.
+fn sweep_one(
+    a: &SweepArgs,
+    scn: &crate::scenario::Scenario,
+    csv_dir: Option<&std::path::Path>,
+) -> anyhow::Result<Vec<crate::lab::closed_loop::RunMetrics>> {
+    let mut specs = grid(scn, &a.horizons, &a.predictors)?;
     if let Some(d) = a.model_delay.iter().find(|d| **d == 0 || **d > 60) {
         anyhow::bail!("--model-delay {d}: give steps from 1 to 60 (a forecast that late)");
     }
@@ -61,13 +96,13 @@ pub fn run(a: SweepArgs) -> anyhow::Result<()> {
         })
         .collect();
     specs.extend(delayed);
-    let (source, window) = a.scenario.sea(&scn)?;
+    let (source, window) = a.scenario.sea(scn)?;
     let jobs = jobs_or_all_cores(a.jobs)?;
     tracing::info!(%source, runs = specs.len(), steps_per_run = scn.steps(), jobs, "sweep");
     let pb = progress_bar((specs.len() * scn.steps()) as u64, "sweep", "steps");
     let started = Instant::now();
-    let keep = a.csv_dir.is_some();
-    let results = sweep::run_grid(&scn, &window, &specs, jobs, keep, &|n| pb.inc(n))?;
+    let keep = csv_dir.is_some();
+    let results = sweep::run_grid(scn, &window, &specs, jobs, keep, &|n| pb.inc(n))?;
     pb.finish_and_clear();
     let elapsed = started.elapsed().as_secs_f64();
     let mut metrics: Vec<_> = results.iter().map(|r| r.metrics.clone()).collect();
@@ -99,11 +134,7 @@ pub fn run(a: SweepArgs) -> anyhow::Result<()> {
         safe_stops,
         specs.len() * scn.steps()
     );
-    if let Some(path) = &a.json {
-        write_json(path, &metrics)?;
-        println!("wrote {}", path.display());
-    }
-    if let Some(dir) = &a.csv_dir {
+    if let Some(dir) = csv_dir {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
         for r in &results {
             if let Some(rows) = &r.series {
@@ -115,5 +146,5 @@ pub fn run(a: SweepArgs) -> anyhow::Result<()> {
         }
         println!("wrote {} time series into {}", results.len(), dir.display());
     }
-    Ok(())
+    Ok(metrics)
 }

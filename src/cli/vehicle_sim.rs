@@ -65,6 +65,7 @@ pub fn run(a: SimArgs) -> anyhow::Result<()> {
         startup_timeout: Duration::from_secs_f64(a.startup_timeout.max(0.0)),
         spin: Duration::from_micros(a.spin_us),
         external_arm: a.external_arm,
+        sensing: scn.sensing.model(),
     };
     let id = opts.id.clone();
     run_component(

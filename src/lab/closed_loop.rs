@@ -288,7 +288,10 @@ pub fn run_inspected(
     let dt = scn.timing.dt_secs;
     let n = spec.horizon;
     let mut forecast = vec![0.0; n * 6];
+    // What the sensors give of the step before (the predictors' sample; the truth without
+    // sensing).
     let mut prev_nu: Option<[f64; 6]> = None;
+    let mut sensor = vehicle_sim::Sensor::new(&scn.sensing.model(), dt);
     let mut metrics = scn.error_metrics(steps);
     let mut solve_us = Vec::with_capacity(steps);
     let mut step_us = Vec::with_capacity(steps);
@@ -357,7 +360,7 @@ pub fn run_inspected(
                 qdot_rad_s: outcome.qdot_rad_s,
             });
         }
-        prev_nu = Some(nu_total);
+        prev_nu = sensor.sample(k as u64, &nu_total);
         if k % 256 == 255 {
             on_step(k + 1);
         }

@@ -30,6 +30,7 @@ mod ros2;
 mod router;
 mod scene;
 mod secure;
+mod sensing;
 mod supervision;
 mod topside;
 mod vehicle_mavlink;

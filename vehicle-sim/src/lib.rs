@@ -11,12 +11,14 @@ pub mod motion;
 #[cfg(feature = "node")]
 pub mod node;
 pub mod sea;
+pub mod sensing;
 pub mod sim;
 
 pub use driver::ArmWatchdog;
 pub use metrics::{ErrorMetrics, ErrorSummary, JointLimits};
 pub use motion::{read_motion_csv, MotionPipeline, MotionSeries, RawMotion, MOTION_COLUMNS};
 pub use sea::SeaState;
+pub use sensing::{SensingModel, Sensor, SensorGroup};
 pub use sim::{SimConfig, SimState, StepReport, VehicleSim};
 
 /// Errors of the simulator crate.

@@ -49,6 +49,9 @@ pub struct SimNodeOptions {
     /// simulator moves the vehicle only, and a step whose joints are older than 3 periods is
     /// not published (realtime only).
     pub external_arm: bool,
+    /// What the vehicle's sensors give of its body velocity (the published samples; the
+    /// metrics stay on the truth).
+    pub sensing: crate::SensingModel,
 }
 
 /// The newest joints of an arm of its own, and how many steps went unpublished without them.
@@ -99,7 +102,11 @@ struct Run {
     external_arm: bool,
     latencies_us: Vec<f64>,
     violations: u64,
+    /// The true body velocity of the step before.
     prev_nu: Option<[f64; 6]>,
+    /// The vehicle's sensors, and what they give of the step before (the published sample).
+    sensor: crate::Sensor,
+    sensed: Option<[f64; 6]>,
 }
 
 impl Run {
@@ -127,7 +134,15 @@ impl Run {
             }
         };
         let qdot = if self.external_arm { [0.0; 6] } else { qdot };
-        self.prev_nu = Some(self.sim.step(&qdot, &Vector6::from(*nu_k)).nu_total.into());
+        self.step_world(k, &qdot, nu_k);
+    }
+
+    /// Steps the world of step `k` under `qdot` and `nu_k`; its true body velocity goes
+    /// through the sensors.
+    fn step_world(&mut self, k: usize, qdot: &[f64; 6], nu_k: &[f64; 6]) {
+        let nu: [f64; 6] = self.sim.step(qdot, &Vector6::from(*nu_k)).nu_total.into();
+        self.prev_nu = Some(nu);
+        self.sensed = self.sensor.sample(k as u64, &nu);
     }
 
     /// The run's summary after `ticks` steps of `wall_secs`.
@@ -213,6 +228,8 @@ pub async fn run(
         latencies_us: Vec::with_capacity(steps),
         violations: 0,
         prev_nu: None,
+        sensor: crate::Sensor::new(&opts.sensing, dt),
+        sensed: None,
     };
     let mut external = match opts.external_arm {
         true => Some(ExternalArm {
@@ -257,12 +274,7 @@ pub async fn run(
                             "no fresh joints from the arm: step not published"
                         );
                     }
-                    run.prev_nu = Some(
-                        run.sim
-                            .step(&[0.0; 6], &Vector6::from(*nu_k))
-                            .nu_total
-                            .into(),
-                    );
+                    run.step_world(k, &[0.0; 6], nu_k);
                     continue;
                 }
             }
@@ -271,7 +283,7 @@ pub async fn run(
         let ee = run.sim.ee();
         let (pos_error_mm, ang_error_deg) = run.metrics.record(k, &ee, &run.target);
         let sample = sample_known_at(ku, dt)
-            .zip(run.prev_nu)
+            .zip(run.sensed)
             .map(|((s, t), nu)| (s, t, nu));
         let out = Outgoing {
             src: &src,
@@ -327,7 +339,7 @@ pub async fn run(
     // The sample of the last step too, so that a recording holds the whole disturbance of the
     // run (`--motion FILE.mcap` replays it); predictors may forecast from it, nobody plans on it.
     let end = steps as u64;
-    if let (Some(nu), Some((s, t)), false) = (run.prev_nu, sample_known_at(end, dt), interrupted) {
+    if let (Some(nu), Some((s, t)), false) = (run.sensed, sample_known_at(end, dt), interrupted) {
         put(
             &io.dist,
             &disturbance(&src, end, clock.stamp(end), Some((s, t, nu))),
