@@ -25,7 +25,7 @@ for i in $(seq 1 "$runs"); do
     "$bin" up --quiet --no-record --duration "$secs" --json "$tmp/without-$i.json" > /dev/null
     "$bin" up --quiet --no-record --duration "$secs" --config "$tmp/ros.toml" --ros2 \
         --json "$tmp/with-$i.json" > /dev/null
-    python3 scripts/observer.py tcp/127.0.0.1:7447 "$((secs + 10))" 2> "$tmp/observer.log" &
+    python3 scripts/observer.py tcp/127.0.0.1:7447 "$((secs + 10))" 2> "$tmp/observer-$i.log" &
     observer=$!
     "$bin" up --quiet --no-record --duration "$secs" --json "$tmp/observed-$i.json" > /dev/null
     kill "$observer" 2>/dev/null || true
@@ -52,4 +52,6 @@ print()
 print(f"median p50 with the bridge {statistics.median(b):.0f} us; highest p50 without it {max(w):.0f} us: "
       + ("no higher" if statistics.median(b) <= max(w) else "HIGHER"))
 print(f"median p50 with the idle observer {statistics.median(o):.0f} us; without {statistics.median(w):.0f} us")
+seen = [open(f"{tmp}/observer-{i}.log").read().strip() for i in range(1, runs + 1)]
+print("the observer, run by run: " + "; ".join(seen))
 PY

@@ -7,6 +7,7 @@ until it listens) and runs SECS seconds.
 usage: observer.py ENDPOINT SECS
 """
 
+import signal
 import sys
 import time
 
@@ -34,10 +35,14 @@ def main():
                 sys.exit(f"observer: nothing listens on {endpoint}")
             time.sleep(0.05)
     subs = [z.declare_subscriber(k, seen) for k in ("auvms/*/vehicle/state", "auvms/*/disturbance")]
-    time.sleep(max(0.0, end - time.monotonic()))
-    print(f"observer: {count[0]} samples", file=sys.stderr)
-    del subs
-    z.close()
+    # Stopped early (SIGTERM) or not, it says how many samples it had.
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
+    try:
+        time.sleep(max(0.0, end - time.monotonic()))
+    finally:
+        print(f"observer: {count[0]} samples", file=sys.stderr, flush=True)
+        del subs
+        z.close()
 
 
 if __name__ == "__main__":

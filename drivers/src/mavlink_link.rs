@@ -46,6 +46,8 @@ pub enum Reading {
         /// `MAV_RESULT_ACCEPTED`.
         accepted: bool,
     },
+    /// Any other message: not read, but its sender is checked (another system's is counted).
+    Other,
 }
 
 /// `time_boot_ms` wraps at 2^32 ms (49.7 days).

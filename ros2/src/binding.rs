@@ -6,6 +6,10 @@
 use crate::graph::{self, Attachment, AttachmentError};
 use crate::types::{self, TypeError};
 
+/// Publishers of one topic kept at most (the first is bound; the others wait for its token
+/// to go): any peer may declare tokens, and more are ignored.
+pub const MAX_PUBLISHERS: usize = 16;
+
 /// The publishers of one topic heard so far, in order; the first is the bound one.
 #[derive(Debug, Clone)]
 pub struct Binding {
@@ -84,7 +88,8 @@ impl Binding {
             && t.dds_type.as_deref() == Some(self.dds_type.as_str())
             && t.type_hash.as_deref() == Some(self.type_hash.as_str())
             && t.zid != self.own_zid;
-        if !announces || self.publishers.iter().any(|p| p.0 == key) {
+        let full = self.publishers.len() >= MAX_PUBLISHERS;
+        if !announces || full || self.publishers.iter().any(|p| p.0 == key) {
             return Change::None;
         }
         self.publishers.push((key.to_string(), graph::gid_of(key)));
@@ -169,7 +174,7 @@ mod tests {
             b.check(Some(&[0u8; 5])),
             Err(Refusal::Attachment(_))
         ));
-        // The second one going changes nothing; the first going binds the second.
+        // The first going binds the second.
         assert_eq!(
             b.token(&first, false),
             Change::Lost {
@@ -193,5 +198,23 @@ mod tests {
             assert_eq!(b.token(&token, true), Change::None, "{token}");
         }
         assert_eq!(b.check(None), Err(Refusal::NoPublisher));
+    }
+
+    #[test]
+    fn a_flood_of_tokens_is_bounded() {
+        let topic = "/mavros/local_position/pose";
+        let mut b = Binding::new(topic, types::POSE_STAMPED, "ours").unwrap();
+        let tokens: Vec<String> = (0..100)
+            .map(|i| publisher(&format!("z{i}"), "n", topic, types::POSE_STAMPED))
+            .collect();
+        for t in &tokens {
+            b.token(t, true);
+        }
+        assert_eq!(b.publishers.len(), MAX_PUBLISHERS);
+        assert!(b.check(Some(&attachment(&tokens[0]))).is_ok());
+        assert_eq!(
+            b.check(Some(&attachment(&tokens[50]))),
+            Err(Refusal::Another)
+        );
     }
 }

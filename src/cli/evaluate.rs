@@ -53,8 +53,10 @@ pub fn run(a: EvaluateArgs) -> anyhow::Result<()> {
         Some(p) => read_config(Some(p))?,
         None => recorded_scenario(&name, &rec)?.unwrap_or_else(Scenario::reference),
     };
-    // The recorded velocity already holds the recorded run's station keeping.
+    // The recorded velocity already holds the recorded run's station keeping, and is what its
+    // sensors gave (under [sensing], the measured samples): replayed as it is.
     scn.disturbance.station_keeping_tau_secs = 0.0;
+    scn.sensing = crate::scenario::SensingSection::default();
     let series = recorded_motion(&name, &rec, &scn)?;
     scn.timing.start_secs = a.start.unwrap_or(0.0);
     scn.timing.duration_secs = match a.duration {

@@ -110,6 +110,13 @@ pub fn run(a: UpArgs) -> anyhow::Result<()> {
     plan::check_wait(a.wait_secs)?;
     plan::check_hardware(&a.vehicle, &a.arm, a.clock, a.net.secure.is_some())
         .map_err(anyhow::Error::msg)?;
+    if !scn.sensing.model().is_exact() && a.vehicle != plan::VehicleChoice::Sim {
+        anyhow::bail!(
+            "--vehicle {} with sensing ([sensing] or --sensing): sensing is the simulator's; a \
+             real vehicle's samples are what its own sensors measured (leave --sensing out)",
+            a.vehicle
+        );
+    }
     // Check the sea here, so that a bad file fails before anything starts.
     a.scenario.sea(&scn)?;
     let net = session_args(&a)?;

@@ -293,6 +293,7 @@ class Mavros:
             self._put(self.other, self._twist(ns, [1.0, 1.0, 1.0], [1.0, 1.0, 1.0]), ns)
         if self.garbage_every and self.velocities % self.garbage_every == 0:
             self._put(self.velocity, self._twist(ns, [2.0] * 3, [2.0] * 3), ns, attach=False)
+            say(event="garbage")
 
     def _twist(self, ns, uvw, pqr):
         T = self.ts.types

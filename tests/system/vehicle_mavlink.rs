@@ -210,10 +210,19 @@ fn a_vehicle_behind_mavros_gives_the_same_figures_from_its_one_publisher() {
     let last = plays_the_motion_at_the_control_rate("mavros-fig", &run, false);
     assert_eq!(last.interval_requests, 0, "{last:?}");
     // The second publisher's velocities were heard and dropped, the samples without an
-    // attachment counted; the vehicle is the one mavros speaks for.
+    // attachment counted as malformed (and nothing else: at most as many as were sent); the
+    // vehicle is the one mavros speaks for.
     assert_eq!(last.system_id, Some(1), "{last:?}");
     assert!(last.foreign_messages > 100, "{last:?}");
-    assert!(last.malformed_messages > 5, "{last:?}");
+    let garbage = run
+        .events
+        .iter()
+        .filter(|e| e["event"] == "garbage")
+        .count() as u64;
+    assert!(
+        last.malformed_messages > 5 && last.malformed_messages <= garbage,
+        "{last:?}: {garbage} samples sent without an attachment"
+    );
 }
 
 #[test]

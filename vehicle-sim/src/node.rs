@@ -102,8 +102,6 @@ struct Run {
     external_arm: bool,
     latencies_us: Vec<f64>,
     violations: u64,
-    /// The true body velocity of the step before.
-    prev_nu: Option<[f64; 6]>,
     /// The vehicle's sensors, and what they give of the step before (the published sample).
     sensor: crate::Sensor,
     sensed: Option<[f64; 6]>,
@@ -141,7 +139,6 @@ impl Run {
     /// through the sensors.
     fn step_world(&mut self, k: usize, qdot: &[f64; 6], nu_k: &[f64; 6]) {
         let nu: [f64; 6] = self.sim.step(qdot, &Vector6::from(*nu_k)).nu_total.into();
-        self.prev_nu = Some(nu);
         self.sensed = self.sensor.sample(k as u64, &nu);
     }
 
@@ -227,7 +224,6 @@ pub async fn run(
         external_arm: opts.external_arm,
         latencies_us: Vec::with_capacity(steps),
         violations: 0,
-        prev_nu: None,
         sensor: crate::Sensor::new(&opts.sensing, dt),
         sensed: None,
     };

@@ -81,9 +81,11 @@ impl SensingModel {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SensingError {
     /// A negative or non-finite value.
-    #[error("{field}: {value} (give a finite value >= 0)")]
+    #[error("{group}.{field} = {value} (give a finite value >= 0)")]
     Negative {
-        /// Which.
+        /// Which group.
+        group: &'static str,
+        /// Which field.
         field: &'static str,
         /// Its value.
         value: f64,
@@ -104,16 +106,15 @@ impl SensingModel {
     /// Checks the model against a control period `dt_secs`.
     pub fn check(&self, dt_secs: f64) -> Result<(), SensingError> {
         for (group, g) in [("linear", &self.linear), ("angular", &self.angular)] {
-            let values = g
-                .noise_std
-                .iter()
-                .chain(&g.bias_walk_per_sqrt_s)
-                .chain([&g.rate_hz, &g.latency_secs]);
-            for &v in values {
-                if !(v.is_finite() && v >= 0.0) {
+            let values = (g.noise_std.iter().map(|v| ("noise_std", v)))
+                .chain(g.bias_walk_per_sqrt_s.iter().map(|v| ("bias_walk", v)))
+                .chain([("rate_hz", &g.rate_hz), ("latency_secs", &g.latency_secs)]);
+            for (field, &value) in values {
+                if !(value.is_finite() && value >= 0.0) {
                     return Err(SensingError::Negative {
-                        field: group,
-                        value: v,
+                        group,
+                        field,
+                        value,
                     });
                 }
             }
@@ -177,16 +178,17 @@ impl Channel {
             let mut v = truth;
             let g = self.group;
             for (i, x) in v.iter_mut().enumerate() {
-                if g.bias_walk_per_sqrt_s[i] > 0.0 {
-                    let w: f64 = StandardNormal.sample(rng);
-                    self.bias[i] += g.bias_walk_per_sqrt_s[i] * period.sqrt() * w;
-                }
                 if g.noise_std[i] > 0.0 {
                     let w: f64 = StandardNormal.sample(rng);
                     *x += g.noise_std[i] * w;
                 }
                 if self.bias[i] != 0.0 {
                     *x += self.bias[i];
+                }
+                // The bias at the next measurement: zero at t = 0, variance s^2 t_m at t_m.
+                if g.bias_walk_per_sqrt_s[i] > 0.0 {
+                    let w: f64 = StandardNormal.sample(rng);
+                    self.bias[i] += g.bias_walk_per_sqrt_s[i] * period.sqrt() * w;
                 }
             }
             let due = ((t_m + g.latency_secs) / dt - 1e-9).ceil().max(0.0) as u64;

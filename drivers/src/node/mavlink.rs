@@ -146,6 +146,17 @@ pub async fn run(
 ) -> anyhow::Result<SimSummary> {
     tokio::pin!(shutdown);
     check_address(&opts.address).map_err(anyhow::Error::msg)?;
+    if let (Some(_), Some(id)) = (
+        ros::ros_router(&opts.address, &opts.ros),
+        opts.vehicle_system_id,
+    ) {
+        anyhow::ensure!(
+            id == 1,
+            "--vehicle-system-id {id} with {}: mavros speaks for one vehicle, system 1 here \
+             (leave --vehicle-system-id out)",
+            opts.address
+        );
+    }
     let dt = opts.dt_secs;
     let src = Source::new(&opts.id)?;
     let (tx, mut rx) = tokio::sync::mpsc::channel::<Arrival>(QUEUE);

@@ -162,7 +162,10 @@ fn bad_values_are_refused_by_name() {
         ..SensorGroup::EXACT
     };
     let e = with(SensorGroup::EXACT, negative).check(DT).unwrap_err();
-    assert!(e.to_string().starts_with("angular"), "{e}");
+    assert!(
+        e.to_string().starts_with("angular.latency_secs = -0.1"),
+        "{e}"
+    );
     assert!(with(SensorGroup::EXACT, SensorGroup::EXACT)
         .check(DT)
         .is_ok());

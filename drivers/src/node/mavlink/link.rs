@@ -267,10 +267,10 @@ pub(super) async fn open_link(
     })
 }
 
-/// What the source reads of a MAVLink message (`None`: a message it does not read).
-fn reading_of(m: &MavMessage) -> Option<Reading> {
+/// What the source reads of a MAVLink message ([`Reading::Other`] for one it does not read).
+fn reading_of(m: &MavMessage) -> Reading {
     let f = |v: [f32; 3]| v.map(f64::from);
-    Some(match m {
+    match m {
         MavMessage::HEARTBEAT(hb) => Reading::Heartbeat {
             autopilot: hb.autopilot != MavAutopilot::MAV_AUTOPILOT_INVALID,
         },
@@ -289,8 +289,8 @@ fn reading_of(m: &MavMessage) -> Option<Reading> {
                 accepted: ack.result == MavResult::MAV_RESULT_ACCEPTED,
             }
         }
-        _ => return None,
-    })
+        _ => Reading::Other,
+    }
 }
 
 /// The reader thread: every message, stamped when it arrived, into the queue (a full queue
@@ -305,9 +305,7 @@ fn read_loop(
     loop {
         match conn.recv() {
             Ok((h, m)) => {
-                let Some(reading) = reading_of(&m) else {
-                    continue;
-                };
+                let reading = reading_of(&m);
                 let from = Sender {
                     // MAVLink's system ids are 8 bits (the crate's header holds them wider).
                     system_id: h.system_id as u8,

@@ -90,9 +90,11 @@ pub(super) struct Counters {
 
 impl Counters {
     fn refused(&self, topic: &str, why: &Refusal) {
+        // Not the bound publisher's (another one's, or no announced one's): foreign; no
+        // attachment, or one that does not read: malformed.
         let n = match why {
-            Refusal::Another => &self.foreign,
-            _ => &self.malformed,
+            Refusal::Another | Refusal::NoPublisher => &self.foreign,
+            Refusal::NoAttachment | Refusal::Attachment(_) => &self.malformed,
         };
         let n = n.fetch_add(1, Ordering::Relaxed) + 1;
         if n.is_power_of_two() {
@@ -107,10 +109,12 @@ impl Counters {
         }
     }
 
-    fn send(&self, tx: &tokio::sync::mpsc::Sender<Arrival>, r: Reading, at: Instant) {
-        if tx.try_send((VEHICLE, r, at)).is_err() {
+    fn send(&self, tx: &tokio::sync::mpsc::Sender<Arrival>, r: Reading, at: Instant) -> bool {
+        let sent = tx.try_send((VEHICLE, r, at)).is_ok();
+        if !sent {
             self.dropped.fetch_add(1, Ordering::Relaxed);
         }
+        sent
     }
 }
 
@@ -153,8 +157,32 @@ pub(super) async fn open(
                 .map_err(|e| anyhow::anyhow!("ROS liveliness token {key}: {e}"))
         }
     };
+    // The publishers' tokens first, so that the first samples find their publisher known.
+    let all = format!("{}/{}/**", ros2::graph::ADMIN_SPACE, ros.domain);
+    let sh = shared.clone();
+    let tokens_sub = session
+        .liveliness()
+        .declare_subscriber(&all)
+        .history(true)
+        .callback(move |s: Sample| {
+            let mut guard = sh.lock().unwrap_or_else(|e| e.into_inner());
+            let sh = &mut *guard;
+            let key = s.key_expr().as_str();
+            let alive = s.kind() == SampleKind::Put;
+            for (what, b) in [("pose", &mut sh.pose), ("velocity", &mut sh.velocity)] {
+                match b.token(key, alive) {
+                    Change::Bound(node) => tracing::info!(what, %node, "mavros's publisher bound"),
+                    Change::Lost { next } => {
+                        tracing::warn!(what, ?next, "mavros's publisher is gone")
+                    }
+                    Change::None => {}
+                }
+            }
+        })
+        .await
+        .map_err(|e| anyhow::anyhow!("ROS liveliness {all}: {e}"))?;
+    let mut subscribers = vec![tokens_sub];
     let mut tokens = vec![token(node.token()).await?];
-    let mut subscribers = Vec::new();
     for (id, topic, ros_type) in [
         (1, &ros.pose_topic, ros2::types::POSE_STAMPED),
         (2, &ros.velocity_topic, ros2::types::TWIST_STAMPED),
@@ -174,17 +202,18 @@ pub(super) async fn open(
             .declare_subscriber(&key)
             .callback(move |sample: Sample| {
                 let at = Instant::now();
-                let attachment = sample.attachment().map(|a| a.to_bytes());
-                let payload = sample.payload().to_bytes();
-                let Ok(mut sh) = shared.lock() else { return };
+                let mut sh = shared.lock().unwrap_or_else(|e| e.into_inner());
                 let binding = if is_pose { &sh.pose } else { &sh.velocity };
-                let topic = binding.topic().to_string();
+                let attachment = sample.attachment().map(|a| a.to_bytes());
                 if let Err(why) = binding.check(attachment.as_deref()) {
-                    return counters.refused(&topic, &why);
+                    return counters.refused(binding.topic(), &why);
                 }
-                if payload.len() > MAX_INBOUND_BYTES {
-                    return counters.bad(&topic, &format!("{} bytes", payload.len()));
+                let len = sample.payload().len();
+                if len > MAX_INBOUND_BYTES {
+                    return counters.bad(binding.topic(), &format!("{len} bytes"));
                 }
+                let topic = binding.topic().to_string();
+                let payload = sample.payload().to_bytes();
                 if is_pose {
                     match PoseStamped::decode(&payload)
                         .ok()
@@ -211,14 +240,13 @@ pub(super) async fn open(
                     return; // No pose of that time yet: nothing to say.
                 };
                 if !sh.announced {
-                    sh.announced = true;
-                    counters.send(&tx, Reading::Heartbeat { autopilot: true }, at);
+                    sh.announced = counters.send(&tx, Reading::Heartbeat { autopilot: true }, at);
                 }
                 let v_ned = pose.rotation * nalgebra::Vector3::from(v_frd);
                 counters.send(
                     &tx,
                     Reading::Position {
-                        time_boot_ms: mavros::boot_ms(pose.stamp_ns),
+                        time_boot_ms: mavros::boot_ms(stamp),
                         ned_m: pose.ned_m,
                         v_ned_m_s: v_ned.into(),
                     },
@@ -239,30 +267,6 @@ pub(super) async fn open(
         subscribers.push(s);
         tokens.push(token(entity.token()?).await?);
     }
-    let all = format!("{}/{}/**", ros2::graph::ADMIN_SPACE, ros.domain);
-    let sh = shared.clone();
-    let tokens_sub = session
-        .liveliness()
-        .declare_subscriber(&all)
-        .history(true)
-        .callback(move |s: Sample| {
-            let Ok(mut guard) = sh.lock() else { return };
-            let sh = &mut *guard;
-            let key = s.key_expr().as_str();
-            let alive = s.kind() == SampleKind::Put;
-            for (what, b) in [("pose", &mut sh.pose), ("velocity", &mut sh.velocity)] {
-                match b.token(key, alive) {
-                    Change::Bound(node) => tracing::info!(what, %node, "mavros's publisher bound"),
-                    Change::Lost { next } => {
-                        tracing::warn!(what, ?next, "mavros's publisher is gone")
-                    }
-                    Change::None => {}
-                }
-            }
-        })
-        .await
-        .map_err(|e| anyhow::anyhow!("ROS liveliness {all}: {e}"))?;
-    subscribers.push(tokens_sub);
     tracing::info!(endpoint, pose = %ros.pose_topic, velocity = %ros.velocity_topic, "joined the ROS host's router");
     Ok(RosLink {
         _session: session,
