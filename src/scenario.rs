@@ -163,7 +163,6 @@ impl Scenario {
         ros2::names::check_token(&r.node).or_else(|m| bad("ros2.node", m))?;
         for (field, topic) in [
             ("ros2.tf_topic", &r.tf_topic),
-            ("ros2.tf_static_topic", &r.tf_static_topic),
             ("ros2.odometry_topic", &r.odometry_topic),
             ("ros2.joint_states_topic", &r.joint_states_topic),
             ("ros2.command_topic", &r.command_topic),

@@ -15,6 +15,8 @@
 
 use serde_json::Value;
 
+use crate::mavlink_link::Reading;
+
 /// The key mavlink-server takes messages on.
 pub const IN_KEY: &str = "mavlink/in";
 
@@ -39,72 +41,6 @@ pub struct Sender {
     pub system_id: u8,
     /// MAVLink component id.
     pub component_id: u8,
-}
-
-/// One message a vehicle source reads.
-#[derive(Debug, Clone, PartialEq)]
-pub enum Message {
-    /// HEARTBEAT: whether the sender is an autopilot (`autopilot` is not
-    /// `MAV_AUTOPILOT_INVALID`).
-    Heartbeat {
-        /// The sender is an autopilot.
-        autopilot: bool,
-    },
-    /// ATTITUDE.
-    Attitude {
-        /// The autopilot's boot time, ms.
-        time_boot_ms: u32,
-        /// Roll, pitch, yaw, rad.
-        rpy_rad: [f32; 3],
-        /// Body rates p, q, r, rad/s.
-        pqr_rad_s: [f32; 3],
-    },
-    /// LOCAL_POSITION_NED.
-    LocalPositionNed {
-        /// The autopilot's boot time, ms.
-        time_boot_ms: u32,
-        /// Position north, east, down, m.
-        ned_m: [f32; 3],
-        /// Velocity north, east, down, m/s.
-        v_ned_m_s: [f32; 3],
-    },
-    /// COMMAND_ACK of `MAV_CMD_SET_MESSAGE_INTERVAL` (the acknowledgements of other commands
-    /// are not read).
-    IntervalAck {
-        /// `MAV_RESULT_ACCEPTED`.
-        accepted: bool,
-        /// The result's name or number, as sent.
-        result: String,
-    },
-}
-
-impl From<Message> for crate::mavlink_link::Reading {
-    fn from(m: Message) -> Self {
-        use crate::mavlink_link::Reading;
-        let f = |v: [f32; 3]| v.map(f64::from);
-        match m {
-            Message::Heartbeat { autopilot } => Reading::Heartbeat { autopilot },
-            Message::Attitude {
-                time_boot_ms,
-                rpy_rad,
-                pqr_rad_s,
-            } => Reading::Attitude {
-                time_boot_ms,
-                rpy_rad: f(rpy_rad),
-                pqr_rad_s: f(pqr_rad_s),
-            },
-            Message::LocalPositionNed {
-                time_boot_ms,
-                ned_m,
-                v_ned_m_s,
-            } => Reading::Position {
-                time_boot_ms,
-                ned_m: f(ned_m),
-                v_ned_m_s: f(v_ned_m_s),
-            },
-            Message::IntervalAck { accepted, .. } => Reading::IntervalAck { accepted },
-        }
-    }
 }
 
 /// Why a payload was not read.
@@ -177,7 +113,7 @@ fn id_u8(v: &Value, field: &str) -> Result<u8, JsonError> {
 
 /// Reads one payload that arrived on `key`. `Ok(None)`: a valid message this source does not
 /// read (another message, or the acknowledgement of another command).
-pub fn parse(key: &str, payload: &[u8]) -> Result<Option<(Sender, Message)>, JsonError> {
+pub fn parse(key: &str, payload: &[u8]) -> Result<Option<(Sender, Reading)>, JsonError> {
     if payload.len() > MAX_MESSAGE_BYTES {
         return Err(JsonError::Oversize(payload.len()));
     }
@@ -202,8 +138,9 @@ pub fn parse(key: &str, payload: &[u8]) -> Result<Option<(Sender, Message)>, Jso
             what: format!("the header and type say {expected}"),
         });
     }
-    let f3 = |a: &str, b: &str, c: &str| -> Result<[f32; 3], JsonError> {
-        Ok([float(m, a)?, float(m, b)?, float(m, c)?])
+    // MAVLink carries these as f32: read as such, then widened.
+    let f3 = |a: &str, b: &str, c: &str| -> Result<[f64; 3], JsonError> {
+        Ok([float(m, a)?, float(m, b)?, float(m, c)?].map(f64::from))
     };
     let boot = || -> Result<u32, JsonError> {
         u32::try_from(uint(m, "time_boot_ms")?)
@@ -214,16 +151,16 @@ pub fn parse(key: &str, payload: &[u8]) -> Result<Option<(Sender, Message)>, Jso
             let a = enum_value(m, "autopilot")?;
             let invalid =
                 a == EnumValue::Name("MAV_AUTOPILOT_INVALID".into()) || a == EnumValue::Number(8);
-            Message::Heartbeat {
+            Reading::Heartbeat {
                 autopilot: !invalid,
             }
         }
-        "ATTITUDE" => Message::Attitude {
+        "ATTITUDE" => Reading::Attitude {
             time_boot_ms: boot()?,
             rpy_rad: f3("roll", "pitch", "yaw")?,
             pqr_rad_s: f3("rollspeed", "pitchspeed", "yawspeed")?,
         },
-        "LOCAL_POSITION_NED" => Message::LocalPositionNed {
+        "LOCAL_POSITION_NED" => Reading::Position {
             time_boot_ms: boot()?,
             ned_m: f3("x", "y", "z")?,
             v_ned_m_s: f3("vx", "vy", "vz")?,
@@ -236,11 +173,11 @@ pub fn parse(key: &str, payload: &[u8]) -> Result<Option<(Sender, Message)>, Jso
             if !ours {
                 return Ok(None);
             }
-            let (accepted, result) = match enum_value(m, "result")? {
-                EnumValue::Name(n) => (n == "MAV_RESULT_ACCEPTED", n),
-                EnumValue::Number(n) => (n == 0, n.to_string()),
+            let accepted = match enum_value(m, "result")? {
+                EnumValue::Name(n) => n == "MAV_RESULT_ACCEPTED",
+                EnumValue::Number(n) => n == 0,
             };
-            Message::IntervalAck { accepted, result }
+            Reading::IntervalAck { accepted }
         }
         _ => return Ok(None),
     };

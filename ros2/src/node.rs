@@ -5,10 +5,9 @@
 //! configuration says otherwise), on which it is a ROS node: a liveliness token for the node
 //! and for each publisher, and every put carrying rmw_zenoh's attachment. Per vehicle state of
 //! the run's vehicle source it publishes:
-//! - `/tf`: `map` -> `base_link` (the vehicle, ENU and FLU) and the six DH links;
-//! - once, latched: `/tf_static` with the fixed transforms, `base_link` -> `arm_base` (the
-//!   mount) and `link6` -> `end_effector`, as ROS latches them (transient local): rmw_zenoh's
-//!   advanced publisher, whose cache answers a late subscriber's history query;
+//! - `/tf`: `map` -> `base_link` (the vehicle, ENU and FLU), `base_link` -> `arm_base` (the
+//!   mount), the six DH links and `link6` -> `end_effector`, every transform on `/tf` (the
+//!   fixed ones too: no publication cache, so none on `/tf_static`);
 //! - the odometry topic: the vehicle's pose in `map` and its body twist in `base_link` (the
 //!   newest `disturbance` sample, FRD turned FLU);
 //! - the joint-states topic (unless the arm is a ROS arm): the arm's joints in the scenario's
@@ -26,7 +25,7 @@ use zenoh::pubsub::Subscriber;
 use zenoh::sample::Sample;
 
 use crate::frames;
-use crate::graph::{Attachment, Durability, Entity, Kind, Node, Qos};
+use crate::graph::{Attachment, Entity, Kind, Node, Qos};
 use crate::msgs::{
     Header, JointState, Odometry, RosMessage, TfMessage, Time, Transform, TransformStamped, Twist,
 };
@@ -60,8 +59,6 @@ pub struct RosSide {
     pub joint_names: [String; 6],
     /// `/tf`.
     pub tf_topic: String,
-    /// `/tf_static` (latched).
-    pub tf_static_topic: String,
     /// The odometry topic.
     pub odometry_topic: String,
     /// The joint-states topic.
@@ -134,8 +131,8 @@ pub struct BridgeOptions {
 pub struct BridgeCounts {
     /// Vehicle states taken.
     pub states: u64,
-    /// Puts on the ROS side, per publisher (tf, odometry, joint states, tf_static).
-    pub puts: [u64; 4],
+    /// Puts on the ROS side, per publisher (tf, odometry, joint states).
+    pub puts: [u64; 3],
     /// Puts that failed.
     pub put_errors: u64,
     /// Commands sent to a ROS arm (zeros included).
@@ -146,16 +143,9 @@ pub struct BridgeCounts {
     pub ros_dropped: u64,
 }
 
-/// A plain publisher, or a latched one (transient local: an advanced publisher with a cache
-/// of the QoS's depth that late subscribers query, as rmw_zenoh declares them).
-enum Inner {
-    Plain(zenoh::pubsub::Publisher<'static>),
-    Latched(zenoh_ext::AdvancedPublisher<'static>),
-}
-
 /// One rmw_zenoh publisher: its token, its key, its GID and its sequence.
 struct RosPublisher {
-    publisher: Inner,
+    publisher: zenoh::pubsub::Publisher<'static>,
     _token: LivelinessToken,
     gid: [u8; 16],
     sequence: i64,
@@ -163,23 +153,12 @@ struct RosPublisher {
 
 impl RosPublisher {
     async fn declare(session: &zenoh::Session, entity: &Entity) -> anyhow::Result<Self> {
-        use zenoh_ext::{AdvancedPublisherBuilderExt, CacheConfig};
         let token_key = entity.token()?;
         let key = entity.key()?;
-        let failed = |e: zenoh::Error| anyhow::anyhow!("ROS publisher {key}: {e}");
-        let publisher = match entity.qos.durability {
-            Durability::Volatile => {
-                Inner::Plain((session.declare_publisher(key.clone()).await).map_err(failed)?)
-            }
-            Durability::TransientLocal => Inner::Latched(
-                session
-                    .declare_publisher(key.clone())
-                    .cache(CacheConfig::default().max_samples(entity.qos.depth as usize))
-                    .publisher_detection()
-                    .await
-                    .map_err(failed)?,
-            ),
-        };
+        let publisher = session
+            .declare_publisher(key.clone())
+            .await
+            .map_err(|e| anyhow::anyhow!("ROS publisher {key}: {e}"))?;
         let token = session
             .liveliness()
             .declare_token(token_key.clone())
@@ -201,12 +180,12 @@ impl RosPublisher {
             source_timestamp_ns: i64::try_from(node_kit::epoch_ns()).unwrap_or(i64::MAX),
             gid: self.gid,
         };
-        let (payload, attachment) = (m.encode(), attachment.encode().to_vec());
-        let put = match &self.publisher {
-            Inner::Plain(p) => p.put(payload).attachment(attachment).await,
-            Inner::Latched(p) => p.put(payload).attachment(attachment).await,
-        };
-        match put {
+        match self
+            .publisher
+            .put(m.encode())
+            .attachment(attachment.encode().to_vec())
+            .await
+        {
             Ok(()) => true,
             Err(e) => {
                 tracing::debug!("ROS put: {e}");
@@ -228,25 +207,22 @@ pub async fn open_ros_client(
     router: &[String],
     zenoh_config: Option<&std::path::Path>,
 ) -> anyhow::Result<zenoh::Session> {
-    let set = |c: &mut zenoh::Config, k: &str, v: String| {
-        c.insert_json5(k, &v)
-            .map_err(|e| anyhow::anyhow!("ROS session config {k}: {e}"))
-    };
-    let mut config = match zenoh_config {
+    let config = match zenoh_config {
         Some(path) => zenoh::Config::from_file(path).map_err(|e| {
             anyhow::anyhow!("the ROS side's Zenoh configuration {}: {e}", path.display())
         })?,
         None => {
             let mut c = zenoh::Config::default();
+            let set = |c: &mut zenoh::Config, k: &str, v: String| {
+                c.insert_json5(k, &v)
+                    .map_err(|e| anyhow::anyhow!("ROS session config {k}: {e}"))
+            };
             set(&mut c, "mode", "\"client\"".into())?;
             set(&mut c, "connect/endpoints", serde_json_array(router))?;
             set(&mut c, "scouting/multicast/enabled", "false".into())?;
             c
         }
     };
-    // As rmw_zenoh's own session configuration: samples are timestamped, which the cache of a
-    // transient-local (advanced) publisher orders by.
-    set(&mut config, "timestamping/enabled", "true".into())?;
     zenoh::open(config).await.map_err(|e| {
         anyhow::anyhow!(
             "cannot reach the ROS host's Zenoh router at {}: {e} (start it with `ros2 run \
@@ -263,7 +239,8 @@ fn serde_json_array(v: &[String]) -> String {
 
 type Inbound = Subscriber<FifoChannelHandler<Sample>>;
 
-/// The transforms of one state: map -> base_link and the six links.
+/// The transforms of one state: map -> base_link, base_link -> arm_base, the six links,
+/// link6 -> end_effector.
 pub fn transforms_of(
     system: &kinematics::Auvms,
     names: &FrameNames,
@@ -271,58 +248,37 @@ pub fn transforms_of(
 ) -> TfMessage {
     let stamp = Time::from_ns(s.header.stamp_ns);
     let body = kinematics::Transform::from_arrays(&s.vehicle_position_m, &s.vehicle_rotation);
-    let mut v = Vec::with_capacity(7);
-    v.push(stamped(
-        stamp,
-        &names.map,
-        &names.base_link,
-        &frames::vehicle_in_map(&body),
-    ));
-    let mut parent = names.arm_base.clone();
-    for (i, l) in system.arm.link_transforms(&s.q_rad).iter().enumerate() {
-        let child = format!("{}{}", names.link_prefix, i + 1);
-        v.push(stamped(stamp, &parent, &child, l));
-        parent = child;
-    }
-    TfMessage { transforms: v }
-}
-
-/// The fixed transforms, for `/tf_static`: base_link -> arm_base (the mount) and link6 ->
-/// end_effector, stamped `stamp_ns`.
-pub fn static_transforms(
-    system: &kinematics::Auvms,
-    names: &FrameNames,
-    stamp_ns: u64,
-) -> TfMessage {
-    let stamp = Time::from_ns(stamp_ns);
-    let last = format!("{}6", names.link_prefix);
-    TfMessage {
-        transforms: vec![
-            stamped(
-                stamp,
-                &names.base_link,
-                &names.arm_base,
-                &frames::in_base_link(&system.mount.body_to_base),
-            ),
-            stamped(
-                stamp,
-                &last,
-                &names.end_effector,
-                &kinematics::Transform::identity(),
-            ),
-        ],
-    }
-}
-
-fn stamped(stamp: Time, parent: &str, child: &str, t: &kinematics::Transform) -> TransformStamped {
-    TransformStamped {
+    let tf = |parent: &str, child: String, t: &kinematics::Transform| TransformStamped {
         header: Header {
             stamp,
             frame_id: parent.to_string(),
         },
-        child_frame_id: child.to_string(),
+        child_frame_id: child,
         transform: transform(t),
+    };
+    let mut v = Vec::with_capacity(9);
+    v.push(tf(
+        &names.map,
+        names.base_link.clone(),
+        &frames::vehicle_in_map(&body),
+    ));
+    v.push(tf(
+        &names.base_link,
+        names.arm_base.clone(),
+        &frames::in_base_link(&system.mount.body_to_base),
+    ));
+    let mut parent = names.arm_base.clone();
+    for (i, l) in system.arm.link_transforms(&s.q_rad).iter().enumerate() {
+        let child = format!("{}{}", names.link_prefix, i + 1);
+        v.push(tf(&parent, child.clone(), l));
+        parent = child;
     }
+    v.push(tf(
+        &parent,
+        names.end_effector.clone(),
+        &kinematics::Transform::identity(),
+    ));
+    TfMessage { transforms: v }
 }
 
 fn transform(t: &kinematics::Transform) -> Transform {
@@ -396,16 +352,6 @@ pub async fn run(
         &entity(10, &opts.ros.tf_topic, types::TF_MESSAGE, Qos::TF),
     )
     .await?;
-    let mut tf_static = RosPublisher::declare(
-        &ros,
-        &entity(
-            15,
-            &opts.ros.tf_static_topic,
-            types::TF_MESSAGE,
-            Qos::TF_STATIC,
-        ),
-    )
-    .await?;
     let mut odom = RosPublisher::declare(
         &ros,
         &entity(11, &opts.ros.odometry_topic, types::ODOMETRY, Qos::DEFAULT),
@@ -441,8 +387,6 @@ pub async fn run(
     };
     let mut inbox = Inbox::<2>::default();
     let mut counts = BridgeCounts::default();
-    let fixed = static_transforms(&opts.system, &opts.ros.frames, node_kit::epoch_ns());
-    count(tf_static.put(&fixed).await, &mut counts, 3);
     // The vehicle source heard first (a newer incarnation of it replaces it).
     let mut bound: Option<(String, u64)> = None;
     let mut nu: Option<[f64; 6]> = None;

@@ -42,7 +42,6 @@ pub fn ros_side(r: &Ros2Section) -> ros2::node::RosSide {
         node: r.node.clone(),
         joint_names: r.joint_names.clone(),
         tf_topic: r.tf_topic.clone(),
-        tf_static_topic: r.tf_static_topic.clone(),
         odometry_topic: r.odometry_topic.clone(),
         joint_states_topic: r.joint_states_topic.clone(),
         frames: ros2::node::FrameNames {

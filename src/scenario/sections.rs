@@ -178,8 +178,6 @@ pub struct Ros2Section {
     pub joint_names: [String; 6],
     /// The transforms' topic.
     pub tf_topic: String,
-    /// The fixed transforms' topic (latched: transient local).
-    pub tf_static_topic: String,
     /// The vehicle's odometry (nav_msgs/Odometry).
     pub odometry_topic: String,
     /// The arm's joints (sensor_msgs/JointState): published from auvms's arm, or, with
@@ -215,7 +213,6 @@ impl Default for Ros2Section {
             node: "auvms".into(),
             joint_names: std::array::from_fn(|i| format!("joint{}", i + 1)),
             tf_topic: "/tf".into(),
-            tf_static_topic: "/tf_static".into(),
             odometry_topic: "/auvms/odometry".into(),
             joint_states_topic: "/joint_states".into(),
             command_topic: "/forward_velocity_controller/commands".into(),

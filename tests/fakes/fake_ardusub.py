@@ -93,17 +93,22 @@ class Mavlink:
         return out
 
 
+def zenoh_client(endpoint):
+    """A Zenoh session, a client of the router at `endpoint` (eclipse-zenoh)."""
+    import zenoh
+
+    conf = zenoh.Config()
+    conf.insert_json5("mode", '"client"')
+    conf.insert_json5("connect/endpoints", json.dumps([endpoint]))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    return zenoh.open(conf)
+
+
 class Blueos:
     """The vehicle behind BlueOS's mavlink-server: JSON on Zenoh."""
 
     def __init__(self, endpoint, system_id, foreign_system, garbage_every):
-        import zenoh
-
-        conf = zenoh.Config()
-        conf.insert_json5("mode", '"client"')
-        conf.insert_json5("connect/endpoints", json.dumps([endpoint]))
-        conf.insert_json5("scouting/multicast/enabled", "false")
-        self.z = zenoh.open(conf)
+        self.z = zenoh_client(endpoint)
         self.sys = system_id
         self.foreign = foreign_system
         self.garbage_every = garbage_every
@@ -141,6 +146,7 @@ class Blueos:
             self._put("ATTITUDE", {"time_boot_ms": boot_ms, **{n: 1.0 for n in names}}, self.foreign)
         if self.garbage_every and self.attitudes % self.garbage_every == 0:
             self.z.put(f"mavlink/{self.sys}/1/ATTITUDE", b"\x00not json{")
+            say(event="garbage")
 
     def local_position(self, boot_ms, ned, v):
         names = ("x", "y", "z", "vx", "vy", "vz")
@@ -204,16 +210,11 @@ class Mavros:
 
     def __init__(self, endpoint, domain, interval_us, foreign, garbage_every):
         import xxhash
-        import zenoh
         from rosbags.typesys import Stores, get_typestore
 
         self.ts = get_typestore(Stores.ROS2_JAZZY)
         self.xxhash = xxhash
-        conf = zenoh.Config()
-        conf.insert_json5("mode", '"client"')
-        conf.insert_json5("connect/endpoints", json.dumps([endpoint]))
-        conf.insert_json5("scouting/multicast/enabled", "false")
-        self.z = zenoh.open(conf)
+        self.z = zenoh_client(endpoint)
         self.domain = domain
         self.interval_us = interval_us
         self.foreign = foreign

@@ -194,29 +194,6 @@ def transforms_of(m):
             for t in m.transforms]
 
 
-def late_static(z, domain, topic):
-    """Joins /tf_static late, as a transient-local subscription of rmw_zenoh does (an advanced
-    subscriber asking for the history of late publishers), and says what the cache replied."""
-    import zenoh.ext
-
-    ros_type = "tf2_msgs/msg/TFMessage"
-    pkg, kind, name = ros_type.split("/")
-    key = f"{domain}/{topic.strip('/')}/{pkg}::{kind}::dds_::{name}_/{TS.hash_rihs01(ros_type)}"
-
-    def got(sample):
-        att = sample.attachment
-        att = bytes(att.to_bytes()) if att is not None else b""
-        try:
-            m = TS.deserialize_cdr(bytes(sample.payload.to_bytes()), ros_type)
-        except Exception as e:  # noqa: BLE001
-            error("late_static", why=f"does not decode: {e}")
-            return
-        say(event="late_static", attachment_len=len(att), transforms=transforms_of(m))
-
-    return zenoh.ext.declare_advanced_subscriber(
-        z, key, got, history=zenoh.ext.HistoryConfig(detect_late_publishers=True, max_samples=1))
-
-
 def stamp_ns(h):
     return h.stamp.sec * 1_000_000_000 + h.stamp.nanosec
 
@@ -396,9 +373,6 @@ def main():
     ap.add_argument("--q0", default="0,0,0,0,0,0")
     ap.add_argument("--command-topic", default="/forward_velocity_controller/commands")
     ap.add_argument("--joints-topic", default="/joint_states")
-    ap.add_argument("--late-static", default="/tf_static",
-                    help="a second second after the first live message on this topic, join it late "
-                         "as a transient-local subscription (`late_static` events); '' for never")
     a = ap.parse_args()
     conf = zenoh.Config()
     if a.listen:
@@ -418,17 +392,12 @@ def main():
     if a.play_arm:
         arm = FakeArm(z, a.domain, [float(x) for x in a.q0.split(",")], a.command_topic, a.joints_topic)
     say(event="ready", zenoh=importlib.metadata.version("eclipse-zenoh"))
-    late = None
     try:
         if arm is not None:
             arm.run(end)
         while time.monotonic() < end:
             time.sleep(0.05)
             expire()
-            with lock:
-                seen = static_seen
-            if late is None and a.late_static and seen is not None and time.monotonic() - seen > 1.0:
-                late = late_static(z, a.domain, a.late_static)
     except KeyboardInterrupt:
         pass
     say(event="summary", counts=counts, errors=errors)

@@ -147,7 +147,6 @@ fn is_a_ros_node_whose_messages_are_the_runs_own(host: RosHost) {
     // (topic, type, depth, reliability, durability: 2 volatile, 1 transient local)
     for (topic, ty, depth, reliability, durability) in [
         ("/tf", "tf2_msgs/msg/TFMessage", 100, 1, 2),
-        ("/tf_static", "tf2_msgs/msg/TFMessage", 1, 1, 1),
         ("/auvms/odometry", "nav_msgs/msg/Odometry", 10, 1, 2),
         ("/joint_states", "sensor_msgs/msg/JointState", 10, 1, 2),
     ] {
@@ -177,36 +176,8 @@ fn is_a_ros_node_whose_messages_are_the_runs_own(host: RosHost) {
         truths.iter().map(|t| (t.header.k, t)).collect();
     let msgs: Vec<_> = events.iter().filter(|e| e["event"] == "msg").collect();
     let mut checked: HashMap<&str, usize> = HashMap::new();
-    // The fixed transforms, latched: the mount (in base_link, FLU) and the end effector on
-    // link6, once live, and again from the publisher's cache to a subscription that joined
-    // a second later (transient local, as rmw_zenoh's history query).
-    let system = auvms::scenario::Scenario::reference().system().unwrap();
-    let fixed = ros2::frames::in_base_link(&system.mount.body_to_base);
-    let is_fixed = |tfs: &serde_json::Value| {
-        let tfs = tfs.as_array().expect("transforms");
-        tfs.len() == 2
-            && tfs[0]["parent"] == "base_link"
-            && tfs[0]["child"] == "arm_base"
-            && close(&f64s(&tfs[0]["t"]), fixed.translation.as_slice(), 1e-12)
-            && tfs[1]["parent"] == "link6"
-            && tfs[1]["child"] == "end_effector"
-            && f64s(&tfs[1]["t"]) == [0.0; 3]
-    };
-    let late: Vec<_> = events
-        .iter()
-        .filter(|e| e["event"] == "late_static")
-        .collect();
-    assert!(
-        late.len() == 1 && late[0]["attachment_len"] == 33 && is_fixed(&late[0]["transforms"]),
-        "{late:?}"
-    );
     for e in &msgs {
         let topic = e["topic"].as_str().unwrap();
-        if topic == "/tf_static" {
-            assert!(is_fixed(&e["transforms"]), "{e}");
-            *checked.entry(topic).or_default() += 1;
-            continue;
-        }
         let stamp = e["stamp_ns"].as_u64().unwrap();
         let s = by_stamp
             .get(&stamp)
@@ -244,7 +215,11 @@ fn is_a_ros_node_whose_messages_are_the_runs_own(host: RosHost) {
         }
         *checked.entry(topic).or_default() += 1;
     }
-    assert_eq!(checked.get("/tf_static"), Some(&1), "/tf_static once");
+    // No latched topic: the fixed transforms are on /tf (no transient-local publisher).
+    assert!(
+        !tokens.iter().any(|t| t["topic"] == "/tf_static"),
+        "{tokens:?}"
+    );
     for topic in ["/tf", "/auvms/odometry", "/joint_states"] {
         let n = checked.get(topic).copied().unwrap_or(0);
         assert!(n >= 100, "{n} messages on {topic} in 6 s at 20 Hz");

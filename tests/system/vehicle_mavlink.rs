@@ -157,29 +157,45 @@ fn a_mavlink_vehicle_at_the_control_rate_gives_the_figures_of_sweep_on_its_motio
     assert_eq!(last.malformed_messages, 0);
 }
 
+/// The fake with a second sender of wrong motion beside the vehicle and garbage every 40th
+/// message.
+const WITH_INTRUDERS: [&str; 6] = [
+    "--seconds",
+    "60",
+    "--foreign-system",
+    "2",
+    "--garbage-every",
+    "40",
+];
+
+/// Under [`WITH_INTRUDERS`]: the vehicle is system 1, the intruder's messages were heard and
+/// dropped as foreign, and the garbage was counted as malformed, and nothing else (at most as
+/// many as the fake sent).
+fn intruders_were_dropped(last: &protocol::VehicleLink, run: &FakeRun) {
+    assert_eq!(last.system_id, Some(1), "{last:?}");
+    assert!(last.foreign_messages > 100, "{last:?}");
+    let garbage = (run.events.iter())
+        .filter(|e| e["event"] == "garbage")
+        .count() as u64;
+    assert!(
+        last.malformed_messages > 5 && last.malformed_messages <= garbage,
+        "{last:?}: {garbage} malformed payloads sent"
+    );
+}
+
 #[test]
 fn a_blueos_vehicle_over_zenoh_gives_the_same_figures_from_its_one_system() {
     if !have_blueos_fake() {
         return;
     }
     let _serial = common::serial();
-    let fake = [
-        "--seconds",
-        "60",
-        "--foreign-system",
-        "2",
-        "--garbage-every",
-        "40",
-    ];
     // Under --secure: the run's own session is TLS, BlueOS's plain router is reached on
     // loopback by a second session of the vehicle source.
-    let run = run_against_fake(Via::BlueosSecure, "blueos-fig", "40", &fake, 24);
+    let run = run_against_fake(Via::BlueosSecure, "blueos-fig", "40", &WITH_INTRUDERS, 24);
     let last = plays_the_motion_at_the_control_rate("blueos-fig", &run, true);
     // The second system's heartbeat and wrong attitude were heard and dropped; the garbage
-    // was counted; the vehicle is system 1.
-    assert_eq!(last.system_id, Some(1), "{last:?}");
-    assert!(last.foreign_messages > 100, "{last:?}");
-    assert!(last.malformed_messages > 5, "{last:?}");
+    // was counted.
+    intruders_were_dropped(&last, &run);
     // The requests went through mavlink/in from our own system id.
     assert!(
         run.events
@@ -196,33 +212,14 @@ fn a_vehicle_behind_mavros_gives_the_same_figures_from_its_one_publisher() {
         return;
     }
     let _serial = common::serial();
-    let fake = [
-        "--seconds",
-        "60",
-        "--foreign-system",
-        "2",
-        "--garbage-every",
-        "40",
-    ];
-    let run = run_against_fake(Via::Mavros, "mavros-fig", "40", &fake, 24);
+    let run = run_against_fake(Via::Mavros, "mavros-fig", "40", &WITH_INTRUDERS, 24);
     // The rates were raised on the ROS side (mavros's message-interval service, as the fake
     // plays it): the source itself asks nothing over ROS.
     let last = plays_the_motion_at_the_control_rate("mavros-fig", &run, false);
     assert_eq!(last.interval_requests, 0, "{last:?}");
     // The second publisher's velocities were heard and dropped, the samples without an
-    // attachment counted as malformed (and nothing else: at most as many as were sent); the
-    // vehicle is the one mavros speaks for.
-    assert_eq!(last.system_id, Some(1), "{last:?}");
-    assert!(last.foreign_messages > 100, "{last:?}");
-    let garbage = run
-        .events
-        .iter()
-        .filter(|e| e["event"] == "garbage")
-        .count() as u64;
-    assert!(
-        last.malformed_messages > 5 && last.malformed_messages <= garbage,
-        "{last:?}: {garbage} samples sent without an attachment"
-    );
+    // attachment counted as malformed.
+    intruders_were_dropped(&last, &run);
 }
 
 #[test]

@@ -1,4 +1,5 @@
 use super::*;
+use crate::mavlink_link::Reading;
 
 /// ATTITUDE as mavlink-server's Zenoh driver writes it.
 const ATTITUDE: &str = r#"{"header":{"system_id":1,"component_id":1,"sequence":17,"message_id":30},
@@ -19,10 +20,10 @@ fn attitude_is_read_with_its_sender() {
     );
     assert_eq!(
         m,
-        Message::Attitude {
+        Reading::Attitude {
             time_boot_ms: 123_456,
-            rpy_rad: [0.01, -0.02, 1.5],
-            pqr_rad_s: [0.1, 0.2, -0.3],
+            rpy_rad: [0.01f32, -0.02, 1.5].map(f64::from),
+            pqr_rad_s: [0.1f32, 0.2, -0.3].map(f64::from),
         }
     );
 }
@@ -34,7 +35,7 @@ fn local_position_heartbeat_and_ack_are_read() {
     let (_, m) = parse("mavlink/1/1/LOCAL_POSITION_NED", lp.as_bytes())
         .unwrap()
         .unwrap();
-    let Message::LocalPositionNed {
+    let Reading::Position {
         ned_m, v_ned_m_s, ..
     } = m
     else {
@@ -64,7 +65,7 @@ fn local_position_heartbeat_and_ack_are_read() {
         let (_, m) = parse("mavlink/1/1/HEARTBEAT", hb(a).as_bytes())
             .unwrap()
             .unwrap();
-        assert_eq!(m, Message::Heartbeat { autopilot: want }, "{a}");
+        assert_eq!(m, Reading::Heartbeat { autopilot: want }, "{a}");
     }
 
     let ack = |cmd: &str, result: &str| {
@@ -80,12 +81,13 @@ fn local_position_heartbeat_and_ack_are_read() {
     ));
     assert!(matches!(
         m,
-        Some((_, Message::IntervalAck { accepted: true, .. }))
+        Some((_, Reading::IntervalAck { accepted: true }))
     ));
     let m = read(ack("511", r#"{"type":"MAV_RESULT_DENIED"}"#));
-    assert!(
-        matches!(m, Some((_, Message::IntervalAck { accepted: false, ref result })) if result == "MAV_RESULT_DENIED")
-    );
+    assert!(matches!(
+        m,
+        Some((_, Reading::IntervalAck { accepted: false }))
+    ));
     assert_eq!(
         read(ack(
             r#"{"type":"MAV_CMD_COMPONENT_ARM_DISARM"}"#,

@@ -229,7 +229,7 @@ pub(super) async fn open_link(
                 let bytes = sample.payload().to_bytes();
                 match blueos::parse(key, &bytes) {
                     Ok(Some((from, m))) => {
-                        if tx.try_send((from, m.into(), at)).is_err() {
+                        if tx.try_send((from, m, at)).is_err() {
                             dropped.fetch_add(1, Ordering::Relaxed);
                         }
                     }
