@@ -42,7 +42,7 @@ pub use link::{
     check_address, check_blueos_endpoint, ADDRESS_PREFIXES, BLUEOS_DEFAULT_ENDPOINT, BLUEOS_PREFIX,
 };
 use link::{open_link, Arrival, Link};
-pub use ros::{RosVehicle, ROS2_PREFIX};
+pub use ros::{check_ros_router, RosVehicle, ROS2_PREFIX};
 
 /// Options of `auvms vehicle-mavlink`.
 #[derive(Debug, Clone)]

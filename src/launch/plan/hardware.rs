@@ -237,6 +237,18 @@ mod tests {
     }
 
     #[test]
+    fn a_ros_hosts_router_beyond_loopback_is_refused_under_secure() {
+        use drivers::node::mavlink::{check_address, check_ros_router};
+        assert!(check_ros_router("tcp/127.0.0.1:7447", true).is_ok());
+        let e = check_ros_router("tcp/192.168.2.1:7447", true).unwrap_err();
+        assert!(e.contains("loopback only"), "{e}");
+        assert!(check_ros_router("tcp/192.168.2.1:7447", false).is_ok());
+        assert!(check_ros_router("udp/192.168.2.1:7447", false).is_err());
+        assert!(check_address("ros2").is_ok() && check_address("ros2:tcp/10.0.0.2:7447").is_ok());
+        assert!(check_address("ros2:udp/10.0.0.2:7447").is_err());
+    }
+
+    #[test]
     fn blueos_beyond_loopback_is_refused_under_secure() {
         for e in [
             "tcp/192.168.2.2:7447",
