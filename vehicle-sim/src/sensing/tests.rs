@@ -170,3 +170,15 @@ fn bad_values_are_refused_by_name() {
         .check(DT)
         .is_ok());
 }
+
+#[test]
+fn the_bias_walk_starts_at_zero() {
+    // The first measurement (t = 0) carries no bias; the second does.
+    let walk = SensorGroup {
+        bias_walk_per_sqrt_s: [0.01; 3],
+        ..SensorGroup::EXACT
+    };
+    let mut s = Sensor::new(&with(walk, SensorGroup::EXACT), DT);
+    assert_eq!(s.sample(0, &[0.5; 6]).unwrap()[0], 0.5);
+    assert_ne!(s.sample(1, &[0.5; 6]).unwrap()[0], 0.5);
+}
