@@ -26,7 +26,7 @@ import time
 
 import zenoh
 
-SCHEMA_VERSION = 4
+SCHEMA_VERSION = 5
 
 
 def main():

@@ -338,7 +338,7 @@ impl Scenario {
         if !p.model.is_runtime() {
             return bad(
                 "predictor.model",
-                "oracle is offline only (sweep and evaluate): choose none, last, arP or rlsP"
+                "oracle is offline only (sweep and evaluate): choose none, last, arP, rlsP or mrP"
                     .into(),
             );
         }

@@ -216,6 +216,7 @@ mod tests {
         let model = LinearModel {
             order: 1,
             coefficients: vec![1.5],
+            periods_steps: Vec::new(),
         };
         let mut out = [0.0; 20];
         forecast_from_model(&model, &[0.25], 20, &mut out).expect("valid");

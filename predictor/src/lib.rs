@@ -10,6 +10,11 @@
 //!   weighted least squares over the whole past (forgetting factor lambda), updated every step
 //!   in square-root (QR) form; see [`RlsPredictor`]. Until a channel's fit is well posed it
 //!   forecasts the last value.
+//! - `mrP` (`mr6`, ...): for slow, held, noisy samples (a DVL's velocity): per channel, the
+//!   fresh measurements found in the samples, AR(P) at their own rate fitted directly for the
+//!   next two of them, the measurement noise estimated and taken out of the estimate of the
+//!   newest, and the forecast read off the control grid between them; see
+//!   [`MultiRatePredictor`].
 //!
 //! A fitted AR or RLS predictor exposes its [`LinearModel`]; [`forecast_from_model`] reproduces
 //! its forecast from the model and the newest samples alone (models sent over the tether).
@@ -22,6 +27,7 @@ mod ar;
 pub mod guard;
 mod lstsq;
 mod model;
+mod multirate;
 #[cfg(feature = "node")]
 pub mod node;
 mod rls;
@@ -31,6 +37,7 @@ pub use ar::ArPredictor;
 pub use guard::{ForecastGuard, GuardParams, GuardTrip};
 pub use lstsq::MinNormLstsq;
 pub use model::{forecast_from_model, DelayedModel, LinearModel, DELAYED_MODEL_HISTORY};
+pub use multirate::{MultiRatePredictor, MAX_MULTIRATE_ORDER, MIN_MULTIRATE_ORDER};
 pub use rls::{RlsPredictor, PIVOT_TOLERANCE};
 pub use score::{Score, ShadowScorer};
 
@@ -47,18 +54,25 @@ use std::str::FromStr;
 /// Errors of the predictor crate.
 #[derive(Debug, thiserror::Error, Clone, PartialEq)]
 pub enum PredictorError {
-    /// A predictor spec that is not `none`, `last`, `arP`, `rlsP` or `oracle`.
+    /// A predictor spec that is not `none`, `last`, `arP`, `rlsP`, `mrP` or `oracle`.
     #[error(
         "unknown predictor '{0}': expected none, last, arP or rlsP with P >= 1 \
-         (ar2, ar3, ..., rls8, rls16, ...), or oracle (sweep and evaluate only)"
+         (ar2, ar3, ..., rls8, rls16, ...), mrP with P in 4..=16 (mr6, ...), or oracle \
+         (sweep and evaluate only)"
     )]
     UnknownSpec(String),
     /// `oracle` asked of a runtime predictor: it needs the future.
     #[error(
         "oracle is the perfect forecast (the true future disturbance): it exists only \
-         offline, in sweep and evaluate; choose none, last, arP or rlsP"
+         offline, in sweep and evaluate; choose none, last, arP, rlsP or mrP"
     )]
     OracleIsOffline,
+    /// `mrP` below its smallest order.
+    #[error("mr{order}: the order of mrP is 4 to 16 (its noise estimate reads lags 0-3): try mr6")]
+    MultiRateOrder {
+        /// The order asked for.
+        order: usize,
+    },
     /// A forgetting factor outside (0, 1].
     #[error("forgetting factor {value} is outside (0, 1]")]
     Forgetting {
@@ -173,6 +187,8 @@ pub enum PredictorSpec {
     Ar(usize),
     /// Per-channel AR of this order, fitted by exponentially weighted least squares.
     Rls(usize),
+    /// Multi-rate, noise-aware AR of this order at each channel's own measurement rate.
+    MultiRate(usize),
     /// The perfect forecast: the true future disturbance. Offline only (`sweep`,
     /// `evaluate`), the floor every predictor is measured against; never built.
     Oracle,
@@ -198,6 +214,8 @@ impl FromStr for PredictorSpec {
                     Ok(Self::Ar(p))
                 } else if let Some(p) = order("rls") {
                     Ok(Self::Rls(p))
+                } else if let Some(p) = order("mr") {
+                    Ok(Self::MultiRate(p))
                 } else {
                     Err(PredictorError::UnknownSpec(s.to_string()))
                 }
@@ -213,6 +231,7 @@ impl fmt::Display for PredictorSpec {
             Self::Last => write!(f, "last"),
             Self::Ar(p) => write!(f, "ar{p}"),
             Self::Rls(p) => write!(f, "rls{p}"),
+            Self::MultiRate(p) => write!(f, "mr{p}"),
             Self::Oracle => write!(f, "oracle"),
         }
     }
@@ -236,7 +255,8 @@ impl<'de> serde::Deserialize<'de> for PredictorSpec {
 pub struct PredictorParams {
     /// `arP`: samples in the moving fitting window (`n`; `n - p >= p` is required).
     pub window: usize,
-    /// `rlsP`: forgetting factor lambda in (0, 1]; a row `m` steps old weighs `lambda^m`.
+    /// `rlsP` and `mrP`: forgetting factor lambda in (0, 1]; a row `m` steps old weighs
+    /// `lambda^m`.
     pub forgetting: f64,
 }
 
@@ -264,10 +284,10 @@ impl PredictorSpec {
         !matches!(self, Self::Oracle)
     }
 
-    /// The model order `p` of `arP` and `rlsP`; `None` for `none`, `last` and `oracle`.
+    /// The model order `p` of `arP`, `rlsP` and `mrP`; `None` for `none`, `last` and `oracle`.
     pub fn order(&self) -> Option<usize> {
         match *self {
-            Self::Ar(p) | Self::Rls(p) => Some(p),
+            Self::Ar(p) | Self::Rls(p) | Self::MultiRate(p) => Some(p),
             Self::None | Self::Last | Self::Oracle => None,
         }
     }
@@ -278,6 +298,12 @@ impl PredictorSpec {
         match *self {
             Self::Ar(_) => self.check_window(params.window),
             Self::Rls(_) => check_forgetting(params.forgetting),
+            Self::MultiRate(order)
+                if !(MIN_MULTIRATE_ORDER..=MAX_MULTIRATE_ORDER).contains(&order) =>
+            {
+                Err(PredictorError::MultiRateOrder { order })
+            }
+            Self::MultiRate(_) => check_forgetting(params.forgetting),
             Self::None | Self::Last | Self::Oracle => Ok(()),
         }
     }
@@ -325,6 +351,9 @@ impl PredictorSpec {
             Self::Last => Box::new(LastValuePredictor::new(channels)),
             Self::Ar(order) => Box::new(ArPredictor::new(order, params.window, channels)?),
             Self::Rls(order) => Box::new(RlsPredictor::new(order, channels, params.forgetting)?),
+            Self::MultiRate(order) => {
+                Box::new(MultiRatePredictor::new(order, channels, params.forgetting)?)
+            }
             Self::Oracle => return Err(PredictorError::OracleIsOffline),
         })
     }
@@ -552,7 +581,7 @@ mod tests {
     fn unknown_spec_lists_every_predictor() {
         let e = "foo".parse::<PredictorSpec>().expect_err("unknown");
         let msg = e.to_string();
-        for word in ["none", "last", "arP", "rlsP"] {
+        for word in ["none", "last", "arP", "rlsP", "mrP"] {
             assert!(msg.contains(word), "{msg}");
         }
     }

@@ -2,10 +2,16 @@
 //! predictors and [`forecast_from_model`] run, so that a model sent elsewhere (over the tether)
 //! forecasts exactly as the predictor that fitted it.
 
+use crate::multirate::{forecast_channel, node_scratch_len, ESTIMATORS, MAX_NODE};
 use crate::{check_buffer, PredictorError};
 
 /// A per-channel AR model without intercept: channel `c` predicts
 /// `y_k = sum_i coefficients[c * order + i] * y_{k-1-i}`, for `i` in `0..order`.
+///
+/// With `periods_steps` (one per channel), the model of `mrP` instead: channel `c` has the
+/// four estimators `coefficients[c * 4 * order..(c + 1) * 4 * order]` over its newest `order`
+/// fresh measurements, which [`forecast_from_model`] finds in the raw samples (see
+/// [`crate::MultiRatePredictor`]).
 #[derive(Debug, Clone, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct LinearModel {
     /// Model order `p`: samples back each prediction reads.
@@ -13,25 +19,68 @@ pub struct LinearModel {
     /// `channels * order` coefficients, channel-major: `coefficients[c * order + i]` multiplies
     /// channel `c`'s sample `i + 1` steps back.
     pub coefficients: Vec<f64>,
+    /// Empty for an AR model; for `mrP`'s, each channel's control steps per measurement.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub periods_steps: Vec<f64>,
 }
 
 impl LinearModel {
-    /// Number of channels (`coefficients.len() / order`; 0 for an empty or order-0 model).
-    pub fn channels(&self) -> usize {
-        self.coefficients.len().checked_div(self.order).unwrap_or(0)
+    /// Whether it is `mrP`'s multi-rate model.
+    pub fn is_multi_rate(&self) -> bool {
+        !self.periods_steps.is_empty()
     }
 
-    /// The coefficients of channel `c`, `[a_1, ..., a_p]`.
+    /// Coefficients per channel: `order`, or `4 * order` for a multi-rate model.
+    fn per_channel(&self) -> usize {
+        if self.is_multi_rate() {
+            ESTIMATORS * self.order
+        } else {
+            self.order
+        }
+    }
+
+    /// Number of channels (`coefficients.len() / order`; 0 for an empty or order-0 model).
+    pub fn channels(&self) -> usize {
+        self.coefficients
+            .len()
+            .checked_div(self.per_channel())
+            .unwrap_or(0)
+    }
+
+    /// The coefficients of channel `c`: `[a_1, ..., a_p]`, or a multi-rate model's four
+    /// estimators.
     pub fn channel(&self, c: usize) -> Option<&[f64]> {
-        let p = self.order;
-        self.coefficients.get(c * p..(c + 1) * p).filter(|_| p > 0)
+        let n = self.per_channel();
+        self.coefficients.get(c * n..(c + 1) * n).filter(|_| n > 0)
+    }
+
+    /// The newest raw samples a forecast of this model reads at most: `order` for an AR
+    /// model; for a multi-rate one, its `order + 1` newest runs of its slowest channel.
+    pub fn history_len(&self) -> usize {
+        if !self.is_multi_rate() {
+            return self.order;
+        }
+        let slowest = self.periods_steps.iter().fold(1.0f64, |a, p| a.max(*p));
+        let run = if slowest.is_finite() && slowest < 1e6 {
+            slowest.ceil() as usize
+        } else {
+            1_000_000
+        };
+        (self.order + 1).saturating_mul(run).saturating_add(1)
     }
 
     /// Checks the model's shape (order >= 1, whole channels, at least one) and that every
     /// coefficient is finite; returns the number of channels.
     pub fn validate(&self) -> Result<usize, PredictorError> {
-        let (p, n) = (self.order, self.coefficients.len());
-        if p == 0 || n == 0 || n % p != 0 {
+        let (p, n, per) = (self.order, self.coefficients.len(), self.per_channel());
+        let multi_rate_shape = !self.is_multi_rate()
+            || (p >= crate::MIN_MULTIRATE_ORDER
+                && n == per * self.periods_steps.len()
+                && self
+                    .periods_steps
+                    .iter()
+                    .all(|s| s.is_finite() && *s >= 1.0));
+        if p == 0 || n == 0 || n % per != 0 || !multi_rate_shape {
             return Err(PredictorError::ModelShape {
                 order: p,
                 coefficients: n,
@@ -39,11 +88,11 @@ impl LinearModel {
         }
         if let Some(k) = self.coefficients.iter().position(|a| !a.is_finite()) {
             return Err(PredictorError::ModelNonFinite {
-                channel: k / p,
-                index: k % p,
+                channel: k / per,
+                index: k % per,
             });
         }
-        Ok(n / p)
+        Ok(n / per)
     }
 
     /// Fills `self` from `coefficients` (channel-major), reusing its buffer.
@@ -51,6 +100,7 @@ impl LinearModel {
         self.order = order;
         self.coefficients.clear();
         self.coefficients.extend_from_slice(coefficients);
+        self.periods_steps.clear();
     }
 }
 
@@ -68,6 +118,9 @@ pub fn forecast_from_model(
     out: &mut [f64],
 ) -> Result<(), PredictorError> {
     let ch = model.validate()?;
+    if model.is_multi_rate() {
+        return forecast_multi_rate(model, ch, newest_oldest_first, steps, out);
+    }
     let p = model.order;
     let got = newest_oldest_first.len();
     if got < p * ch || !got.is_multiple_of(ch) {
@@ -90,6 +143,81 @@ pub fn forecast_from_model(
     for c in 0..ch {
         let coef = &model.coefficients[c * p..(c + 1) * p];
         recurse_channel(coef, c, ch, steps, |m| hist[(p - 1 - m) * ch + c], out);
+    }
+    Ok(())
+}
+
+/// [`forecast_from_model`] for a multi-rate model: per channel, the newest `order` fresh values
+/// (the values of the newest runs of bit-identical samples) and the samples since the newest
+/// one began, found in the raw samples.
+fn forecast_multi_rate(
+    model: &LinearModel,
+    ch: usize,
+    samples: &[f64],
+    steps: usize,
+    out: &mut [f64],
+) -> Result<(), PredictorError> {
+    let p = model.order;
+    check_buffer(ch, steps, out)?;
+    let too_short = || PredictorError::HistoryTooShort {
+        order: p,
+        channels: ch,
+        need: model.history_len().saturating_mul(ch),
+        got: samples.len(),
+    };
+    if samples.is_empty() || !samples.len().is_multiple_of(ch) {
+        return Err(too_short());
+    }
+    let rows = samples.len() / ch;
+    if let Some(k) = samples.iter().position(|v| !v.is_finite()) {
+        return Err(PredictorError::NonFiniteHistory {
+            sample: k / ch,
+            channel: k % ch,
+        });
+    }
+    let mut fresh = [0.0; crate::multirate::MAX_MODEL_ORDER];
+    if p > fresh.len() {
+        return Err(too_short());
+    }
+    let mut nodes = [0.0; node_scratch_len(crate::multirate::MAX_MODEL_ORDER)];
+    debug_assert!(MAX_NODE + 2 <= nodes.len());
+    for c in 0..ch {
+        let at = |r: usize| samples[r * ch + c].to_bits();
+        let mut r = rows - 1;
+        let newest = at(r);
+        while r > 0 && at(r - 1) == newest {
+            r -= 1;
+        }
+        if r == 0 {
+            // Where the newest run began is not in the samples.
+            return Err(too_short());
+        }
+        let run = (rows - 1 - r) as u64;
+        fresh[0] = f64::from_bits(newest);
+        for slot in fresh.iter_mut().take(p).skip(1) {
+            if r == 0 {
+                return Err(too_short());
+            }
+            r -= 1;
+            let v = at(r);
+            *slot = f64::from_bits(v);
+            while r > 0 && at(r - 1) == v {
+                r -= 1;
+            }
+        }
+        let coef = model.channel(c).ok_or_else(too_short)?;
+        let period = model.periods_steps[c];
+        forecast_channel(
+            coef,
+            &fresh[..p],
+            run,
+            period,
+            c,
+            ch,
+            steps,
+            out,
+            &mut nodes,
+        );
     }
     Ok(())
 }
@@ -189,7 +317,7 @@ impl DelayedModel {
         else {
             return false;
         };
-        if model.order * self.channels > self.samples.len() {
+        if model.history_len() * self.channels > self.samples.len() {
             return false;
         }
         self.scratch.clear();
@@ -207,6 +335,7 @@ mod tests {
         let m = LinearModel {
             order: 2,
             coefficients: vec![1.0, 1.0, 2.0, 0.0],
+            periods_steps: Vec::new(),
         };
         assert_eq!(m.validate(), Ok(2));
         assert_eq!(m.channel(1), Some(&[2.0, 0.0][..]));
@@ -224,6 +353,7 @@ mod tests {
         let shape = LinearModel {
             order: 2,
             coefficients: vec![1.0, 2.0, 3.0],
+            periods_steps: Vec::new(),
         };
         assert!(matches!(
             forecast_from_model(&shape, &[0.0; 6], 1, &mut out),
@@ -235,6 +365,7 @@ mod tests {
         let nan = LinearModel {
             order: 2,
             coefficients: vec![1.0, 0.0, 0.5, f64::NAN],
+            periods_steps: Vec::new(),
         };
         assert_eq!(
             nan.validate(),
@@ -246,6 +377,7 @@ mod tests {
         let m = LinearModel {
             order: 2,
             coefficients: vec![1.0, 0.0, 1.0, 0.0],
+            periods_steps: Vec::new(),
         };
         assert!(matches!(
             forecast_from_model(&m, &[0.0; 2], 1, &mut out),
@@ -277,6 +409,7 @@ mod tests {
         let m = LinearModel {
             order: 1,
             coefficients: vec![1e200],
+            periods_steps: Vec::new(),
         };
         let mut out = [0.0; 3];
         forecast_from_model(&m, &[1e200], 3, &mut out).expect("valid");
@@ -288,6 +421,7 @@ mod tests {
         let m = |a: f64| LinearModel {
             order: 1,
             coefficients: vec![a],
+            periods_steps: Vec::new(),
         };
         let mut d = DelayedModel::new(2, 1);
         let mut out = [0.0; 2];

@@ -94,6 +94,10 @@ impl State {
                         order,
                         coefficients: self.model.coefficients.clone(),
                         fit_step,
+                        periods_steps: self
+                            .model
+                            .is_multi_rate()
+                            .then(|| self.model.periods_steps.clone()),
                     })
             }
             _ => None,

@@ -50,8 +50,9 @@ pub use wire::{Stamp, MAX_SAFE_INTEGER};
 /// (`Forecast.recursion`, optional) and how each step's forecast was made
 /// (`PlannerStatus.forecast_use` and its counters). Version 4 added the drops of foreign,
 /// jumped, oversized and rate-limited messages (`DropCounts`), `PlannerStatus.conflicting_sources`
-/// and `evicted_streams`, and `SimSummary.foreign_commands`.
-pub const SCHEMA_VERSION: u32 = 4;
+/// and `evicted_streams`, and `SimSummary.foreign_commands`. Version 5 added a multi-rate
+/// model's periods (`Forecast.recursion.periods_steps`, optional).
+pub const SCHEMA_VERSION: u32 = 5;
 
 /// Bytes a number takes at most on the wire (shortest round-trip printing) with its comma.
 const MAX_NUMBER_BYTES: usize = 25;
@@ -60,7 +61,9 @@ const MAX_NUMBER_BYTES: usize = 25;
 /// ([`MAX_RECURSION_ORDER`]) and ids of at most 256 bytes takes: a receiver drops a larger
 /// payload before decoding it.
 pub fn forecast_size_bound(rows: usize) -> usize {
-    4096 + MAX_NUMBER_BYTES * 6 * (rows + MAX_RECURSION_ORDER as usize)
+    4096 + MAX_NUMBER_BYTES
+        * 6
+        * (rows + 1 + messages::MULTI_RATE_ESTIMATORS * MAX_RECURSION_ORDER as usize)
 }
 
 /// Why a payload could not be taken.

@@ -7,7 +7,9 @@ use serde::{Deserialize, Serialize};
 use crate::{DecodeError, ForecastUse, Validate};
 
 mod forecast;
-pub use forecast::{Forecast, ForecastWire, LinearRecursion, MAX_RECURSION_ORDER};
+pub use forecast::{
+    Forecast, ForecastWire, LinearRecursion, MAX_RECURSION_ORDER, MULTI_RATE_ESTIMATORS,
+};
 
 /// The header of every message.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]

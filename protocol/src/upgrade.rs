@@ -1,6 +1,10 @@
 //! Reading messages of an older schema version: recordings of version 1 stay readable
 //! (`--motion FILE.mcap`, `report`, `evaluate`) and playable (`play` re-encodes them).
 //!
+//! Version 4 differed from version 5 only in `Forecast.recursion.periods_steps` (optional,
+//! absent in every version-4 message): its messages are version 5 as they are, the header's
+//! version aside.
+//!
 //! Version 3 differed from version 4 only in counters: no drops of foreign, jumped,
 //! oversized or rate-limited messages in `DropCounts`, no `PlannerStatus.conflicting_sources`
 //! nor `evicted_streams`, no `SimSummary.foreign_commands`.
@@ -139,9 +143,10 @@ fn upgrade_v2(type_name: &str, v: &mut Value) -> Result<(), DecodeError> {
     Ok(())
 }
 
-/// Rewrites a version-3 message of `type_name` as version 4, in place: version 3 had no
+/// Rewrites a version-3 (or 4) message of `type_name` as today's, in place: version 3 had no
 /// counts of foreign, jumped, oversized and rate-limited messages, nor
-/// `PlannerStatus.conflicting_sources`/`evicted_streams` and `SimSummary.foreign_commands`.
+/// `PlannerStatus.conflicting_sources`/`evicted_streams` and `SimSummary.foreign_commands`;
+/// version 4 differs from 5 in an optional field only.
 fn upgrade_v3(type_name: &str, v: &mut Value) -> Result<(), DecodeError> {
     let invalid = |what: &str| DecodeError::Invalid(format!("version-3 {type_name}: {what}"));
     let msg = v.as_object_mut().ok_or_else(|| invalid("not an object"))?;

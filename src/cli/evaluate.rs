@@ -17,7 +17,8 @@ use crate::scenario::Scenario;
 pub struct EvaluateArgs {
     /// The recording (.mcap) whose sea to use.
     file: PathBuf,
-    /// Predictors to run, comma-separated: none, last, arP, rlsP, oracle (the perfect forecast).
+    /// Predictors to run, comma-separated: none, last, arP, rlsP, mrP, oracle (the perfect
+    /// forecast).
     #[arg(long, value_delimiter = ',', default_value = super::DEFAULT_PREDICTORS)]
     predictors: Vec<PredictorSpec>,
     /// MPC horizons N, comma-separated.

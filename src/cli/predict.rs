@@ -11,13 +11,13 @@ use crate::lab::predict;
 /// Forecast any uniformly sampled CSV series with a predictor (no motion pipeline).
 #[derive(Args, Debug)]
 pub struct PredictArgs {
-    /// Predictor: none, last, arP (ar2, ar3, ...) or rlsP (rls16, ...).
+    /// Predictor: none, last, arP (ar2, ar3, ...), rlsP (rls16, ...) or mrP (mr6, ...).
     #[arg(long, default_value = "ar2")]
     model: PredictorSpec,
     /// arP: window n in samples; n - p >= p is required.
     #[arg(long, default_value_t = predictor::DEFAULT_WINDOW)]
     window: usize,
-    /// rlsP: forgetting factor lambda in (0, 1].
+    /// rlsP and mrP: forgetting factor lambda in (0, 1].
     #[arg(long, default_value_t = predictor::DEFAULT_FORGETTING, value_name = "LAMBDA")]
     forgetting: f64,
     /// Steps to forecast from every sample.

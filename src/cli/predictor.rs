@@ -14,7 +14,7 @@ use super::{run_component, ComponentArgs, ScenarioArgs};
 pub struct PredictorArgs {
     #[command(flatten)]
     base: ComponentArgs,
-    /// none, last, arP or rlsP [default: predictor.model].
+    /// none, last, arP, rlsP or mrP [default: predictor.model].
     #[arg(long)]
     model: Option<PredictorSpec>,
     /// Component id; forecasts go to forecast/<id> [default: the model].

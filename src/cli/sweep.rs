@@ -20,10 +20,11 @@ pub struct SweepArgs {
     #[arg(long, value_delimiter = ',', default_value = "1,3,5")]
     horizons: Vec<usize>,
     /// Predictors to run, comma-separated: none, last, arP (ar2, ar3, ...), rlsP (rls16, ...),
-    /// oracle (the perfect forecast; always printed last).
+    /// mrP (mr6: for slow, held, noisy samples, as under `--sensing rov-dvl`), oracle (the
+    /// perfect forecast; always printed last).
     #[arg(long, value_delimiter = ',', default_value = super::DEFAULT_PREDICTORS)]
     predictors: Vec<PredictorSpec>,
-    /// Also run each predictor with a fitted model (arP, rlsP) planned on its model of STEPS
+    /// Also run each predictor with a fitted model (arP, rlsP, mrP) planned on its model of STEPS
     /// steps before, re-anchored on the newest samples: what the planner does with the
     /// forecasts of that predictor placed topside when they arrive STEPS steps late (20 ms one
     /// way is 1 step, 50 ms 2, 100 ms 4 at 20 Hz). Its rows are labelled `ar2+STEPS`.
@@ -85,7 +86,7 @@ fn sweep_one(
     }
     let delayed: Vec<_> = specs
         .iter()
-        .filter(|s| matches!(s.predictor, PredictorSpec::Ar(_) | PredictorSpec::Rls(_)))
+        .filter(|s| s.predictor.order().is_some())
         .flat_map(|s| {
             a.model_delay
                 .iter()

@@ -395,6 +395,7 @@ impl NodeState {
             model: predictor::LinearModel {
                 order: r.order as usize,
                 coefficients: r.coefficients,
+                periods_steps: r.periods_steps.unwrap_or_default(),
             },
             fit_step: r.fit_step,
         });

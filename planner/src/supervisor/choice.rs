@@ -93,7 +93,7 @@ fn can_reanchor(
     shift: u64,
 ) -> bool {
     let Some(m) = &f.model else { return false };
-    let p = m.model.order;
+    let p = m.model.history_len();
     let end = m.fit_step.checked_add(shift);
     shift <= cfg.model_stale_periods
         && m.model.validate() == Ok(AXES)
@@ -171,7 +171,7 @@ pub(crate) fn fill(
         }
         (Choice::Reanchor { shift }, Some(f)) => {
             if let Some(m) = &f.model {
-                let p = m.model.order.min(SAMPLE_RING_LEN);
+                let p = m.model.history_len().min(SAMPLE_RING_LEN);
                 let hist = &mut history[..p * AXES];
                 let steps = buf.len() / AXES;
                 let ok = m.fit_step.checked_add(shift).is_some_and(|end| {
@@ -225,6 +225,7 @@ mod tests {
             model: LinearModel {
                 order: 1,
                 coefficients: vec![1.0; 6],
+                periods_steps: Vec::new(),
             },
             fit_step,
         })

@@ -249,6 +249,7 @@ fn ar2() -> LinearModel {
     LinearModel {
         order: 2,
         coefficients,
+        periods_steps: Vec::new(),
     }
 }
 
@@ -332,6 +333,7 @@ fn a_model_that_cannot_be_re_anchored_is_shifted() {
         model: LinearModel {
             order: 2,
             coefficients: vec![1.0; 6],
+            periods_steps: Vec::new(),
         },
         fit_step: 5,
     });

@@ -368,6 +368,7 @@ fn ar1(a: f64, fit_step: u64) -> Option<LinearRecursion> {
         order: 1,
         coefficients: vec![a; 6],
         fit_step,
+        periods_steps: None,
     })
 }
 

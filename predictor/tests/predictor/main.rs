@@ -4,5 +4,6 @@
 mod common;
 
 mod ar;
+mod multirate;
 mod no_alloc;
 mod rls;

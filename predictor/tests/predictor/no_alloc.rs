@@ -1,5 +1,5 @@
 //! No allocation on the step path after construction: observe, forecast, the guard's observe and
-//! check, and `model_into` on a model already sized, for rlsP and arP. A counting global
+//! check, and `model_into` on a model already sized, for rlsP, arP and mrP. A counting global
 //! allocator counts the allocations this test's own thread makes while it is armed.
 
 #![allow(clippy::expect_used, clippy::unwrap_used)]
@@ -63,7 +63,7 @@ fn the_step_path_does_not_allocate() {
             (t / (2.5 + 0.3 * c as f64)).sin() + 0.01 * ((k * 31 + c) % 7) as f64
         })
     };
-    for spec in ["rls16", "rls2", "ar3"] {
+    for spec in ["rls16", "rls2", "ar3", "mr6"] {
         let spec: PredictorSpec = spec.parse().expect("valid");
         let mut pred = spec.build(ch, 12).expect("valid");
         let mut guard = ForecastGuard::new(ch, GuardParams::default()).expect("valid");

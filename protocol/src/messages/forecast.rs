@@ -46,7 +46,17 @@ pub struct LinearRecursion {
     pub coefficients: Vec<f64>,
     /// The step of the newest disturbance sample the forecast (and the fit) used.
     pub fit_step: u64,
+    /// Present for a multi-rate model (`mrP`): per axis, control steps per measurement. Then
+    /// `coefficients` holds `6 * 4 * order` values, axis after axis, each axis its four
+    /// estimators of `order` coefficients over its newest `order` fresh measurements (the
+    /// newest truth one and two measurements back, the next two measurements; the predictor
+    /// crate's `mrP` says how a forecast is read off them).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub periods_steps: Option<Vec<f64>>,
 }
+
+/// Estimators per axis of a multi-rate recursion.
+pub const MULTI_RATE_ESTIMATORS: usize = 4;
 
 impl LinearRecursion {
     /// Checks the order, the number of coefficients and that each is finite.
@@ -57,10 +67,21 @@ impl LinearRecursion {
                 self.order
             )));
         }
-        let want = 6 * self.order as usize;
+        let per_order = match &self.periods_steps {
+            None => 1,
+            Some(periods) => {
+                if periods.len() != 6 || !periods.iter().all(|p| p.is_finite() && *p >= 1.0) {
+                    return Err(DecodeError::Invalid(format!(
+                        "recursion.periods_steps {periods:?}: 6 periods of at least 1 step"
+                    )));
+                }
+                MULTI_RATE_ESTIMATORS
+            }
+        };
+        let want = 6 * per_order * self.order as usize;
         if self.coefficients.len() != want {
             return Err(DecodeError::Invalid(format!(
-                "recursion of order {} with {} coefficients (6 axes x {} = {want})",
+                "recursion of order {} with {} coefficients (6 axes x {per_order} x {} = {want})",
                 self.order,
                 self.coefficients.len(),
                 self.order

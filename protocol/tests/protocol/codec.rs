@@ -92,6 +92,7 @@ fn bad_payloads_are_classified() {
             order,
             coefficients,
             fit_step: 2,
+            periods_steps: None,
         }),
         ..f.clone()
     };

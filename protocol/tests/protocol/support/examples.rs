@@ -65,6 +65,7 @@ pub fn examples() -> Vec<(&'static str, Value)> {
                 order: 2,
                 coefficients: vec![0.5; 12],
                 fit_step: 1,
+                periods_steps: None,
             }),
         }),
         j(&ArmCommand {
