@@ -3,7 +3,8 @@
 # the small ROV's (`--sensing rov-dvl`), N = 3, 60 s, `sweep --jobs 1`, on the built-in sea, the
 # shared synthetic sea and the causal Morro Bay series; mean end-effector position error, mm,
 # with the perfect forecast (oracle: the sea's true future) as the floor. About a second of
-# computing after the build. Run from the workspace root:
+# computing after the build; then rov-dvl's linear group one part at a time (noise, rate,
+# latency) on the built-in sea, to show where its error comes from. Run from the workspace root:
 #
 #   scripts/figures-sensing.sh            # builds with `cargo run --release`
 #   AUVMS=target/release/auvms scripts/figures-sensing.sh
@@ -11,7 +12,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 AUVMS=${AUVMS:-"cargo run --release --quiet --"}
 SHARED=${SHARED:-../shared/data}
-PREDICTORS=${PREDICTORS:-none,last,ar2,ar3,rls16,oracle}
+PREDICTORS=${PREDICTORS:-none,last,ar2,ar3,rls16,mr6,oracle}
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
 i=0
@@ -46,3 +47,33 @@ for s, rows in seas:
     print(f"{s}, rov-dvl: best {best[1]} {best[0]:.3f} mm, {100 * (1 - best[0] / dvl['last']):.0f} % below last value, "
           f"{100 * (1 - best[0] / today):.0f} % below the best AR/RLS")
 PY
+
+# Where rov-dvl's error comes from: its parts one at a time (the built-in sea, last value, the
+# best of today's predictor, mr6 and the floor).
+part() { # name noise_m_s rate_hz latency_secs
+  cat > "$tmp/part-$1.toml" <<TOML
+[sensing]
+seed = 1
+[sensing.linear]
+noise_std_m_s = [$2, $2, $2]
+rate_hz = $3
+latency_secs = $4
+TOML
+}
+part noise 0.042 0 0
+part hold 0 5.0 0
+part latency 0 0 0.06
+echo
+echo "| rov-dvl's linear group, one part at a time (built-in sea) | last | rls16 | mr6 | oracle |"
+echo "|---|---|---|---|---|"
+for p in noise hold latency; do
+  $AUVMS sweep --config "$tmp/part-$p.toml" --horizons 3 --predictors last,rls16,mr6,oracle \
+    --jobs 1 --json "$tmp/part-$p.json" > /dev/null
+  python3 - "$tmp/part-$p.json" "$p" <<'PY'
+import json, sys
+rows = {r["predictor"]: r["pos_mean_mm"] for r in json.load(open(sys.argv[1]))}
+label = {"noise": "noise only (0.042 m/s at 20 Hz)", "hold": "rate only (5 Hz, held)",
+         "latency": "latency only (0.06 s)"}[sys.argv[2]]
+print(f"| {label} | " + " | ".join(f"{rows[k]:.3f}" for k in ("last", "rls16", "mr6", "oracle")) + " |")
+PY
+done

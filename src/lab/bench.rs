@@ -9,7 +9,7 @@ use predictor::PredictorSpec;
 use serde::Serialize;
 
 use super::closed_loop::{self, RunSpec};
-use crate::scenario::Scenario;
+use crate::scenario::{Scenario, SensingPreset};
 use vehicle_sim::metrics::percentile;
 
 /// One measured quantity.
@@ -35,7 +35,11 @@ pub fn run(
     let mut rows = Vec::new();
     let steps = scn.steps().min(disturbance.len());
 
-    for spec in [PredictorSpec::Ar(2), PredictorSpec::Rls(16)] {
+    for spec in [
+        PredictorSpec::Ar(2),
+        PredictorSpec::Rls(16),
+        PredictorSpec::MultiRate(6),
+    ] {
         progress(&format!("{spec} update + forecast"));
         let mut pred = spec.build_with(6, &scn.predictor_params())?;
         let mut out = vec![0.0; 3 * 6];
@@ -48,7 +52,9 @@ pub fn run(
             std::hint::black_box(&out);
         }
         let params = match spec {
-            PredictorSpec::Rls(_) => format!("lambda={}", scn.predictor.forgetting),
+            PredictorSpec::Rls(_) | PredictorSpec::MultiRate(_) => {
+                format!("lambda={}", scn.predictor.forgetting)
+            }
             _ => format!("n={}", scn.predictor.window),
         };
         rows.push(BenchRow {
@@ -110,6 +116,21 @@ pub fn run(
         p50_us: m.step_p50_us,
         p99_us: m.step_p99_us,
     });
+    // mrP refits a channel at each of its fresh measurements: under exact sensing (every step,
+    // its most work) and under the small ROV's (`rov-dvl`, what it is for).
+    for preset in [SensingPreset::Exact, SensingPreset::RovDvl] {
+        progress(&format!("whole control step, N=3, mr6, {preset} sensing"));
+        let mut s = scn.clone();
+        s.sensing = preset.section();
+        let spec = RunSpec::new(PredictorSpec::MultiRate(6), 3);
+        let m = closed_loop::run(&s, disturbance, spec, false, |_| {})?.metrics;
+        rows.push(BenchRow {
+            name: format!("whole control step, N=3, active-set, mr6, {preset} sensing"),
+            samples: steps,
+            p50_us: m.step_p50_us,
+            p99_us: m.step_p99_us,
+        });
+    }
     Ok(rows)
 }
 

@@ -1,4 +1,5 @@
-//! Sensing (`[sensing]`, `--sensing`): a lockstep `up` under the small ROV's preset is the
+//! Sensing (`[sensing]`, `--sensing`): a lockstep `up` under the small ROV's preset, with the
+//! predictor made for it (`mr6`, its own process, its forecasts over the bus), is the
 //! in-process sweep under it, bit for bit, and the samples it recorded hold the preset's
 //! statistics against the truth (the same sea recorded with exact sensing): the noise's
 //! deviation within 5 %, the rate exact, the delay within one control period of the latency.
@@ -24,14 +25,7 @@ fn lockstep(dir: &std::path::Path, preset: &str) -> (Vec<[f64; 6]>, serde_json::
         .duration(SECS)
         .record(&rec)
         .json(&dir.join(format!("{preset}.json")))
-        .args(&[
-            "--sensing",
-            preset,
-            "--predictor",
-            "rls16",
-            "--horizon",
-            "3",
-        ])
+        .args(&["--sensing", preset, "--predictor", "mr6", "--horizon", "3"])
         .run_within(Duration::from_secs(120), "lockstep up --sensing");
     let bytes = std::fs::read(&rec).unwrap();
     let mut samples: Vec<protocol::Disturbance> =
@@ -73,7 +67,7 @@ fn a_lockstep_up_under_rov_dvl_is_the_sweep_and_its_samples_hold_the_presets_sta
     let sweep = closed_loop::run(
         &scn,
         &built_in_sea(&scn, scn.disturbance.seed, SECS as f64),
-        RunSpec::new("rls16".parse().unwrap(), 3),
+        RunSpec::new("mr6".parse().unwrap(), 3),
         false,
         |_| {},
     )

@@ -388,3 +388,83 @@ fn a_delayed_predictor_with_its_model_plans_as_the_same_model_onboard() {
         }
     }
 }
+
+/// The sea as a slow sensor gives it: axes u, v, w measured every 4 steps and held.
+fn held_sea(s: u64) -> [f64; 6] {
+    let slow = sea(s / 4 * 4);
+    let fast = sea(s);
+    std::array::from_fn(|j| if j < 3 { slow[j] } else { fast[j] })
+}
+
+#[test]
+fn a_multi_rate_model_is_re_anchored_on_the_raw_samples_it_needs() {
+    use predictor::{MultiRatePredictor, Predictor};
+    let mut mr = MultiRatePredictor::new(6, 6, 0.999).expect("valid");
+    for step in 0..120 {
+        mr.observe(step as f64 * 0.05, &held_sea(step))
+            .expect("valid");
+    }
+    let model = mr.model().expect("fitted");
+    assert_eq!(model.periods_steps[..3], [4.0; 3]);
+    let need = model.history_len();
+    assert_eq!(need, 29);
+    let mut s = sup(false);
+    for step in 0..123 {
+        s.sample(step, held_sea(step));
+    }
+    let mut rows = vec![0.0; 5 * 6];
+    mr.forecast(5, &mut rows).expect("sized");
+    s.forecast(
+        "ar2",
+        HeldForecast {
+            start_step: 120,
+            incarnation: 1,
+            rows: rows
+                .chunks_exact(6)
+                .map(|c| std::array::from_fn(|i| c[i]))
+                .collect(),
+            model: Some(HeldModel {
+                model: model.clone(),
+                fit_step: 119,
+            }),
+        },
+    );
+    assert_eq!(s.choose(123, 30 * MS), Choice::Reanchor { shift: 3 });
+    let mut buf = [0.0; 18];
+    assert_eq!(
+        s.fill(Choice::Reanchor { shift: 3 }, &mut buf),
+        ForecastUse::Reanchored
+    );
+    let hist: Vec<f64> = (123 - need as u64..123).flat_map(held_sea).collect();
+    let mut want = [0.0; 18];
+    forecast_from_model(&model, &hist, 3, &mut want).expect("valid");
+    assert_eq!(
+        buf, want,
+        "the model on the ring's newest samples, bit for bit"
+    );
+    // A model whose slowest axis is slower than the ring holds is not re-anchored.
+    let mut slow = model.clone();
+    slow.periods_steps[0] = 20.0;
+    assert!(slow.history_len() > super::SAMPLE_RING_LEN);
+    let mut s2 = sup(false);
+    for step in 0..122 {
+        s2.sample(step, held_sea(step));
+    }
+    s2.forecast(
+        "ar2",
+        HeldForecast {
+            start_step: 120,
+            incarnation: 1,
+            rows: vec![[0.0; 6]; 5],
+            model: Some(HeldModel {
+                model: slow,
+                fit_step: 119,
+            }),
+        },
+    );
+    assert_eq!(
+        s2.choose(122, 30 * MS),
+        Choice::Use { shift: 2 },
+        "shifted instead"
+    );
+}

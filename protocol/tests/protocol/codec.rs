@@ -104,6 +104,31 @@ fn bad_payloads_are_classified() {
             "order {order}, {n}: {e}"
         );
     }
+    // A multi-rate model (mrP): six periods of at least a step, four estimators per axis.
+    let multi = |periods: Vec<f64>, n: usize| Forecast {
+        steps: vec![[0.1; 6]; 3],
+        recursion: Some(LinearRecursion {
+            order: 4,
+            coefficients: vec![0.25; n],
+            fit_step: 2,
+            periods_steps: Some(periods),
+        }),
+        ..f.clone()
+    };
+    let good = multi(vec![4.0, 4.0, 4.0, 1.0, 1.0, 1.0], 6 * 4 * 4);
+    assert_eq!(decode::<Forecast>(&encode(&good)).unwrap(), good);
+    for (periods, n) in [
+        (vec![4.0; 6], 6 * 4),
+        (vec![4.0; 5], 6 * 4 * 4),
+        (vec![0.5, 4.0, 4.0, 1.0, 1.0, 1.0], 6 * 4 * 4),
+        (vec![f64::NAN; 6], 6 * 4 * 4),
+    ] {
+        let e = decode::<Forecast>(&encode(&multi(periods.clone(), n))).unwrap_err();
+        assert!(
+            matches!(e, DecodeError::Invalid(_) | DecodeError::Malformed(_)),
+            "{periods:?}, {n}: {e}"
+        );
+    }
     let mut inf = vec![0.5; 12];
     inf[7] = f64::INFINITY;
     let text_inf = String::from_utf8(encode(&with(2, inf))).unwrap();
