@@ -160,6 +160,10 @@ impl Session {
 /// The recorded velocity is the vehicle's total body velocity, so it already holds the
 /// recorded run's station keeping: replaying with station keeping on would apply it twice,
 /// and is refused. The control period must be the recording's.
+///
+/// A run under a sensing model (its recorded `[sensing]` not exact) publishes no sample until
+/// its sensors' first measurement is in: the steps before the first sample take that sample
+/// (as the samples after it hold each measurement), and the source says so.
 pub fn recorded_motion(
     name: &str,
     rec: &Recording,
@@ -172,7 +176,11 @@ pub fn recorded_motion(
              replay it with disturbance.station_keeping_tau_secs = 0 (or without --station-keeping)"
         );
     }
-    if let Some(recorded) = recorded_scenario(name, rec)? {
+    let recorded = recorded_scenario(name, rec)?;
+    let sensed = recorded
+        .as_ref()
+        .is_some_and(|r| !r.sensing.model().is_exact());
+    if let Some(recorded) = recorded {
         if recorded.timing.dt_secs != dt {
             bail!(
                 "{name}: recorded at timing.dt_secs = {} s, but the scenario has {} s: replay it \
@@ -202,6 +210,15 @@ pub fn recorded_motion(
     }
     found.sort_by_key(|(k, _, _)| *k); // stable: file order within a step
     let mut samples: Vec<[f64; 6]> = Vec::with_capacity(found.len());
+    // Under sensing, the steps before the first measurement hold it (a late start is no gap);
+    // bounded like a gap: a first step beyond the samples found is a corrupt file's.
+    let held_before = match found.first() {
+        Some(&(k, nu, _)) if sensed && k > 0 && k <= found.len() as u64 => {
+            samples.extend(std::iter::repeat_n(nu, k as usize));
+            k
+        }
+        _ => 0,
+    };
     for (k, nu, topic) in found {
         let next = samples.len() as u64;
         if next.checked_sub(1) == Some(k) {
@@ -223,8 +240,12 @@ pub fn recorded_motion(
             );
         }
     }
+    let held = match held_before {
+        0 => String::new(),
+        k => format!(", its first {k} holding the first sensed sample"),
+    };
     Ok(MotionSeries {
-        source: format!("{name} (recorded, {} steps)", samples.len()),
+        source: format!("{name} (recorded, {} steps{held})", samples.len()),
         dt_secs: dt,
         samples,
     })
@@ -284,6 +305,28 @@ mod tests {
         let u: Vec<f64> = s.samples.iter().map(|x| x[0]).collect();
         assert_eq!(u, [0.1, 0.2, 0.3]);
         assert_eq!(s.dt_secs, scn.timing.dt_secs);
+    }
+
+    #[test]
+    fn under_sensing_the_steps_before_the_first_sample_hold_it() {
+        let scn = Scenario::reference();
+        let mut r = rec(&[(2, 0.3), (3, 0.4)]);
+        r.metadata.insert(
+            "configuration".into(),
+            "[sensing.linear]\nrate_hz = 5.0\nlatency_secs = 0.06\n".into(),
+        );
+        let s = recorded_motion("r.mcap", &r, &scn).unwrap();
+        let u: Vec<f64> = s.samples.iter().map(|x| x[0]).collect();
+        assert_eq!(u, [0.3, 0.3, 0.3, 0.4]);
+        assert!(
+            s.source
+                .contains("its first 2 holding the first sensed sample"),
+            "{}",
+            s.source
+        );
+        // Without sensing the same late start is a gap.
+        let err = recorded_motion("r.mcap", &rec(&[(2, 0.3), (3, 0.4)]), &scn).unwrap_err();
+        assert!(err.to_string().contains("steps 0..=1 are missing"), "{err}");
     }
 
     #[test]

@@ -454,11 +454,20 @@ pub struct SimTruth {
     /// measured joints against the target), not the simulation's truth. Absent when false.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub estimated: bool,
+    /// Under a sensing model (`[sensing]` not exact): the true body velocity `[u v w p q r]`
+    /// of the step of the sample published with this step (k - 1), which the sample measured;
+    /// shadow scores against the truth read it (`report`). Absent with exact sensing, where
+    /// the sample is the truth, and on a real vehicle.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sample_nu_truth: Option<[f64; 6]>,
 }
 
 impl Validate for SimTruth {
     fn validate(&self) -> Result<(), DecodeError> {
         finite("pos_error_mm", [self.pos_error_mm, self.ang_error_deg])?;
+        if let Some(nu) = self.sample_nu_truth {
+            finite("sample_nu_truth", nu)?;
+        }
         finite("ee_position_m", self.ee_position_m)?;
         finite("ee_rotation", flat(&self.ee_rotation))
     }

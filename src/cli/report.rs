@@ -77,16 +77,27 @@ pub fn run(a: ReportArgs) -> anyhow::Result<()> {
         println!("\ntask (over the path only; the errors above are against the held target):\n");
         print!("{}", crate::lab::sweep::task_table(std::slice::from_ref(m)));
     }
-    println!("\nforecast RMSE per horizon step (mean over the six axes):\n");
-    let steps = (1..=m.horizon).map(|h| format!("step {h}"));
-    let mut t = Table::new(std::iter::once("predictor".to_string()).chain(steps));
-    for (id, rows) in &r.forecast_rmse {
-        let cells = rows
-            .iter()
-            .map(|row| format!("{:.5}", row.iter().sum::<f64>() / 6.0));
-        t.row(std::iter::once(id.clone()).chain(cells));
+    // Under a sensing model the recording also holds the truth the samples measured.
+    let mut tables = vec![(&r.forecast_rmse, "")];
+    if !r.forecast_rmse_truth.is_empty() {
+        tables[0].1 = ", against the recorded samples (what the predictors saw)";
+        tables.push((
+            &r.forecast_rmse_truth,
+            ", against the truth the samples measured",
+        ));
     }
-    print!("{t}");
+    for (scores, against) in tables {
+        println!("\nforecast RMSE per horizon step (mean over the six axes){against}:\n");
+        let steps = (1..=m.horizon).map(|h| format!("step {h}"));
+        let mut t = Table::new(std::iter::once("predictor".to_string()).chain(steps));
+        for (id, rows) in scores {
+            let cells = rows
+                .iter()
+                .map(|row| format!("{:.5}", row.iter().sum::<f64>() / 6.0));
+            t.row(std::iter::once(id.clone()).chain(cells));
+        }
+        print!("{t}");
+    }
     if let Some(path) = &a.json {
         write_json(path, &r.to_json())?;
     }

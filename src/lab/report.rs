@@ -1,7 +1,8 @@
 //! `auvms report`: the figures of a session from its recording alone: the Table 2 metrics
 //! (position and angle error mean and std over t >= metrics_from_secs), solve and step time
 //! percentiles, missed ticks and fallbacks, and the forecast RMSE of every predictor id per
-//! horizon step, scored offline against the recorded disturbance.
+//! horizon step, scored offline against the recorded disturbance (what the predictors saw) and,
+//! for a simulated run under a sensing model, against the truth it measured.
 
 use std::collections::BTreeMap;
 
@@ -25,8 +26,14 @@ pub struct Report {
     pub missed_ticks: u64,
     /// Steps planned on the fallback forecast.
     pub fallback_ticks: u64,
-    /// Forecast RMSE per predictor id, per horizon step, per axis `[u v w p q r]`.
+    /// Forecast RMSE per predictor id, per horizon step, per axis `[u v w p q r]`, against the
+    /// recorded samples (what the predictors saw).
     pub forecast_rmse: BTreeMap<String, Vec<[f64; 6]>>,
+    /// The same against the truth the samples measured, for a simulated run under a sensing
+    /// model (`SimTruth.sample_nu_truth`); absent otherwise (the samples are the truth, or a
+    /// real vehicle's recording has none).
+    #[serde(skip_serializing_if = "BTreeMap::is_empty")]
+    pub forecast_rmse_truth: BTreeMap<String, Vec<[f64; 6]>>,
     /// Whether the recording ended cleanly (false: cut off, read to its last chunk).
     pub complete: bool,
     /// The errors are estimated from the measured vehicle pose and joints (a real vehicle's
@@ -64,8 +71,14 @@ impl Session {
             .first()
             .map_or(scn.mpc.horizon, |s| s.horizon as usize)
             .max(1);
-        // Forecast RMSE over the whole recording, in step order.
+        // Forecast RMSE over the whole recording, in step order; against the truth too where
+        // the simulator recorded it (truth k holds the truth of sample k - 1).
         let mut scorer = ShadowScorer::new(horizon, usize::MAX / 2);
+        let mut truth_scorer = ShadowScorer::new(horizon, usize::MAX / 2);
+        let truth_of: BTreeMap<u64, [f64; 6]> = truths
+            .iter()
+            .filter_map(|t| Some((t.header.k.checked_sub(1)?, t.sample_nu_truth?)))
+            .collect();
         forecasts.sort_by_key(|(_, f)| f.start_step);
         let mut fi = 0;
         for s in samples {
@@ -73,19 +86,26 @@ impl Session {
             while fi < forecasts.len() && forecasts[fi].1.start_step <= s.header.k {
                 let (id, f) = &forecasts[fi];
                 scorer.add_forecast(id, f.start_step, &f.steps);
+                if !truth_of.is_empty() {
+                    truth_scorer.add_forecast(id, f.start_step, &f.steps);
+                }
                 fi += 1;
             }
             if let (Some(step_k), Some(nu)) = (s.sample_step, s.nu) {
                 scorer.add_actual(step_k, &nu);
+                if let Some(truth) = truth_of.get(&step_k) {
+                    truth_scorer.add_actual(step_k, truth);
+                }
             }
         }
-        let forecast_rmse = scorer
-            .ids()
-            .map(str::to_string)
-            .collect::<Vec<_>>()
-            .into_iter()
-            .filter_map(|id| scorer.score(&id).map(|s| (id, s.rmse)))
-            .collect();
+        let rmse_of = |scorer: &ShadowScorer| {
+            scorer
+                .ids()
+                .filter_map(|id| scorer.score(id).map(|s| (id.to_string(), s.rmse)))
+                .collect::<BTreeMap<_, _>>()
+        };
+        let forecast_rmse = rmse_of(&scorer);
+        let forecast_rmse_truth = rmse_of(&truth_scorer);
         Report {
             metrics: RunMetrics {
                 horizon,
@@ -113,6 +133,7 @@ impl Session {
             ),
             fallback_ticks: statuses.iter().filter(|s| s.fallback).count() as u64,
             forecast_rmse,
+            forecast_rmse_truth,
             complete,
             estimated: truths.iter().any(|t| t.estimated),
         }

@@ -2,7 +2,8 @@
 //! predictor made for it (`mr6`, its own process, its forecasts over the bus), is the
 //! in-process sweep under it, bit for bit, and the samples it recorded hold the preset's
 //! statistics against the truth (the same sea recorded with exact sensing): the noise's
-//! deviation within 5 %, the rate exact, the delay within one control period of the latency.
+//! deviation within 5 %, the rate exact, the delay within one control period of the latency;
+//! `report` scores its forecasts against the samples and against the truth they measured.
 
 #![allow(clippy::expect_used, clippy::unwrap_used)]
 
@@ -141,5 +142,160 @@ fn a_lockstep_up_under_rov_dvl_is_the_sweep_and_its_samples_hold_the_presets_sta
     assert!(
         (got - want).abs() <= 0.05 * want,
         "angular noise {got} against {want}"
+    );
+
+    shadow_scores_say_both(dir.path(), &truth, &measured);
+    a_recording_is_replayed_as_it_was_sensed(dir.path());
+}
+
+/// `evaluate` replays the recorded samples as they are, although the recording's configuration
+/// has `rov-dvl`: its figures are `sweep --motion` of the recording under exact sensing, to the
+/// last digit, and not those of the samples sensed again.
+fn a_recording_is_replayed_as_it_was_sensed(dir: &std::path::Path) {
+    let rec = dir.join("rov-dvl.mcap");
+    let rec = rec.to_str().unwrap();
+    let last = |v: serde_json::Value| -> f64 {
+        v.as_array()
+            .unwrap()
+            .iter()
+            .find(|r| r["predictor"] == "last")
+            .expect("a row of last")["pos_mean_mm"]
+            .as_f64()
+            .unwrap()
+    };
+    let run = |args: &[&str], name: &str| last(common::auvms_json(args, &dir.join(name)));
+    let base = ["--predictors", "last", "--horizons", "3", "--jobs", "1"];
+    let evaluate = run(&[&["evaluate", rec][..], &base].concat(), "evaluate.json");
+    let as_is = run(
+        &[&["sweep", "--motion", rec][..], &base].concat(),
+        "as-is.json",
+    );
+    let again = run(
+        &[
+            &["sweep", "--motion", rec, "--sensing", "rov-dvl"][..],
+            &base,
+        ]
+        .concat(),
+        "again.json",
+    );
+    println!("last: evaluate {evaluate}, sweep {as_is}, sensed again {again} mm");
+    assert_eq!(
+        evaluate.to_bits(),
+        as_is.to_bits(),
+        "evaluate is the samples as recorded"
+    );
+    assert!(
+        (again - as_is).abs() > 0.01 * as_is,
+        "sensing them again is another sea"
+    );
+}
+
+/// `up` refuses a sensing model with a real vehicle, before anything starts: its samples are
+/// what its own sensors measured.
+#[test]
+fn up_refuses_sensing_with_a_real_vehicle() {
+    for vehicle in ["mavlink:udpin:127.0.0.1:14550", "blueos", "ros2"] {
+        let out = common::auvms(&[
+            "up",
+            "--vehicle",
+            vehicle,
+            "--sensing",
+            "rov-dvl",
+            "--duration",
+            "5",
+        ]);
+        assert!(!out.status.success(), "{vehicle}: refused");
+        let err = common::stderr(&out);
+        assert!(
+            err.contains("sensing is the simulator's") && err.contains("leave --sensing out"),
+            "{vehicle}: {err}"
+        );
+    }
+}
+
+/// `report` on the rov-dvl recording scores the forecasts against the recorded samples and
+/// against the truth they measured, which the simulator recorded (`SimTruth.sample_nu_truth`):
+/// that truth is the exact run's sample of the same step, bit for bit, and the truth score is
+/// the RMSE of the recorded forecasts against it, computed here on its own.
+fn shadow_scores_say_both(dir: &std::path::Path, truth: &[[f64; 6]], measured: &[[f64; 6]]) {
+    let rec = dir.join("rov-dvl.mcap");
+    let bytes = std::fs::read(&rec).unwrap();
+    let truths: Vec<protocol::SimTruth> = recorded(&bytes, "auvms/sensing-rov-dvl/sim/truth");
+    let mut truth_of = std::collections::BTreeMap::new();
+    for t in &truths {
+        let Some(nu) = t.sample_nu_truth else {
+            continue;
+        };
+        let step = t.header.k as usize - 1;
+        assert_eq!(
+            nu.map(f64::to_bits),
+            truth[step].map(f64::to_bits),
+            "the recorded truth of sample {step} is the exact run's"
+        );
+        truth_of.insert(step, nu);
+    }
+    let sampled = measured.iter().filter(|m| !m[0].is_nan()).count();
+    assert!(
+        truth_of.len() + 1 >= sampled,
+        "{} truths recorded for {sampled} samples",
+        truth_of.len()
+    );
+
+    let report = common::auvms_json(
+        &["report", rec.to_str().unwrap()],
+        &dir.join("report-rov-dvl.json"),
+    );
+    let by_truth = report["forecast_rmse_truth"]["mr6"]
+        .as_array()
+        .expect("mr6 scored against the truth");
+    let by_sample = report["forecast_rmse"]["mr6"]
+        .as_array()
+        .expect("mr6 scored against the samples");
+    // The same sums, here: every recorded forecast's rows (one per start step) against the
+    // recorded truth of their steps.
+    let mut forecasts: Vec<protocol::Forecast> =
+        recorded(&bytes, "auvms/sensing-rov-dvl/forecast/mr6");
+    forecasts.sort_by_key(|f| f.start_step);
+    forecasts.dedup_by_key(|f| f.start_step);
+    let mut sq = [[0.0f64; 6]; 3];
+    let mut n = [0usize; 3];
+    for f in &forecasts {
+        for (i, row) in f.steps.iter().take(3).enumerate() {
+            let Some(t) = truth_of.get(&(f.start_step as usize + i)) else {
+                continue;
+            };
+            n[i] += 1;
+            for j in 0..6 {
+                sq[i][j] += (row[j] - t[j]).powi(2);
+            }
+        }
+    }
+    for i in 0..3 {
+        for j in 0..6 {
+            let want = (sq[i][j] / n[i] as f64).sqrt();
+            let got = by_truth[i][j].as_f64().unwrap();
+            assert!(
+                (got - want).abs() <= 1e-9 * want,
+                "step {}, axis {j}: report {got} against {want}",
+                i + 1
+            );
+        }
+        // Not the same figure (not a copy of the other table): on u, v, w the samples carry
+        // the DVL's noise and hold, and the measurement a forecast was made from.
+        for j in 0..3 {
+            let (t, m) = (
+                by_truth[i][j].as_f64().unwrap(),
+                by_sample[i][j].as_f64().unwrap(),
+            );
+            assert!(
+                (t - m).abs() > 0.01 * t,
+                "step {}, axis {j}: truth {t} against samples {m}",
+                i + 1
+            );
+        }
+    }
+    println!(
+        "mr6, step 1, u: {} against the truth, {} against the samples",
+        by_truth[0][0], by_sample[0][0]
     );
 }

@@ -105,6 +105,8 @@ struct Run {
     /// The vehicle's sensors, and what they give of the step before (the published sample).
     sensor: crate::Sensor,
     sensed: Option<[f64; 6]>,
+    /// Under a sensing model that is not exact, the true velocity `sensed` is of.
+    sensed_truth: Option<[f64; 6]>,
 }
 
 impl Run {
@@ -140,6 +142,7 @@ impl Run {
     fn step_world(&mut self, k: usize, qdot: &[f64; 6], nu_k: &[f64; 6]) {
         let nu: [f64; 6] = self.sim.step(qdot, &Vector6::from(*nu_k)).nu_total.into();
         self.sensed = self.sensor.sample(k as u64, &nu);
+        self.sensed_truth = (self.sensed.is_some() && !self.sensor.is_exact()).then_some(nu);
     }
 
     /// The run's summary after `ticks` steps of `wall_secs`.
@@ -226,6 +229,7 @@ pub async fn run(
         violations: 0,
         sensor: crate::Sensor::new(&opts.sensing, dt),
         sensed: None,
+        sensed_truth: None,
     };
     let mut external = match opts.external_arm {
         true => Some(ExternalArm {
@@ -281,6 +285,7 @@ pub async fn run(
         let sample = sample_known_at(ku, dt)
             .zip(run.sensed)
             .map(|((s, t), nu)| (s, t, nu));
+        let sample_nu_truth = run.sensed_truth.filter(|_| sample.is_some());
         let out = Outgoing {
             src: &src,
             k: ku,
@@ -306,6 +311,7 @@ pub async fn run(
             missed_tick: run.watchdog.missing(),
             arm_stopped,
             estimated: false,
+            sample_nu_truth,
         };
         put(&io.truth, &truth).await;
         let timing = (&pacing, tick_start + Duration::from_secs_f64(dt), published);

@@ -219,6 +219,11 @@ pub struct Sensor {
 }
 
 impl Sensor {
+    /// Whether its samples are the truth (exact sensing).
+    pub fn is_exact(&self) -> bool {
+        self.exact
+    }
+
     /// A run's sensors at a control period of `dt_secs` (checked by [`SensingModel::check`]).
     pub fn new(model: &SensingModel, dt_secs: f64) -> Self {
         Self {

@@ -433,6 +433,7 @@ pub async fn run(
             missed_tick: false,
             arm_stopped: j.arm_stopped,
             estimated: true,
+            sample_nu_truth: None,
         };
         put(&truth_pub, &truth).await;
         k += 1;

@@ -143,6 +143,7 @@ pub fn examples() -> Vec<(&'static str, Value)> {
             missed_tick: false,
             arm_stopped: false,
             estimated: false,
+            sample_nu_truth: Some([0.01, 0.02, 0.03, 0.001, 0.002, 0.003]),
         }),
         j(&SimSummary {
             header: header(9),
