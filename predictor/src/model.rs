@@ -33,7 +33,7 @@ impl LinearModel {
     /// Coefficients per channel: `order`, or `4 * order` for a multi-rate model.
     fn per_channel(&self) -> usize {
         if self.is_multi_rate() {
-            ESTIMATORS * self.order
+            ESTIMATORS.saturating_mul(self.order)
         } else {
             self.order
         }
@@ -66,7 +66,10 @@ impl LinearModel {
         } else {
             1_000_000
         };
-        (self.order + 1).saturating_mul(run).saturating_add(1)
+        self.order
+            .saturating_add(1)
+            .saturating_mul(run)
+            .saturating_add(1)
     }
 
     /// Checks the model's shape (order >= 1, whole channels, at least one) and that every
@@ -74,7 +77,7 @@ impl LinearModel {
     pub fn validate(&self) -> Result<usize, PredictorError> {
         let (p, n, per) = (self.order, self.coefficients.len(), self.per_channel());
         let multi_rate_shape = !self.is_multi_rate()
-            || (p >= crate::MIN_MULTIRATE_ORDER
+            || ((crate::MIN_MULTIRATE_ORDER..=crate::MAX_MULTIRATE_ORDER).contains(&p)
                 && n == per * self.periods_steps.len()
                 && self
                     .periods_steps
@@ -307,8 +310,10 @@ impl DelayedModel {
     }
 
     /// Forecasts `steps` samples after the newest with the model of `delay` samples before,
-    /// into `out`; `false` (and `out` unchanged) when there was no such model yet, or it reads
-    /// more samples than are kept: the caller then uses the predictor's own forecast.
+    /// into `out`; `false` (and `out` unchanged) when there was no such model yet: the caller
+    /// then uses the predictor's own forecast. A model that cannot be run on the samples kept
+    /// (a multi-rate one whose runs are not all among them) gives what the planner then plans
+    /// on, the newest sample held (its fallback), and `true`.
     pub fn forecast(&mut self, steps: usize, out: &mut [f64]) -> bool {
         let Some(Some(model)) = self
             .models
@@ -317,12 +322,21 @@ impl DelayedModel {
         else {
             return false;
         };
-        if model.history_len() * self.channels > self.samples.len() {
-            return false;
-        }
         self.scratch.clear();
         self.scratch.extend(self.samples.iter().copied());
-        forecast_from_model(model, &self.scratch, steps, out).is_ok()
+        let runs = model.history_len().saturating_mul(self.channels) <= self.scratch.len()
+            && forecast_from_model(model, &self.scratch, steps, out).is_ok();
+        if !runs {
+            let ch = self.channels;
+            let newest = &self.scratch[self.scratch.len().saturating_sub(ch)..];
+            if newest.len() != ch || out.len() != steps * ch {
+                return false;
+            }
+            for row in out.chunks_exact_mut(ch) {
+                row.copy_from_slice(newest);
+            }
+        }
+        true
     }
 }
 

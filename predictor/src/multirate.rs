@@ -6,7 +6,9 @@
 //! - **Fresh measurements.** A sample whose value differs (bit for bit) from the one before is a
 //!   fresh measurement; a sample equal to it is the measurement held (zero-order hold). Only
 //!   fresh values enter the fit, and the channel's period (control steps per measurement) is the
-//!   running mean of the runs between them. Exact samples are fresh at every step (period 1).
+//!   running mean of the runs between them; a run more than twice the period (a dropout) does
+//!   not count, unless three in a row say the rate has changed. Exact samples are fresh at
+//!   every step (period 1).
 //! - **The fit, at the measurement rate.** With `z_m` the fresh values and the regressor
 //!   `x_m = [z_m, ..., z_{m-P+1}]`, it keeps the exponentially weighted sums
 //!   `G_k = sum x_{m-k} x_{m-k}^T` and `c_k = sum x_{m-k} z_m` (k = 0, 1, 2) over the rows `m`
@@ -24,7 +26,10 @@
 //!   ... by iterating `b_1` on the predictions) are nodes at measurement times; a forecast
 //!   `s` control steps after the newest sample lies at `tau = (run + s) / period` measurements
 //!   after the newest fresh one (`run`: samples since it), read off the cubic through the four
-//!   nodes around `tau` (the first four up to `tau = 2`).
+//!   nodes that end at the first one at or after `tau` (the first four up to `tau = 2`); beyond
+//!   [`MAX_NODE`] measurements (a long dropout) it holds the last node.
+//!
+//! A channel whose sums stop being finite (a sample near `f64::MAX`) starts its fit again.
 //!
 //! The forecast is a function of the coefficients, each channel's period and the newest raw
 //! samples, so the model ([`LinearModel`] with `periods_steps`) reproduces it elsewhere bit for
@@ -59,6 +64,12 @@ const ROWS_PER_ORDER: u64 = 2;
 /// Weight of the newest run in the running mean of the period.
 const PERIOD_GAIN: f64 = 0.1;
 
+/// A run longer than this many periods is a dropout, not a measurement of the rate...
+const DROPOUT_RUNS: f64 = 2.0;
+
+/// ... unless this many come in a row: then the rate has changed, and the period restarts.
+const RATE_CHANGE_RUNS: u32 = 3;
+
 /// Ridge added to `G`'s diagonal, relative to its mean diagonal (keeps the Cholesky factor of
 /// an exactly smooth, noise-free series defined; far below any noise a sensor has).
 const RIDGE: f64 = 1e-10;
@@ -78,6 +89,8 @@ struct Channel {
     run: u64,
     /// Control steps per measurement, running mean.
     period: f64,
+    /// Runs in a row longer than [`DROPOUT_RUNS`] periods.
+    long_runs: u32,
     /// `G_0, G_1, G_2`, each `P x P`, row-major, symmetric.
     gram: Vec<f64>,
     /// `c_1`, `c_2`, each `P`.
@@ -98,6 +111,7 @@ impl Channel {
             last_bits: None,
             run: 0,
             period: 1.0,
+            long_runs: 0,
             gram: vec![0.0; 3 * p * p],
             cross: vec![0.0; 2 * p],
             weight: 0.0,
@@ -163,11 +177,18 @@ impl MultiRatePredictor {
         let s = &mut self.state[c];
         if s.count > 0 {
             let run = (s.run + 1) as f64;
-            s.period = if s.count == 1 {
-                run
+            if s.count == 1 {
+                s.period = run;
+            } else if run <= DROPOUT_RUNS * s.period {
+                s.period += PERIOD_GAIN * (run - s.period);
+                s.long_runs = 0;
             } else {
-                s.period + PERIOD_GAIN * (run - s.period)
-            };
+                s.long_runs += 1;
+                if s.long_runs >= RATE_CHANGE_RUNS {
+                    s.period = run;
+                    s.long_runs = 0;
+                }
+            }
         }
         let decay = self
             .forgetting
@@ -205,6 +226,18 @@ impl MultiRatePredictor {
             if k == 2 {
                 s.rows = s.rows.saturating_add(1);
             }
+        }
+        // A product that overflows makes the square of one of its factors overflow too, and
+        // every factor's square is on a diagonal of the three sums: checking those suffices.
+        let finite = (0..3 * p).all(|i| s.gram[(i / p) * p * p + (i % p) * (p + 1)].is_finite());
+        if !(finite && s.weight.is_finite()) {
+            // Only a sample near f64::MAX gets here: the fit starts again after it.
+            s.gram.fill(0.0);
+            s.cross.fill(0.0);
+            s.weight = 0.0;
+            s.rows = 0;
+            s.fitted = false;
+            return;
         }
         if s.rows >= ROWS_PER_ORDER * p as u64 {
             self.refit(c);
@@ -264,7 +297,12 @@ fn noise_variance(p: usize, s: &Channel) -> f64 {
     }
     let g = |j: usize| s.gram[j] / s.weight;
     let smooth = 3.0 * g(1) - 3.0 * g(2) + g(3);
-    (g(0) - smooth).clamp(0.0, 0.5 * g(0))
+    let (excess, most) = (g(0) - smooth, 0.5 * g(0));
+    if excess.is_finite() && most.is_finite() {
+        excess.max(0.0).min(most)
+    } else {
+        0.0
+    }
 }
 
 /// In-place Cholesky `A = L L^T` of a `p x p` row-major matrix (L in the lower triangle);
@@ -544,6 +582,53 @@ mod tests {
         mr.forecast(3, &mut out).expect("sized");
         assert!(out.iter().all(|v| v.is_finite()));
         assert_eq!([out[1], out[3], out[5]], [0.25; 3]);
+    }
+
+    #[test]
+    fn a_dropout_does_not_move_the_period_and_a_huge_sample_is_survived() {
+        let mut mr = MultiRatePredictor::new(4, 1, 0.999).expect("valid");
+        let mut k = 0u32;
+        let mut feed = |mr: &mut MultiRatePredictor, n: u32, period: u32, hold_from: u32| {
+            for _ in 0..n {
+                let m = if k >= hold_from {
+                    hold_from
+                } else {
+                    k / period * period
+                };
+                mr.observe(f64::from(k), &[(0.1 * f64::from(m)).sin()])
+                    .expect("valid");
+                k += 1;
+            }
+        };
+        feed(&mut mr, 400, 4, u32::MAX);
+        assert_eq!(mr.period_steps(0), Some(4.0));
+        // A dropout of 200 steps, then measurements again.
+        feed(&mut mr, 200, 4, 400);
+        feed(&mut mr, 40, 4, u32::MAX);
+        let p = mr.period_steps(0).expect("channel");
+        assert!((p - 4.0).abs() < 0.5, "period {p} after a dropout");
+        let mut out = [0.0; 40];
+        mr.forecast(40, &mut out).expect("sized");
+        assert!(out.iter().all(|v| v.is_finite()));
+        // A rate that changes for good is taken after three long runs in a row.
+        feed(&mut mr, 200, 10, u32::MAX);
+        let p = mr.period_steps(0).expect("channel");
+        assert!((p - 10.0).abs() < 1.0, "period {p} after the rate changed");
+        // A sample near f64::MAX: the fit starts again and stays finite, no panic.
+        mr.observe(f64::from(k), &[1e300]).expect("finite");
+        k += 1;
+        for _ in 0..400 {
+            mr.observe(f64::from(k), &[(0.1 * f64::from(k)).sin()])
+                .expect("valid");
+            k += 1;
+        }
+        assert!(
+            mr.is_channel_fitted(0),
+            "fitted again after the huge sample left"
+        );
+        assert!(mr.noise_variance(0).expect("channel").is_finite());
+        mr.forecast(40, &mut out).expect("sized");
+        assert!(out.iter().all(|v| v.is_finite()));
     }
 
     #[test]

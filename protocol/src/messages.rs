@@ -455,8 +455,9 @@ pub struct SimTruth {
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub estimated: bool,
     /// Under a sensing model (`[sensing]` not exact): the true body velocity `[u v w p q r]`
-    /// of the step of the sample published with this step (k - 1), which the sample measured;
-    /// shadow scores against the truth read it (`report`). Absent with exact sensing, where
+    /// of the step the sample published with this step stands for (k - 1; under a hold or a
+    /// latency the measurement it holds is of an earlier step); shadow scores against the
+    /// truth read it (`report`). Absent with exact sensing, where
     /// the sample is the truth, and on a real vehicle.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sample_nu_truth: Option<[f64; 6]>,

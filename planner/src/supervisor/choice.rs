@@ -95,10 +95,19 @@ fn can_reanchor(
     let Some(m) = &f.model else { return false };
     let p = m.model.history_len();
     let end = m.fit_step.checked_add(shift);
-    shift <= cfg.model_stale_periods
+    let ok = shift <= cfg.model_stale_periods
         && m.model.validate() == Ok(AXES)
         && p <= SAMPLE_RING_LEN
-        && end.is_some_and(|end| end < k && ring.window_start(end, p).is_some())
+        && end.is_some_and(|end| end < k && ring.window_start(end, p).is_some());
+    // A multi-rate model must also find its runs in those samples (a dropout may hide them):
+    // tried here, so that a model that cannot run is shifted rather than chosen and dropped.
+    ok && (!m.model.is_multi_rate()
+        || end.is_some_and(|end| {
+            let mut hist = [0.0; SAMPLE_RING_LEN * AXES];
+            let mut row = [0.0; AXES];
+            ring.window(end, p, &mut hist[..p * AXES])
+                && forecast_from_model(&m.model, &hist[..p * AXES], 1, &mut row).is_ok()
+        }))
 }
 
 /// What step `k` is planned on, after it has waited `waited` for its forecast: `alive`

@@ -467,4 +467,30 @@ fn a_multi_rate_model_is_re_anchored_on_the_raw_samples_it_needs() {
         Choice::Use { shift: 2 },
         "shifted instead"
     );
+    // Nor one whose runs a dropout hides: the slow axes held over the whole ring.
+    let mut s3 = sup(false);
+    for step in 0..122 {
+        let mut nu = held_sea(step);
+        if step >= 60 {
+            nu[..3].copy_from_slice(&held_sea(60)[..3]);
+        }
+        s3.sample(step, nu);
+    }
+    s3.forecast(
+        "ar2",
+        HeldForecast {
+            start_step: 120,
+            incarnation: 1,
+            rows: vec![[0.0; 6]; 5],
+            model: Some(HeldModel {
+                model: model.clone(),
+                fit_step: 119,
+            }),
+        },
+    );
+    assert_eq!(
+        s3.choose(122, 30 * MS),
+        Choice::Use { shift: 2 },
+        "shifted, not dropped"
+    );
 }
