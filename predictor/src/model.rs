@@ -431,6 +431,29 @@ mod tests {
     }
 
     #[test]
+    fn a_delayed_multi_rate_model_that_cannot_run_plans_on_the_newest_sample() {
+        // Its one channel held since before the samples kept: the runs are not there.
+        let m = LinearModel {
+            order: 4,
+            coefficients: vec![0.25; 16],
+            periods_steps: vec![4.0],
+        };
+        let mut d = DelayedModel::new(1, 1);
+        for _ in 0..DELAYED_MODEL_HISTORY + 4 {
+            d.observe(&[0.5], Some(m.clone()));
+        }
+        let mut out = [9.0; 3];
+        assert!(
+            d.forecast(3, &mut out),
+            "handled, not the predictor's own forecast"
+        );
+        assert_eq!(
+            out, [0.5; 3],
+            "the planner's fallback: the newest sample held"
+        );
+    }
+
+    #[test]
     fn a_delayed_model_runs_the_old_coefficients_on_the_newest_samples() {
         let m = |a: f64| LinearModel {
             order: 1,

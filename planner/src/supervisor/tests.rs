@@ -396,6 +396,19 @@ fn held_sea(s: u64) -> [f64; 6] {
     std::array::from_fn(|j| if j < 3 { slow[j] } else { fast[j] })
 }
 
+/// A forecast made after sample 119 (for step 120) with `model`, as a predictor publishes it.
+fn made_after_119(model: &LinearModel, rows: Vec<[f64; 6]>) -> HeldForecast {
+    HeldForecast {
+        start_step: 120,
+        incarnation: 1,
+        rows,
+        model: Some(HeldModel {
+            model: model.clone(),
+            fit_step: 119,
+        }),
+    }
+}
+
 #[test]
 fn a_multi_rate_model_is_re_anchored_on_the_raw_samples_it_needs() {
     use predictor::{MultiRatePredictor, Predictor};
@@ -414,21 +427,11 @@ fn a_multi_rate_model_is_re_anchored_on_the_raw_samples_it_needs() {
     }
     let mut rows = vec![0.0; 5 * 6];
     mr.forecast(5, &mut rows).expect("sized");
-    s.forecast(
-        "ar2",
-        HeldForecast {
-            start_step: 120,
-            incarnation: 1,
-            rows: rows
-                .chunks_exact(6)
-                .map(|c| std::array::from_fn(|i| c[i]))
-                .collect(),
-            model: Some(HeldModel {
-                model: model.clone(),
-                fit_step: 119,
-            }),
-        },
-    );
+    let rows = rows
+        .chunks_exact(6)
+        .map(|c| std::array::from_fn(|i| c[i]))
+        .collect();
+    s.forecast("ar2", made_after_119(&model, rows));
     assert_eq!(s.choose(123, 30 * MS), Choice::Reanchor { shift: 3 });
     let mut buf = [0.0; 18];
     assert_eq!(
@@ -450,18 +453,7 @@ fn a_multi_rate_model_is_re_anchored_on_the_raw_samples_it_needs() {
     for step in 0..122 {
         s2.sample(step, held_sea(step));
     }
-    s2.forecast(
-        "ar2",
-        HeldForecast {
-            start_step: 120,
-            incarnation: 1,
-            rows: vec![[0.0; 6]; 5],
-            model: Some(HeldModel {
-                model: slow,
-                fit_step: 119,
-            }),
-        },
-    );
+    s2.forecast("ar2", made_after_119(&slow, vec![[0.0; 6]; 5]));
     assert_eq!(
         s2.choose(122, 30 * MS),
         Choice::Use { shift: 2 },
@@ -476,18 +468,7 @@ fn a_multi_rate_model_is_re_anchored_on_the_raw_samples_it_needs() {
         }
         s3.sample(step, nu);
     }
-    s3.forecast(
-        "ar2",
-        HeldForecast {
-            start_step: 120,
-            incarnation: 1,
-            rows: vec![[0.0; 6]; 5],
-            model: Some(HeldModel {
-                model: model.clone(),
-                fit_step: 119,
-            }),
-        },
-    );
+    s3.forecast("ar2", made_after_119(&model, vec![[0.0; 6]; 5]));
     assert_eq!(
         s3.choose(122, 30 * MS),
         Choice::Use { shift: 2 },

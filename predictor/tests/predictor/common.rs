@@ -1,8 +1,9 @@
-//! Shared by the tests: the synthetic AR(2) process whose coefficients the fits must recover.
+//! Shared by the tests: the synthetic AR(2) process whose coefficients the fits must recover,
+//! and the model contract's check.
 
 #![allow(clippy::expect_used)]
 
-use predictor::Predictor;
+use predictor::{forecast_from_model, LinearModel, Predictor};
 use rand::SeedableRng;
 use rand_distr::{Distribution, Normal};
 
@@ -35,4 +36,52 @@ pub fn assert_near_ar2(a: &[f64], tol: (f64, f64), what: &str) {
         (a[0] - a1).abs() < tol.0 && (a[1] - a2).abs() < tol.1,
         "{what}: {a:?}"
     );
+}
+
+/// Feeds `series` (`ch` channels, row-major, 20 Hz) to `pred` and, after every sample it has
+/// a model for, checks that `forecast_from_model` on its newest `history_len() + extra` raw
+/// samples (more than needed with `extra > 0`) gives its own forecast of `steps` bit for bit;
+/// `each(k, model)` checks more of each model. Returns the forecasts compared, over half.
+pub fn assert_model_reproduces(
+    pred: &mut dyn Predictor,
+    series: &[f64],
+    ch: usize,
+    steps: usize,
+    extra: usize,
+    mut each: impl FnMut(usize, &LinearModel),
+) -> usize {
+    let n = series.len() / ch;
+    let mut own = vec![0.0; steps * ch];
+    let mut from_model = vec![0.0; steps * ch];
+    let mut checked = 0;
+    for k in 0..n {
+        pred.observe(k as f64 * 0.05, &series[k * ch..(k + 1) * ch])
+            .expect("valid");
+        pred.forecast(steps, &mut own).expect("sized");
+        let Some(model) = pred.model() else {
+            assert!(!pred.is_fitted());
+            continue;
+        };
+        assert!(pred.is_fitted());
+        assert_eq!(model.channels(), ch);
+        let from = (k + 1).saturating_sub(model.history_len() + extra);
+        forecast_from_model(
+            &model,
+            &series[from * ch..(k + 1) * ch],
+            steps,
+            &mut from_model,
+        )
+        .expect("valid");
+        for (a, b) in own.iter().zip(&from_model) {
+            assert_eq!(a.to_bits(), b.to_bits(), "{} at k = {k}", pred.spec());
+        }
+        each(k, &model);
+        checked += 1;
+    }
+    assert!(
+        checked > n / 2,
+        "{}: {checked} forecasts compared",
+        pred.spec()
+    );
+    checked
 }

@@ -3,6 +3,8 @@
 
 use predictor::{forecast_from_model, Predictor, PredictorError, PredictorSpec};
 
+use crate::common::assert_model_reproduces;
+
 /// A deterministic standard normal (Box-Muller over a 64-bit LCG).
 struct Gauss(u64);
 
@@ -64,44 +66,28 @@ fn the_model_reproduces_the_forecast_from_raw_samples_bit_for_bit() {
     let mut mr = PredictorSpec::MultiRate(6)
         .build(ch, 0)
         .expect("any window");
-    let (steps, mut checked) = (12, 0);
-    let mut own = vec![0.0; steps * ch];
-    let mut from_model = vec![0.0; steps * ch];
-    for k in 0..600 {
-        mr.observe(k as f64 * 0.05, &series[k * ch..(k + 1) * ch])
-            .expect("valid");
-        mr.forecast(steps, &mut own).expect("sized");
-        let Some(model) = mr.model() else {
-            continue;
-        };
+    let steps = 12;
+    let mut out = vec![0.0; steps * ch];
+    // On exactly the samples the model needs (no extra).
+    let checked = assert_model_reproduces(mr.as_mut(), &series, ch, steps, 0, |k, model| {
         assert!(model.is_multi_rate());
-        assert_eq!(model.channels(), ch);
         assert_eq!(
             model.periods_steps[0], 4.0,
             "the slow channel's period, found"
         );
         assert_eq!(model.periods_steps[5], 1.0);
-        let need = model.history_len();
-        assert_eq!(need, 7 * 4 + 1, "order + 1 runs of the slowest channel");
-        let from = (k + 1).saturating_sub(need);
-        forecast_from_model(
-            &model,
-            &series[from * ch..(k + 1) * ch],
-            steps,
-            &mut from_model,
-        )
-        .expect("valid");
-        for (a, b) in own.iter().zip(&from_model) {
-            assert_eq!(a.to_bits(), b.to_bits(), "k = {k}");
-        }
-        checked += 1;
+        assert_eq!(
+            model.history_len(),
+            7 * 4 + 1,
+            "order + 1 runs of the slowest channel"
+        );
         // Too few samples to find the runs: refused, not guessed.
         let short = &series[(k + 1 - 5) * ch..(k + 1) * ch];
         assert!(matches!(
-            forecast_from_model(&model, short, steps, &mut from_model),
+            forecast_from_model(model, short, steps, &mut out),
             Err(PredictorError::HistoryTooShort { .. })
         ));
-    }
+    });
     assert!(checked > 500, "{checked} forecasts compared");
 }
 
@@ -166,6 +152,12 @@ fn bad_multi_rate_models_are_refused() {
             index: 15
         })
     ));
+    let beyond = predictor::LinearModel {
+        order: 17,
+        coefficients: vec![0.1; 4 * 17],
+        periods_steps: vec![4.0],
+    };
+    assert!(beyond.validate().is_err(), "order 17: above mrP's highest");
     for order in [3, 17] {
         let e = PredictorSpec::MultiRate(order)
             .build(6, 0)

@@ -6,6 +6,7 @@
 
 use std::path::{Path, PathBuf};
 
+use crate::common::assert_model_reproduces;
 use predictor::{
     forecast_from_model, ArPredictor, ForecastGuard, GuardParams, MinNormLstsq, Predictor,
     PredictorError, PredictorParams, PredictorSpec, RlsPredictor,
@@ -311,44 +312,6 @@ fn the_rls16_spec_round_trips() {
     assert!(e.to_string().contains("rlsP"), "{e}");
 }
 
-/// The predictor's forecast and `forecast_from_model` on the same newest samples, bit for bit.
-fn assert_model_reproduces(pred: &mut dyn Predictor, series: &[f64], ch: usize, steps: usize) {
-    let n = series.len() / ch;
-    let mut own = vec![0.0; steps * ch];
-    let mut from_model = vec![0.0; steps * ch];
-    let mut checked = 0;
-    for k in 0..n {
-        pred.observe(k as f64 * 0.05, &series[k * ch..(k + 1) * ch])
-            .expect("valid");
-        pred.forecast(steps, &mut own).expect("sized");
-        let Some(model) = pred.model() else {
-            assert!(!pred.is_fitted());
-            continue;
-        };
-        assert!(pred.is_fitted());
-        assert_eq!(model.channels(), ch);
-        let p = model.order;
-        // More history than needed: only the newest `order` samples are read.
-        let from = (k + 1).saturating_sub(p + 3);
-        forecast_from_model(
-            &model,
-            &series[from * ch..(k + 1) * ch],
-            steps,
-            &mut from_model,
-        )
-        .expect("valid");
-        for (a, b) in own.iter().zip(&from_model) {
-            assert_eq!(a.to_bits(), b.to_bits(), "{} at k = {k}", pred.spec());
-        }
-        checked += 1;
-    }
-    assert!(
-        checked > n / 2,
-        "{}: {checked} forecasts compared",
-        pred.spec()
-    );
-}
-
 #[test]
 fn the_model_reproduces_the_forecast_bit_for_bit() {
     let ch = 6;
@@ -358,16 +321,16 @@ fn the_model_reproduces_the_forecast_bit_for_bit() {
         series[k * ch + 5] = 0.0;
     }
     let mut ar = ArPredictor::new(3, 12, ch).expect("valid");
-    assert_model_reproduces(&mut ar, &series, ch, 20);
+    assert_model_reproduces(&mut ar, &series, ch, 20, 3, |_, _| {});
     let mut rls = RlsPredictor::new(16, ch, 0.999).expect("valid");
-    assert_model_reproduces(&mut rls, &series, ch, 20);
+    assert_model_reproduces(&mut rls, &series, ch, 20, 3, |_, _| {});
     assert_eq!(rls.fitted_channels(), 5);
     let m = rls.model().expect("fitted");
     assert_eq!(m.channel(5).expect("channel 5")[0], 1.0);
     let mut rls2 = PredictorSpec::Rls(2)
         .build_with(ch, &PredictorParams::default())
         .expect("valid");
-    assert_model_reproduces(rls2.as_mut(), &series, ch, 5);
+    assert_model_reproduces(rls2.as_mut(), &series, ch, 5, 3, |_, _| {});
     // model_into reuses the buffer and agrees with model().
     let mut into = predictor::LinearModel::default();
     assert!(rls.model_into(&mut into));
