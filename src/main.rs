@@ -24,6 +24,7 @@ enum Command {
     Bench(bench::BenchArgs),
     Up(up::UpArgs),
     VehicleSim(vehicle_sim::SimArgs),
+    Onboard(onboard::OnboardArgs),
     VehicleMavlink(hardware::VehicleMavlinkArgs),
     ArmSim(hardware::ArmSimArgs),
     ArmReach(hardware::ArmReachArgs),
@@ -108,6 +109,7 @@ fn main() -> ExitCode {
             up::run(a)
         }
         Command::VehicleSim(a) => vehicle_sim::run(a),
+        Command::Onboard(a) => onboard::run(a),
         Command::VehicleMavlink(a) => hardware::run_vehicle_mavlink(a),
         Command::Ros2(a) => ros2::run(a),
         Command::ArmSim(a) => hardware::run_arm_sim(a),

@@ -7,6 +7,7 @@ mod inbox;
 pub mod log;
 pub mod priority;
 mod publish;
+pub mod rt;
 pub mod secure;
 mod session;
 

@@ -55,6 +55,11 @@ pub enum Role {
     ArmReach,
     /// `ros2`: the ROS 2 bridge.
     Ros2,
+    /// `onboard`: the onboard loop composed into one process (`up --compose`); its rights are
+    /// the union of its components': the vehicle sources', the planner's and every predictor's
+    /// (one session has one identity, and delivery inside a session does not pass the access
+    /// control).
+    Onboard,
 }
 
 /// A certificate name that names no role.
@@ -85,7 +90,7 @@ fn base_names_in_words() -> String {
 impl Role {
     /// The roles every secure tether has, one certificate each, besides one
     /// `predictor-<id>` per predictor; in the order of the rules (and of `auvms certs`).
-    pub const BASE: [Role; 10] = [
+    pub const BASE: [Role; 11] = [
         Role::VehicleSim,
         Role::Planner,
         Role::Recorder,
@@ -96,6 +101,7 @@ impl Role {
         Role::ArmSim,
         Role::ArmReach,
         Role::Ros2,
+        Role::Onboard,
     ];
 
     /// The certificate a process of kind `component` holds (`id`: its id, which a
@@ -113,6 +119,7 @@ impl Role {
             Component::ArmSim => Self::ArmSim,
             Component::ArmReach => Self::ArmReach,
             Component::Ros2 => Self::Ros2,
+            Component::Onboard => Self::Onboard,
         }
     }
 
@@ -146,6 +153,7 @@ impl Role {
             Self::ArmSim => Component::ArmSim.as_str().into(),
             Self::ArmReach => Component::ArmReach.as_str().into(),
             Self::Ros2 => Component::Ros2.as_str().into(),
+            Self::Onboard => Component::Onboard.as_str().into(),
         }
     }
 
@@ -196,6 +204,8 @@ pub enum Who {
     Arm,
     /// Every arm process apart from the simulator: `arm-sim`, `arm-reach`, `ros2`.
     ArmDriver,
+    /// `onboard`: the composed onboard process itself (its log lines).
+    Onboard,
     /// Nobody on the bus (topics that exist in files only, or that no component speaks).
     Nobody,
 }
@@ -280,6 +290,8 @@ pub fn component_speakers(component: Component) -> ComponentSpeakers {
         Component::ArmReach => (Who::ArmReach, &[Who::VehicleSource]),
         // With --arm ros2 the bridge is the arm: the vehicle source watches its token.
         Component::Ros2 => (Who::Ros2, &[Who::VehicleSource]),
+        // The composed process declares no token of its own (its components do).
+        Component::Onboard => (Who::Onboard, &[]),
     };
     ComponentSpeakers { speaker, watchers }
 }
@@ -311,6 +323,12 @@ pub struct Access {
 }
 
 fn is(who: Who, role: &Role) -> bool {
+    if *role == Role::Onboard {
+        // The union of the roles of the components it may hold.
+        let parts = [Role::VehicleSim, Role::VehicleMavlink, Role::Planner];
+        let any_predictor = matches!(who, Who::AnyPredictor | Who::NamedPredictor);
+        return who == Who::Onboard || any_predictor || parts.iter().any(|r| is(who, r));
+    }
     matches!(
         (who, role),
         (Who::VehicleSim, Role::VehicleSim)

@@ -32,12 +32,17 @@ pub enum Component {
     /// `ros2`: the ROS 2 bridge (rmw_zenoh): the run's frames, odometry and joints to ROS,
     /// and with `--arm ros2` the arm (the planner's commands to a ros2_control controller).
     Ros2,
+    /// `onboard`: the onboard control loop composed into one process (`up --compose`): the
+    /// vehicle source, the planner and the onboard predictors as components of one Zenoh
+    /// session. Its components declare their own tokens and speak on their own keys; the
+    /// process itself holds the `onboard` certificate and publishes its log lines.
+    Onboard,
 }
 
 impl Component {
     /// Every kind, in the order `up` starts them (the recorder and the view first, then the
     /// simulator, the predictors and the planner: see `src/launch`).
-    pub const ALL: [Component; 9] = [
+    pub const ALL: [Component; 10] = [
         Component::VehicleSim,
         Component::Planner,
         Component::Predictor,
@@ -47,6 +52,7 @@ impl Component {
         Component::ArmSim,
         Component::ArmReach,
         Component::Ros2,
+        Component::Onboard,
     ];
 
     /// Its one spelling on the wire, in keys and in `up --json`.
@@ -61,14 +67,15 @@ impl Component {
             Self::ArmSim => "arm-sim",
             Self::ArmReach => "arm-reach",
             Self::Ros2 => "ros2",
+            Self::Onboard => "onboard",
         }
     }
 
     /// Whether it is a vehicle source: it publishes `vehicle/state` and `disturbance`, paces
-    /// the run's steps, and its exit ends the run.
+    /// the run's steps, and its exit ends the run (the composed onboard process holds one).
     pub const fn is_vehicle_source(self) -> bool {
         match self {
-            Self::VehicleSim | Self::VehicleMavlink => true,
+            Self::VehicleSim | Self::VehicleMavlink | Self::Onboard => true,
             Self::Planner
             | Self::Predictor
             | Self::Recorder
@@ -82,7 +89,7 @@ impl Component {
     /// Whether it drives the arm: it takes `arm/command` (the simulator does both).
     pub const fn is_arm(self) -> bool {
         match self {
-            Self::VehicleSim | Self::ArmSim | Self::ArmReach => true,
+            Self::VehicleSim | Self::ArmSim | Self::ArmReach | Self::Onboard => true,
             Self::Planner
             | Self::Predictor
             | Self::Recorder
@@ -121,6 +128,7 @@ mod tests {
             Component::ArmSim => 6,
             Component::ArmReach => 7,
             Component::Ros2 => 8,
+            Component::Onboard => 9,
         };
         for (i, c) in Component::ALL.into_iter().enumerate() {
             assert_eq!(index(c), i, "{c} out of place in ALL");

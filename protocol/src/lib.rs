@@ -193,8 +193,9 @@ pub fn encode<M: Message>(msg: &M) -> Vec<u8> {
 
 /// Decodes and checks a message: JSON of the type, this schema version, finite numbers.
 pub fn decode<M: Message>(bytes: &[u8]) -> Result<M, DecodeError> {
-    // Check the version first so that another version's message is reported as such even
-    // when its fields changed.
+    // Another version's message is reported as such even when its fields changed: when the
+    // message does not decode, its header alone is read for the version. (Read only then: a
+    // second parse of every message was 8 % of a composed loop's time.)
     #[derive(serde::Deserialize)]
     struct Probe {
         header: ProbeHeader,
@@ -203,15 +204,20 @@ pub fn decode<M: Message>(bytes: &[u8]) -> Result<M, DecodeError> {
     struct ProbeHeader {
         schema: u32,
     }
-    if let Ok(p) = serde_json::from_slice::<Probe>(bytes) {
-        if p.header.schema != SCHEMA_VERSION {
-            return Err(DecodeError::SchemaVersion {
-                got: p.header.schema,
-            });
+    let wrong_version =
+        |got: u32| (got != SCHEMA_VERSION).then_some(DecodeError::SchemaVersion { got });
+    let msg: M = match serde_json::from_slice(bytes) {
+        Ok(m) => m,
+        Err(e) => {
+            let probe = serde_json::from_slice::<Probe>(bytes).ok();
+            return Err(probe
+                .and_then(|p| wrong_version(p.header.schema))
+                .unwrap_or_else(|| DecodeError::Malformed(e.to_string())));
         }
+    };
+    if let Some(e) = wrong_version(msg.header().schema) {
+        return Err(e);
     }
-    let msg: M =
-        serde_json::from_slice(bytes).map_err(|e| DecodeError::Malformed(e.to_string()))?;
     let h = msg.header();
     if h.k > MAX_SAFE_INTEGER || h.seq > MAX_SAFE_INTEGER || h.incarnation > MAX_SAFE_INTEGER {
         return Err(DecodeError::Invalid(

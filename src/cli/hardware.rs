@@ -18,7 +18,9 @@ use super::{run_component, ComponentArgs, ScenarioArgs};
 #[derive(Args, Debug)]
 pub struct VehicleMavlinkArgs {
     #[command(flatten)]
-    base: ComponentArgs,
+    pub(super) base: ComponentArgs,
+    #[command(flatten)]
+    rt: node_kit::rt::RtArgs,
     /// Where the autopilot is, as the `mavlink` crate spells it: udpin:HOST:PORT (listen for
     /// the vehicle's stream, e.g. a BlueOS endpoint pointed here), udpout:HOST:PORT,
     /// tcpout:HOST:PORT, tcpin:HOST:PORT or serial:PORT:BAUD; or blueos:tcp/HOST:PORT
@@ -47,6 +49,13 @@ pub struct VehicleMavlinkArgs {
 
 /// Runs `auvms vehicle-mavlink`.
 pub fn run_vehicle_mavlink(a: VehicleMavlinkArgs) -> anyhow::Result<()> {
+    let net = a.base.net.clone();
+    a.rt.apply_or_warn("auvms vehicle-mavlink");
+    vehicle_mavlink_part(a)?.run_alone(&net)
+}
+
+/// The real vehicle's source as a component, ready to run on a session.
+pub fn vehicle_mavlink_part(a: VehicleMavlinkArgs) -> anyhow::Result<super::onboard::Part> {
     let (scn, keys) = a.base.start()?;
     drivers::node::mavlink::check_address(&a.address).map_err(anyhow::Error::msg)?;
     let opts = drivers::node::mavlink::MavlinkOptions {
@@ -70,21 +79,19 @@ pub fn run_vehicle_mavlink(a: VehicleMavlinkArgs) -> anyhow::Result<()> {
         },
     };
     let id = opts.id.clone();
-    run_component(
-        &a.base.net,
-        Some(keys.clone()),
+    Ok(super::onboard::Part::new(
         Component::VehicleMavlink,
         &id,
-        |session| async move {
-            let summary =
-                drivers::node::mavlink::run(opts, &session, &keys, shutdown_signal()).await?;
+        keys,
+        move |session, keys, shutdown| async move {
+            let summary = drivers::node::mavlink::run(opts, &session, &keys, shutdown).await?;
             if let Some(path) = &a.summary_json {
                 std::fs::write(path, protocol::encode(&summary))
                     .with_context(|| format!("cannot write {}", path.display()))?;
             }
             Ok(())
         },
-    )
+    ))
 }
 
 /// Run the simulated arm alone: it takes the planner's commands and publishes its joints on

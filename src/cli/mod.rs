@@ -7,6 +7,7 @@ pub mod bench;
 pub mod certs;
 pub mod evaluate;
 pub mod hardware;
+pub mod onboard;
 pub mod planner;
 pub mod play;
 pub mod plot;

@@ -4,17 +4,20 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use clap::Args;
-use node_kit::{shutdown_signal, ClockKind};
+use node_kit::ClockKind;
 use planner::node::{self, PlannerNodeOptions};
 use protocol::Component;
 
-use super::{run_component, write_json, ComponentArgs};
+use super::onboard::Part;
+use super::{write_json, ComponentArgs};
 
 /// Run the MPC planner as a Zenoh process.
 #[derive(Args, Debug)]
 pub struct PlannerArgs {
     #[command(flatten)]
-    base: ComponentArgs,
+    pub(super) base: ComponentArgs,
+    #[command(flatten)]
+    rt: node_kit::rt::RtArgs,
     /// MPC horizon N, for a planner run by hand [default: mpc.horizon of the scenario; `up`
     /// passes none: its resolved scenario file holds N].
     #[arg(long)]
@@ -39,6 +42,13 @@ pub struct PlannerArgs {
 
 /// Runs `auvms planner`.
 pub fn run(a: PlannerArgs) -> anyhow::Result<()> {
+    let net = a.base.net.clone();
+    a.rt.apply_or_warn("auvms planner");
+    part(a)?.run_alone(&net)
+}
+
+/// The planner as a component, ready to run on a session.
+pub fn part(a: PlannerArgs) -> anyhow::Result<Part> {
     let (scn, keys) = a.base.start()?;
     let (horizon, from) = match a.horizon {
         Some(n) => (n, "--horizon".to_string()),
@@ -78,13 +88,12 @@ pub fn run(a: PlannerArgs) -> anyhow::Result<()> {
         task_at_start: scn.task.kind == ::planner::task::TaskKind::PileRaster,
     };
     let id = opts.id.clone();
-    run_component(
-        &a.base.net,
-        Some(keys.clone()),
+    Ok(Part::new(
         Component::Planner,
         &id,
-        |session| async move {
-            let r = node::run(opts, &session, &keys, shutdown_signal()).await?;
+        keys,
+        move |session, keys, shutdown| async move {
+            let r = node::run(opts, &session, &keys, shutdown).await?;
             tracing::info!(
                 steps = r.steps,
                 fallbacks = r.fallback_ticks,
@@ -95,5 +104,5 @@ pub fn run(a: PlannerArgs) -> anyhow::Result<()> {
             }
             Ok(())
         },
-    )
+    ))
 }

@@ -1,19 +1,22 @@
 //! `auvms predictor`: one predictor as a Zenoh process.
 
 use clap::Args;
-use node_kit::{shutdown_signal, ClockKind};
+use node_kit::ClockKind;
 use predictor::node::{self, PredictorNodeOptions};
 use predictor::PredictorSpec;
 use protocol::acl::Role;
 use protocol::Component;
 
-use super::{run_component, ComponentArgs, ScenarioArgs};
+use super::onboard::Part;
+use super::{ComponentArgs, ScenarioArgs};
 
 /// Run one predictor as a Zenoh process, publishing on forecast/<id>.
 #[derive(Args, Debug)]
 pub struct PredictorArgs {
     #[command(flatten)]
-    base: ComponentArgs,
+    pub(super) base: ComponentArgs,
+    #[command(flatten)]
+    rt: node_kit::rt::RtArgs,
     /// none, last, arP, rlsP or mrP [default: predictor.model].
     #[arg(long)]
     model: Option<PredictorSpec>,
@@ -52,6 +55,13 @@ fn forecast_steps(
 
 /// Runs `auvms predictor`.
 pub fn run(a: PredictorArgs) -> anyhow::Result<()> {
+    let net = a.base.net.clone();
+    a.rt.apply_or_warn("auvms predictor");
+    part(a)?.run_alone(&net)
+}
+
+/// The predictor as a component, ready to run on a session.
+pub fn part(a: PredictorArgs) -> anyhow::Result<Part> {
     let (scn, keys) = a.base.start()?;
     let spec = a.model.unwrap_or(scn.predictor.model);
     super::runtime_predictor("--model", spec, &scn)?;
@@ -82,15 +92,14 @@ pub fn run(a: PredictorArgs) -> anyhow::Result<()> {
         );
     }
     let id = opts.id.clone();
-    run_component(
-        &a.base.net,
-        Some(keys.clone()),
+    Ok(Part::new(
         kind,
         &id,
-        |session| async move {
-            let n = node::run(opts, &session, &keys, shutdown_signal()).await?;
+        keys,
+        move |session, keys, shutdown| async move {
+            let n = node::run(opts, &session, &keys, shutdown).await?;
             tracing::info!(forecasts = n, "predictor done");
             Ok(())
         },
-    )
+    ))
 }

@@ -101,6 +101,19 @@ pub struct UpArgs {
     /// the scenario: router, domain, names and topics).
     #[arg(long)]
     ros2: bool,
+    /// Compose the onboard loop into one process: the vehicle source, the local predictors and
+    /// the planner as components of one Zenoh session (`auvms onboard --help`), delivering to
+    /// each other inside it: lower latency, one process to supervise (its failure ends the
+    /// run), one certificate (`onboard`) under --secure. The recorder, the live view, remote
+    /// predictors, `ps` and `switch` join over the network as before. README, "A fast loop".
+    #[arg(long)]
+    compose: bool,
+    /// Real-time scheduling of the control processes (the simulator, the planner, the local
+    /// predictors, or the composed onboard process): SCHED_FIFO, above every normal thread, so
+    /// that --nice no longer matters for them. Without the privilege up warns once and runs
+    /// them with the normal scheduling.
+    #[command(flatten)]
+    rt: node_kit::rt::RtArgs,
 }
 
 /// Runs `auvms up`.
@@ -159,7 +172,10 @@ pub fn run(a: UpArgs) -> anyhow::Result<()> {
         vehicle: a.vehicle.clone(),
         arm: a.arm.clone(),
         ros2: a.ros2,
+        compose: a.compose,
+        rt: rt_for_children(&a.rt),
     };
+    plan::check_compose(&opts).map_err(anyhow::Error::msg)?;
     // Before the session's threads and the children start: they inherit it.
     if let Err(e) = node_kit::priority::set_process_nice(a.nice) {
         tracing::warn!(
@@ -174,8 +190,26 @@ pub fn run(a: UpArgs) -> anyhow::Result<()> {
         let outcome = up::run(opts, &session, &keys, shutdown_signal()).await?;
         print_outcome(&a, &outcome, started, is_secure)?;
         drop(dir);
+        if let Some(f) = &outcome.failure {
+            anyhow::bail!("{f}");
+        }
         exit_status(&a, &outcome)
     })
+}
+
+/// The `--rt` flags the control processes get: as given when this machine lets a thread run
+/// at SCHED_FIFO at that priority; else none, after one warning.
+fn rt_for_children(rt: &node_kit::rt::RtArgs) -> node_kit::rt::RtArgs {
+    if !rt.rt {
+        return rt.clone();
+    }
+    match node_kit::rt::fifo_allowed(rt.rt_priority) {
+        Ok(()) => rt.clone(),
+        Err(e) => {
+            eprintln!("warning: --rt: {e}; the loop runs with the normal scheduling");
+            node_kit::rt::RtArgs::default()
+        }
+    }
 }
 
 /// The command line typed after `auvms up` (from the process's arguments), each word quoted
@@ -277,13 +311,18 @@ fn secure_dir(
     net.zenoh_config()?;
     let certs = node_kit::secure::CertDir::open(dir)?;
     use protocol::acl::Role;
-    let mut own = vec![Role::VehicleSim, Role::Planner];
+    // Composed, the onboard process holds one certificate for the loop's components.
+    let mut own = match a.compose {
+        true => vec![Role::Onboard],
+        false => vec![Role::VehicleSim, Role::Planner],
+    };
     if !a.no_record {
         own.push(Role::Recorder);
     }
     for p in predictors {
         let name = Role::Predictor(p.id().to_string()).cert_name();
         let found = match p {
+            SessionPredictor::Local(_) if a.compose => Ok(()),
             SessionPredictor::Local(_) => certs.identity(&name).map(|_| ()),
             SessionPredictor::Remote(_) => certs.certificate(&name).map(|_| ()),
         };

@@ -5,17 +5,20 @@ use std::time::Duration;
 
 use anyhow::Context;
 use clap::Args;
-use node_kit::{shutdown_signal, ClockKind};
+use node_kit::ClockKind;
 use protocol::Component;
 use vehicle_sim::node::{self, SimNodeOptions};
 
-use super::{run_component, ComponentArgs};
+use super::onboard::Part;
+use super::ComponentArgs;
 
 /// Run the simulated vehicle and arm as a Zenoh process.
 #[derive(Args, Debug)]
 pub struct SimArgs {
     #[command(flatten)]
-    base: ComponentArgs,
+    pub(super) base: ComponentArgs,
+    #[command(flatten)]
+    rt: node_kit::rt::RtArgs,
     /// realtime or lockstep.
     #[arg(long, value_enum, default_value = "realtime")]
     clock: ClockKind,
@@ -44,6 +47,13 @@ pub struct SimArgs {
 
 /// Runs `auvms vehicle-sim`.
 pub fn run(a: SimArgs) -> anyhow::Result<()> {
+    let net = a.base.net.clone();
+    a.rt.apply_or_warn("auvms vehicle-sim");
+    part(a)?.run_alone(&net)
+}
+
+/// The simulator as a component, ready to run on a session.
+pub fn part(a: SimArgs) -> anyhow::Result<Part> {
     let (scn, keys) = a.base.start()?;
     if a.external_arm && a.clock == ClockKind::Lockstep {
         anyhow::bail!("--external-arm with --clock lockstep: an arm of its own paces itself; use --clock realtime");
@@ -68,13 +78,12 @@ pub fn run(a: SimArgs) -> anyhow::Result<()> {
         sensing: scn.sensing.model(),
     };
     let id = opts.id.clone();
-    run_component(
-        &a.base.net,
-        Some(keys.clone()),
+    Ok(Part::new(
         Component::VehicleSim,
         &id,
-        |session| async move {
-            let summary = node::run(opts, &session, &keys, shutdown_signal()).await?;
+        keys,
+        move |session, keys, shutdown| async move {
+            let summary = node::run(opts, &session, &keys, shutdown).await?;
             tracing::info!(
                 ticks = summary.ticks,
                 pos_mean_mm = summary.pos_mean_mm,
@@ -86,5 +95,5 @@ pub fn run(a: SimArgs) -> anyhow::Result<()> {
             }
             Ok(())
         },
-    )
+    ))
 }

@@ -38,6 +38,8 @@ pub struct Proc {
     term_sent: Option<Instant>,
     /// Killed for not exiting within [`STOP_GRACE`] of its SIGTERM.
     killed: u64,
+    /// How it exited when the session stopped it.
+    stopped_with: Option<std::process::ExitStatus>,
 }
 
 impl Proc {
@@ -60,6 +62,7 @@ fn spawn(opts: &UpOptions, child: &Child<'_>) -> anyhow::Result<Proc> {
         restart_at: None,
         term_sent: None,
         killed: 0,
+        stopped_with: None,
     })
 }
 
@@ -116,6 +119,7 @@ pub async fn stop_all(procs: &mut [Proc], grace: Duration) {
         let left = (sent + grace).saturating_duration_since(Instant::now());
         match tokio::time::timeout(left, child.wait()).await {
             Ok(status) => {
+                p.stopped_with = status.as_ref().ok().copied();
                 let status = status.map_or_else(|e| e.to_string(), |s| s.to_string());
                 tracing::info!(
                     child = %p.name,
@@ -316,6 +320,18 @@ fn restart(
     }
     p.child = Some(start(opts, &p.name, &p.args)?);
     Ok(())
+}
+
+/// The composed onboard process's failure, if it exited with one when the session stopped
+/// it (a component in it failed, and it sent the figures of the steps it ran first).
+pub fn failed_onboard(procs: &[Proc]) -> Option<String> {
+    let p = procs.iter().find(|p| p.kind == Component::Onboard)?;
+    let status = p.stopped_with.filter(|s| !s.success())?;
+    Some(format!(
+        "the {} exited ({status}): a component in it failed (see its error above); the figures \
+         are of the steps it ran",
+        p.name
+    ))
 }
 
 /// The restarts and the kills (SIGKILL at the end) of each kind of child that had any, as

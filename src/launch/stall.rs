@@ -96,7 +96,13 @@ impl Part {
             // the vehicle source, which stops publishing states when they are stale (the
             // planner then stops, and that stall is the vehicle source's to see).
             // The ROS 2 bridge's outputs go to ROS, not to the bus: nothing to watch here.
-            Component::View | Component::ArmSim | Component::ArmReach | Component::Ros2 => None,
+            // The composed onboard process is watched through its components, each of which
+            // holds its own token and publishes its own outputs.
+            Component::View
+            | Component::ArmSim
+            | Component::ArmReach
+            | Component::Ros2
+            | Component::Onboard => None,
         }
     }
 

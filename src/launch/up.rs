@@ -90,6 +90,9 @@ pub struct UpOutcome {
     pub metrics: Option<UpMetrics>,
     /// Whether it was stopped by a signal (Ctrl-C) before its end.
     pub interrupted: bool,
+    /// A failure found after the figures: the composed onboard process exited with an error
+    /// (a component in it failed; its figures are of the steps it ran).
+    pub failure: Option<String>,
 }
 
 /// How the loop ended.
@@ -117,7 +120,7 @@ pub async fn run(
     let inbound = Inbound::new(session, keys).await?;
     let mut procs = tokio::select! {
         p = children::start_children(&opts, session, keys) => p?,
-        _ = &mut shutdown => return Ok(UpOutcome { metrics: None, interrupted: true }),
+        _ = &mut shutdown => return Ok(UpOutcome { metrics: None, interrupted: true, failure: None }),
     };
     let bar = live::bar(opts.live, opts.steps);
     let mut mon = Monitor::new(&opts, keys);
@@ -138,6 +141,7 @@ pub async fn run(
     Ok(UpOutcome {
         metrics,
         interrupted: end.interrupted,
+        failure: children::failed_onboard(&procs),
     })
 }
 

@@ -31,17 +31,17 @@ fn only_the_planner_commands_the_arm_and_only_the_named_predictor_forecasts() {
         let a = access(&k, &role);
         assert_eq!(
             includes(&a.publish, &cmd),
-            matches!(role, Role::Planner | Role::Router),
+            matches!(role, Role::Planner | Role::Router | Role::Onboard),
             "{role:?}"
         );
         assert_eq!(
             includes(&a.publish, &k.forecast("ar2")),
-            matches!(&role, Role::Router) || role == Role::Predictor("ar2".into()),
+            matches!(&role, Role::Router | Role::Onboard) || role == Role::Predictor("ar2".into()),
             "{role:?}"
         );
         assert_eq!(
             includes(&a.tokens, &k.alive("predictor", "ar2", 7)),
-            matches!(&role, Role::Router) || role == Role::Predictor("ar2".into()),
+            matches!(&role, Role::Router | Role::Onboard) || role == Role::Predictor("ar2".into()),
             "{role:?}"
         );
         assert_eq!(
@@ -51,12 +51,12 @@ fn only_the_planner_commands_the_arm_and_only_the_named_predictor_forecasts() {
         );
         assert_eq!(
             includes(&a.serve, &k.planner_switch()),
-            matches!(role, Role::Planner | Role::Router),
+            matches!(role, Role::Planner | Role::Router | Role::Onboard),
             "{role:?}"
         );
         assert_eq!(
             includes(&a.tokens, &k.alive("planner", "planner", 1)),
-            matches!(role, Role::Planner | Role::Router),
+            matches!(role, Role::Planner | Role::Router | Role::Onboard),
             "{role:?}"
         );
     }
@@ -180,7 +180,8 @@ fn roles_parse_and_refuse_what_is_not_in_the_table() {
             "vehicle-mavlink",
             "arm-sim",
             "arm-reach",
-            "ros2"
+            "ros2",
+            "onboard"
         ],
         "the certificates' names and their order (the rules' order) are on the wire"
     );
@@ -190,7 +191,8 @@ fn roles_parse_and_refuse_what_is_not_in_the_table() {
     assert_eq!(
         Role::parse("admin").unwrap_err().to_string(),
         "'admin' is not a role of the key table: the roles are vehicle-sim, planner, recorder, \
-         router, operator, viewer, vehicle-mavlink, arm-sim, arm-reach, ros2 and predictor-<id>"
+         router, operator, viewer, vehicle-mavlink, arm-sim, arm-reach, ros2, onboard and \
+         predictor-<id>"
     );
     assert_eq!(
         Role::parse("predictor-ar2").unwrap(),
@@ -225,4 +227,66 @@ fn the_configuration_has_one_subject_and_policy_per_role_and_unique_rule_ids() {
     for r in v["rules"].as_array().unwrap() {
         assert!(!r["key_exprs"].as_array().unwrap().is_empty());
     }
+}
+
+/// The composed onboard process's one certificate may do what each of its components may (the
+/// vehicle sources, the planner, any predictor), its own log lines, and nothing more.
+#[test]
+fn the_onboard_role_is_the_union_of_its_components_and_no_more() {
+    let k = keys();
+    let onboard = access(&k, &Role::Onboard);
+    let parts = [
+        Role::VehicleSim,
+        Role::VehicleMavlink,
+        Role::Planner,
+        Role::Predictor("ar2".into()),
+        Role::Predictor("fast".into()),
+    ];
+    let union = |f: fn(&Access) -> &Vec<String>| -> Vec<String> {
+        let mut v: Vec<String> = parts
+            .iter()
+            .flat_map(|r| f(&access(&k, r)).clone())
+            .collect();
+        v.sort();
+        v.dedup();
+        v
+    };
+    type Field = fn(&Access) -> &Vec<String>;
+    let fields: [(&str, Field); 6] = [
+        ("publish", |a| &a.publish),
+        ("subscribe", |a| &a.subscribe),
+        ("tokens", |a| &a.tokens),
+        ("watch", |a| &a.watch),
+        ("serve", |a| &a.serve),
+        ("query", |a| &a.query),
+    ];
+    for (name, f) in fields {
+        let mine = f(&onboard);
+        // Everything a component may do, the onboard process may.
+        for key in union(f) {
+            let concrete = key.replace("/**", "/x").replace('*', "ar2");
+            assert!(includes(mine, &concrete), "{name}: {key} missing");
+        }
+        // And nothing else: each of its patterns is a component's, with `*` for the
+        // predictor's id, or its own log lines and token.
+        for key in mine {
+            let theirs = union(f);
+            let own_log =
+                key == &k.pattern(&Topic::Log {
+                    component: "onboard",
+                    id: "*",
+                }) || key == &k.alive_of("onboard", "*");
+            let any_id = theirs.contains(&key.replace("/*", "/ar2"))
+                || theirs.iter().any(|t| t.replace("/ar2", "/*") == *key);
+            assert!(
+                theirs.contains(key) || own_log || any_id,
+                "{name}: {key} is more"
+            );
+        }
+    }
+    assert!(
+        !includes(&onboard.publish, &k.arm_joints()),
+        "the arm drivers stay apart"
+    );
+    assert!(!includes(&onboard.publish, &k.recorder_status()));
 }

@@ -120,6 +120,11 @@ pub struct UpOptions {
     pub arm: ArmChoice,
     /// Start the ROS 2 bridge (`--ros2`).
     pub ros2: bool,
+    /// Compose the onboard loop (the vehicle source, the local predictors, the planner) into
+    /// one process (`--compose`).
+    pub compose: bool,
+    /// Real-time scheduling of the control processes (`--rt`).
+    pub rt: node_kit::rt::RtArgs,
 }
 
 /// One child of a session.
@@ -144,6 +149,9 @@ pub enum Child<'a> {
     ArmReach(&'a str),
     /// The ROS 2 bridge (`up --ros2`).
     Ros2,
+    /// The onboard loop composed into one process (`up --compose`): the children of
+    /// [`composed`] as its components. It holds the vehicle source: its exit ends the run.
+    Onboard,
 }
 
 impl Child<'_> {
@@ -159,6 +167,7 @@ impl Child<'_> {
             Child::ArmSim => Component::ArmSim,
             Child::ArmReach(_) => Component::ArmReach,
             Child::Ros2 => Component::Ros2,
+            Child::Onboard => Component::Onboard,
         }
     }
 
@@ -174,13 +183,37 @@ impl Child<'_> {
             | Child::ArmSim
             | Child::ArmReach(_)
             | Child::Ros2 => self.kind().to_string(),
+            Child::Onboard => "onboard process".to_string(),
         }
     }
 
-    /// Its own arguments (its subcommand first; [`command_line`] adds what every child gets).
-    /// The horizon is not among them: every child reads N (and a predictor its forecast's
-    /// length, N + 2) from the resolved scenario file.
+    /// Whether it runs the control loop (the vehicle source, the planner, a predictor): `--rt`
+    /// applies to it.
+    fn is_control(&self) -> bool {
+        matches!(
+            self,
+            Child::Predictor(_)
+                | Child::Planner
+                | Child::VehicleSim
+                | Child::VehicleMavlink(_)
+                | Child::Onboard
+        )
+    }
+
+    /// Its own arguments (its subcommand first; [`command_line`] adds what every child gets),
+    /// with `--rt` for the control loop's processes. The horizon is not among them: every
+    /// child reads N (and a predictor its forecast's length, N + 2) from the resolved scenario
+    /// file.
     pub fn args(&self, opts: &UpOptions) -> Vec<String> {
+        let mut v = self.own_args(opts);
+        if self.is_control() {
+            v.extend(opts.rt.to_args());
+        }
+        v
+    }
+
+    /// Its own arguments, without `--rt`: those of the onboard process's components.
+    fn own_args(&self, opts: &UpOptions) -> Vec<String> {
         let clock = opts.clock.as_str();
         match self {
             Child::Recorder(out) => strings(&[
@@ -231,8 +264,54 @@ impl Child<'_> {
             Child::ArmReach(addr) => strings(&["arm-reach", "--address", addr]),
             Child::Ros2 if opts.arm == ArmChoice::Ros2 => strings(&["ros2", "--arm"]),
             Child::Ros2 => strings(&["ros2"]),
+            Child::Onboard => {
+                let mut v = strings(&["onboard"]);
+                for c in composed(opts) {
+                    v.push("--component".into());
+                    v.push(c.own_args(opts).join(" "));
+                }
+                v
+            }
         }
     }
+}
+
+/// The children `up --compose` runs as components of the onboard process, in start order:
+/// the local predictors, the planner and the vehicle source.
+pub fn composed(opts: &UpOptions) -> Vec<Child<'_>> {
+    let mut v = Vec::new();
+    for p in &opts.predictors {
+        if let SessionPredictor::Local(p) = p {
+            v.push(Child::Predictor(p));
+        }
+    }
+    v.push(Child::Planner);
+    match opts.vehicle.mavlink_address() {
+        Some(addr) => v.push(Child::VehicleMavlink(addr)),
+        None => v.push(Child::VehicleSim),
+    }
+    v
+}
+
+/// With `--compose`: every component's arguments are one word each of its `--component`
+/// argument, so none may hold a space.
+pub fn check_compose(opts: &UpOptions) -> Result<(), String> {
+    if !opts.compose {
+        return Ok(());
+    }
+    for c in composed(opts) {
+        if let Some(a) = c
+            .own_args(opts)
+            .iter()
+            .find(|a| a.contains(char::is_whitespace))
+        {
+            return Err(format!(
+                "--compose: the {}'s argument '{a}' holds a space, which a composed component                  cannot take: leave --compose out",
+                c.name()
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// With a remote predictor selected: whether the planner waits for it before it starts
@@ -249,7 +328,9 @@ fn strings(args: &[&str]) -> Vec<String> {
 }
 
 /// Every child of the session in start order: the recorder and the live view (each waited
-/// for), the ROS 2 bridge, the local predictors, the planner, the simulator.
+/// for), the ROS 2 bridge, the local predictors, the planner, the arm of its own (if any),
+/// the vehicle source; with `--compose`, one onboard process holding the predictors, the
+/// planner and the vehicle source after the arm.
 pub fn children(opts: &UpOptions) -> Vec<Child<'_>> {
     let mut v = Vec::new();
     v.extend(opts.record.as_deref().map(Child::Recorder));
@@ -257,12 +338,11 @@ pub fn children(opts: &UpOptions) -> Vec<Child<'_>> {
     if opts.ros2 || opts.arm == ArmChoice::Ros2 {
         v.push(Child::Ros2);
     }
-    for p in &opts.predictors {
-        if let SessionPredictor::Local(p) = p {
-            v.push(Child::Predictor(p));
-        }
+    let mut onboard = composed(opts);
+    let source = onboard.pop();
+    if !opts.compose {
+        v.append(&mut onboard);
     }
-    v.push(Child::Planner);
     // The arm before the vehicle source, which assembles states from its joints.
     match (&opts.vehicle, &opts.arm) {
         (VehicleChoice::Sim, ArmChoice::Sim) => {}
@@ -271,9 +351,9 @@ pub fn children(opts: &UpOptions) -> Vec<Child<'_>> {
         (_, ArmChoice::Ros2) => {}
         (_, ArmChoice::Sim) => v.push(Child::ArmSim),
     }
-    match opts.vehicle.mavlink_address() {
-        Some(addr) => v.push(Child::VehicleMavlink(addr)),
-        None => v.push(Child::VehicleSim),
+    match opts.compose {
+        true => v.push(Child::Onboard),
+        false => v.extend(source),
     }
     v
 }
@@ -314,7 +394,8 @@ pub fn ready_hint(kind: Component) -> Option<&'static str> {
         | Component::VehicleMavlink
         | Component::ArmSim
         | Component::ArmReach
-        | Component::Ros2 => None,
+        | Component::Ros2
+        | Component::Onboard => None,
     }
 }
 
@@ -348,6 +429,8 @@ pub(crate) fn example(clock: ClockKind) -> UpOptions {
         vehicle: VehicleChoice::Sim,
         arm: ArmChoice::Sim,
         ros2: false,
+        compose: false,
+        rt: Default::default(),
     }
 }
 
