@@ -303,4 +303,96 @@ mod tests {
             "{e}"
         );
     }
+
+    /// A session of its own on loopback, no scouting.
+    fn session() -> zenoh::Session {
+        use zenoh::Wait;
+        let mut cfg = zenoh::Config::default();
+        for (k, v) in [
+            ("listen/endpoints", r#"["tcp/127.0.0.1:0"]"#),
+            ("scouting/multicast/enabled", "false"),
+        ] {
+            cfg.insert_json5(k, v).unwrap();
+        }
+        zenoh::open(cfg).wait().unwrap()
+    }
+
+    #[test]
+    fn a_failing_or_panicking_component_stops_the_others_and_is_the_process_s_error() {
+        let keys = Keys::new("unit").unwrap();
+        let stopped = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let source = |stopped: std::sync::Arc<std::sync::atomic::AtomicBool>| {
+            Part::new(
+                Component::VehicleSim,
+                "sim",
+                keys.clone(),
+                move |_, _, shutdown| async move {
+                    shutdown.await;
+                    stopped.store(true, std::sync::atomic::Ordering::SeqCst);
+                    Ok(())
+                },
+            )
+        };
+        let failing = Part::new(
+            Component::Planner,
+            "planner",
+            keys.clone(),
+            |_, _, _| async {
+                tokio::time::sleep(Duration::from_millis(50)).await;
+                anyhow::bail!("no solver")
+            },
+        );
+        let rt = node_kit::runtime().unwrap();
+        let r = rt.block_on(compose(
+            vec![source(stopped.clone()), failing],
+            session(),
+            keys.clone(),
+        ));
+        let e = r.unwrap_err().to_string();
+        assert!(
+            e.contains("the planner planner failed in the onboard process: no solver"),
+            "{e}"
+        );
+        assert!(
+            stopped.load(std::sync::atomic::Ordering::SeqCst),
+            "the source was stopped"
+        );
+        let panicking = Part::new(Component::Predictor, "ar2", keys.clone(), |_, _, _| async {
+            tokio::time::sleep(Duration::from_millis(50)).await;
+            if Duration::from_millis(1) > Duration::ZERO {
+                panic!("a bug");
+            }
+            Ok(())
+        });
+        let stopped = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let r = rt.block_on(compose(
+            vec![source(stopped.clone()), panicking],
+            session(),
+            keys.clone(),
+        ));
+        assert!(r
+            .unwrap_err()
+            .to_string()
+            .contains("the predictor ar2 failed in the onboard process: it panicked"));
+        assert!(stopped.load(std::sync::atomic::Ordering::SeqCst));
+        // The source's end ends the others, and the process ends well.
+        let ends = Part::new(
+            Component::VehicleSim,
+            "sim",
+            keys.clone(),
+            |_, _, _| async { Ok(()) },
+        );
+        let stopped = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let waits = Part::new(Component::Planner, "planner", keys.clone(), {
+            let stopped = stopped.clone();
+            move |_, _, shutdown| async move {
+                shutdown.await;
+                stopped.store(true, std::sync::atomic::Ordering::SeqCst);
+                Ok(())
+            }
+        });
+        rt.block_on(compose(vec![ends, waits], session(), keys))
+            .unwrap();
+        assert!(stopped.load(std::sync::atomic::Ordering::SeqCst));
+    }
 }

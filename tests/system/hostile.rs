@@ -33,16 +33,27 @@ enum Attack {
     SpoofedForecasts,
 }
 
-/// Runs a 6 s lockstep `up` with `attack` going on; returns its `--json` and how many
-/// messages the attacker sent.
-fn run(attack: Attack, dir: &Path) -> (serde_json::Value, u64) {
+/// Runs a 6 s lockstep `up` (`--compose` when `compose`) with `attack` going on; returns its
+/// `--json` and how many messages the attacker sent.
+fn run(attack: Attack, compose: bool, dir: &Path) -> (serde_json::Value, u64) {
     let bus = common::TestSession::listen();
-    let robot = format!("hostile-{attack:?}").to_lowercase();
+    let robot = format!("hostile-{attack:?}-{compose}").to_lowercase();
     let keys = Keys::new(&robot).unwrap();
     let sent = Arc::new(AtomicU64::new(0));
     let n = sent.clone();
     // The attacker: what it listens to, where it answers, and its answer to a payload.
-    type Answer = Box<dyn Fn(&[u8]) -> Option<Vec<u8>> + Send + Sync>;
+    type Answer = Box<dyn Fn(&[u8]) -> Option<Vec<Vec<u8>>> + Send + Sync>;
+    // Composed, a step's command and forecast arrive inside the session before any remote
+    // answer can, and the loop does not wait for the attacker: the racing and the spoofing
+    // attackers then also send, on the first step they see, their messages for the whole run
+    // at once, so that the attack lands while the loop runs however late its answers are.
+    let burst = move |k: u64| {
+        if compose && k == 0 {
+            k..k + 130
+        } else {
+            k..k + 1
+        }
+    };
     let attacker: Option<(String, String, Answer)> = match attack {
         Attack::None => None,
         Attack::RacingCommands => {
@@ -51,11 +62,11 @@ fn run(attack: Attack, dir: &Path) -> (serde_json::Value, u64) {
             let rogue = Source::new("planner").unwrap();
             let answer = move |bytes: &[u8]| {
                 let st = decode::<VehicleState>(bytes).ok()?;
-                let c = ArmCommand {
-                    header: rogue.header(st.header.k, st.header.stamp_ns),
+                let commands = burst(st.header.k).map(|k| ArmCommand {
+                    header: rogue.header(k, st.header.stamp_ns),
                     qdot_rad_s: [1.0; 6],
-                };
-                Some(encode(&c))
+                });
+                Some(commands.map(|c| encode(&c)).collect())
             };
             Some((keys.vehicle_state(), keys.arm_command(), Box::new(answer)))
         }
@@ -73,7 +84,7 @@ fn run(attack: Attack, dir: &Path) -> (serde_json::Value, u64) {
                     return None;
                 }
                 v["header"]["seq"] = FAR_SEQ.into();
-                serde_json::to_vec(&v).ok()
+                Some(vec![serde_json::to_vec(&v).ok()?])
             };
             Some((key.clone(), key, Box::new(answer)))
         }
@@ -83,15 +94,15 @@ fn run(attack: Attack, dir: &Path) -> (serde_json::Value, u64) {
             let rogue = Source::new("ar2").unwrap();
             let answer = move |bytes: &[u8]| {
                 let d = decode::<Disturbance>(bytes).ok()?;
-                let f = Forecast {
-                    header: rogue.header(d.header.k, d.header.stamp_ns),
+                let forecasts = burst(d.header.k).map(|k| Forecast {
+                    header: rogue.header(k, d.header.stamp_ns),
                     model: "ar2".into(),
-                    start_step: d.header.k,
+                    start_step: k,
                     dt_secs: 0.05,
                     steps: vec![[0.05, -0.05, 0.05, -0.05, 0.05, -0.05]; 5],
                     recursion: None,
-                };
-                Some(encode(&f))
+                });
+                Some(forecasts.map(|f| encode(&f)).collect())
             };
             Some((keys.disturbance(), keys.forecast("ar2"), Box::new(answer)))
         }
@@ -99,7 +110,7 @@ fn run(attack: Attack, dir: &Path) -> (serde_json::Value, u64) {
     let session = bus.session.clone();
     let _attacker = attacker.map(|(listen, out, answer)| {
         let subscriber = bus.session.declare_subscriber(listen).callback(move |s| {
-            if let Some(payload) = answer(&s.payload().to_bytes()) {
+            for payload in answer(&s.payload().to_bytes()).unwrap_or_default() {
                 let _ = session.put(&out, payload).wait();
                 n.fetch_add(1, Ordering::Relaxed);
             }
@@ -108,12 +119,15 @@ fn run(attack: Attack, dir: &Path) -> (serde_json::Value, u64) {
     });
     let json = dir.join(format!("{robot}.json"));
     let rec = dir.join(format!("{robot}.mcap"));
-    let m = common::Up::connecting(&robot, &bus.endpoint)
+    let mut up = common::Up::connecting(&robot, &bus.endpoint)
         .lockstep()
         .duration(6)
         .json(&json)
-        .record(&rec)
-        .run_within(Duration::from_secs(120), &format!("up under {attack:?}"));
+        .record(&rec);
+    if compose {
+        up = up.args(&["--compose"]);
+    }
+    let m = up.run_within(Duration::from_secs(120), &format!("up under {attack:?}"));
     bus.close();
     let sent = sent.load(Ordering::Relaxed);
     eprintln!(
@@ -131,13 +145,13 @@ fn assert_same(clean: &serde_json::Value, attacked: &serde_json::Value, attack: 
 fn hostile_peers_do_not_change_a_lockstep_run() {
     let _one = common::serial();
     let dir = tempfile::tempdir().unwrap();
-    let (clean, _) = run(Attack::None, dir.path());
+    let (clean, _) = run(Attack::None, false, dir.path());
     assert_eq!(n(&clean, "steps"), 100, "{clean}");
     assert_eq!(n(&clean, "dropped_messages"), 0, "{clean}");
     assert_eq!(n(&clean, "foreign_commands"), 0, "{clean}");
     assert_eq!(n(&clean, "conflicting_sources"), 0, "{clean}");
 
-    let (m, sent) = run(Attack::RacingCommands, dir.path());
+    let (m, sent) = run(Attack::RacingCommands, false, dir.path());
     assert!(sent >= 100, "the racing publisher answered {sent} states");
     assert_same(&clean, &m, Attack::RacingCommands);
     assert!(
@@ -146,7 +160,7 @@ fn hostile_peers_do_not_change_a_lockstep_run() {
     );
 
     for attack in [Attack::ForgedCommandSeq, Attack::ForgedForecastSeq] {
-        let (m, sent) = run(attack, dir.path());
+        let (m, sent) = run(attack, false, dir.path());
         assert_eq!(sent, 1, "one forged message under {attack:?}");
         assert_same(&clean, &m, attack);
         assert_eq!(
@@ -156,13 +170,30 @@ fn hostile_peers_do_not_change_a_lockstep_run() {
         );
     }
 
-    let (m, sent) = run(Attack::SpoofedForecasts, dir.path());
+    let (m, sent) = run(Attack::SpoofedForecasts, false, dir.path());
     assert!(sent >= 100, "the spoofer sent {sent} forecasts");
     assert_same(&clean, &m, Attack::SpoofedForecasts);
     assert!(
         n(&m, "conflicting_sources") >= 100,
         "spoofed forecasts counted as conflicting: {m}"
     );
+
+    // The onboard loop composed into one process: the same run, bit for bit, and the remote
+    // attackers' messages are seen and dropped by the same checks (delivery inside the
+    // session passes none of them by).
+    let (composed, _) = run(Attack::None, true, dir.path());
+    assert_same(&clean, &composed, Attack::None);
+    let (m, sent) = run(Attack::RacingCommands, true, dir.path());
+    assert!(
+        sent >= 100,
+        "composed: the racing publisher answered {sent} states"
+    );
+    assert_same(&clean, &m, Attack::RacingCommands);
+    assert!(n(&m, "foreign_commands") >= 100, "composed: {m}");
+    let (m, sent) = run(Attack::SpoofedForecasts, true, dir.path());
+    assert!(sent >= 100, "composed: the spoofer sent {sent} forecasts");
+    assert_same(&clean, &m, Attack::SpoofedForecasts);
+    assert!(n(&m, "conflicting_sources") >= 100, "composed: {m}");
 }
 
 /// The bound on a process's memory growth under a flood, MiB (ARCHITECTURE.md, "Bounds").

@@ -11,6 +11,7 @@ mod arm_reach;
 mod certs;
 mod certs_defaults;
 mod cli;
+mod compose;
 mod disk_full;
 mod distributed;
 mod fixtures;
