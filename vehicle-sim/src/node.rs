@@ -298,9 +298,12 @@ pub async fn run(
         // heard from yet) and every 20 steps.
         let target_due = k % 20 == 0 || !published_any;
         published_any = true;
+        // The latency counts from the moment the step's messages start to leave: composed into
+        // one process (`up --compose`), the predictor and the planner handle them inside the
+        // puts, on this thread.
+        let published = Instant::now();
         out.send(&io, target_due.then_some(&run.target), arm_stopped)
             .await;
-        let published = Instant::now();
         let (ee_position_m, ee_rotation) = ee.to_arrays();
         let truth = SimTruth {
             header: src.header(ku, out.stamp),
