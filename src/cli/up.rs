@@ -173,7 +173,7 @@ pub fn run(a: UpArgs) -> anyhow::Result<()> {
         arm: a.arm.clone(),
         ros2: a.ros2,
         compose: a.compose,
-        rt: rt_for_children(&a.rt),
+        rt: rt_for_children(&a.rt, a.clock),
     };
     plan::check_compose(&opts).map_err(anyhow::Error::msg)?;
     // Before the session's threads and the children start: they inherit it.
@@ -199,9 +199,16 @@ pub fn run(a: UpArgs) -> anyhow::Result<()> {
 
 /// The `--rt` flags the control processes get: as given when this machine lets a thread run
 /// at SCHED_FIFO at that priority; else none, after one warning.
-fn rt_for_children(rt: &node_kit::rt::RtArgs) -> node_kit::rt::RtArgs {
+fn rt_for_children(rt: &node_kit::rt::RtArgs, clock: ClockKind) -> node_kit::rt::RtArgs {
     if !rt.rt {
         return rt.clone();
+    }
+    if clock == ClockKind::Lockstep {
+        eprintln!(
+            "note: --rt with --clock lockstep: the loop never idles, so the kernel's real-time \
+             throttling (kernel.sched_rt_runtime_us) can hold it for tens of milliseconds a \
+             second; --rt is for realtime runs"
+        );
     }
     match node_kit::rt::fifo_allowed(rt.rt_priority) {
         Ok(()) => rt.clone(),

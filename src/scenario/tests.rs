@@ -142,3 +142,24 @@ fn a_forecast_is_the_horizon_and_two_rows_more() {
     assert_eq!(Scenario::reference().forecast_steps(), 5);
     assert_eq!(source_name(None), "the built-in reference scenario");
 }
+
+#[test]
+fn the_100_hz_file_looks_as_far_ahead_and_back_as_the_reference() {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/100hz.toml");
+    let text = std::fs::read_to_string(path).expect("configs/100hz.toml");
+    let fast = Scenario::from_toml_str(&text, path).expect("valid");
+    let reference = Scenario::reference();
+    assert_eq!(fast.timing.dt_secs, 0.01);
+    let secs = |s: &Scenario, steps: usize| steps as f64 * s.timing.dt_secs;
+    let (ahead, back) = (
+        |s: &Scenario| secs(s, s.mpc.horizon),
+        |s: &Scenario| secs(s, s.predictor.window),
+    );
+    assert!((ahead(&fast) - ahead(&reference)).abs() < 1e-12);
+    assert!((back(&fast) - back(&reference)).abs() < 1e-12);
+    assert_eq!(fast.steps(), 100 * reference.steps() / 20);
+    for spec in ["ar2", "ar4", "rls16", "mr6"] {
+        let p: predictor::PredictorSpec = spec.parse().expect("a spec");
+        p.check_params(&fast.predictor_params()).expect(spec);
+    }
+}
