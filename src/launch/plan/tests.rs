@@ -270,3 +270,48 @@ fn a_blueos_vehicle_is_the_mavlink_source_on_blueos_router() {
         "{got:?}"
     );
 }
+
+#[test]
+fn composed_the_loop_is_one_child_with_its_components_and_rt_goes_to_the_control_processes() {
+    let mut o = base(ClockKind::Realtime);
+    o.compose = true;
+    o.rt = node_kit::rt::RtArgs {
+        rt: true,
+        rt_priority: 30,
+        rt_cpus: None,
+    };
+    o.predictors = vec![
+        SessionPredictor::Local("ar2".parse().unwrap()),
+        SessionPredictor::Remote("topside".into()),
+    ];
+    o.record = Some(PathBuf::from("run.mcap"));
+    let tail =
+        "--config run/scenario.toml --robot spir --parent-pid 4242 --connect tcp/127.0.0.1:7447";
+    expect(
+        lines(&o),
+        &[
+            &format!("recorder | recorder | record --out run.mcap --clock realtime --session-flags --seed 3 {tail}"),
+            &format!(
+                "onboard process | onboard | onboard --component predictor --model ar2 --id ar2 \
+                 --clock realtime --component planner --predictor ar2 --clock realtime \
+                 --component vehicle-sim --clock realtime --rt --rt-priority 30 {tail}"
+            ),
+        ],
+    );
+    check_compose(&o).unwrap();
+    // Separate, --rt reaches each control process, and not the recorder.
+    o.compose = false;
+    let got = lines(&o);
+    assert!(got[0].contains("record ") && !got[0].contains("--rt"), "{}", got[0]);
+    for l in &got[1..] {
+        assert!(l.contains("--rt --rt-priority 30"), "{l}");
+    }
+    // A component argument with a space cannot be composed.
+    let mut m = base(ClockKind::Realtime);
+    m.compose = true;
+    m.vehicle = "mavlink:udpin:0.0.0.0:14770".parse().unwrap();
+    check_compose(&m).unwrap();
+    m.vehicle = VehicleChoice::Mavlink("udpin:0.0.0.0:14770 x".into());
+    let e = check_compose(&m).unwrap_err();
+    assert!(e.contains("vehicle-mavlink's argument") && e.contains("holds a space"), "{e}");
+}
