@@ -302,7 +302,11 @@ fn composed_the_loop_is_one_child_with_its_components_and_rt_goes_to_the_control
     // Separate, --rt reaches each control process, and not the recorder.
     o.compose = false;
     let got = lines(&o);
-    assert!(got[0].contains("record ") && !got[0].contains("--rt"), "{}", got[0]);
+    assert!(
+        got[0].contains("record ") && !got[0].contains("--rt"),
+        "{}",
+        got[0]
+    );
     for l in &got[1..] {
         assert!(l.contains("--rt --rt-priority 30"), "{l}");
     }
@@ -313,5 +317,8 @@ fn composed_the_loop_is_one_child_with_its_components_and_rt_goes_to_the_control
     check_compose(&m).unwrap();
     m.vehicle = VehicleChoice::Mavlink("udpin:0.0.0.0:14770 x".into());
     let e = check_compose(&m).unwrap_err();
-    assert!(e.contains("vehicle-mavlink's argument") && e.contains("holds a space"), "{e}");
+    assert!(
+        e.contains("vehicle-mavlink's argument") && e.contains("holds a space"),
+        "{e}"
+    );
 }
